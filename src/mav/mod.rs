@@ -1,0 +1,1 @@
+//! MAVLink boundary. (being written)

@@ -1,0 +1,1 @@
+//! Missions: items, validation, executor, file loaders. (being written)

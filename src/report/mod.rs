@@ -1,0 +1,1 @@
+//! Run reports: CSV, summary.json, plots. (being written)
