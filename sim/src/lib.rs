@@ -1,8 +1,27 @@
 //! # balloon-sim
 //!
-//! The vehicle model of a ballonet-controlled superpressure balloon with a slung pod.
+//! The vehicle model of a ballonet-controlled superpressure balloon with a slung pod,
+//! standing in for the hardware.
 //!
 //! ## Layout
 //! - [`atmosphere`]: US Standard Atmosphere 1976 and gravity (shared with the autopilot).
+//! - [`config`]: the TOML configuration, strict and validated.
+//! - [`statics`]: equilibrium relations (free lift, neutral air, equilibrium pressure
+//!   difference, ceiling), used by `inspect`, Table 1 and the autopilot's controllers.
+//! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
+//! - [`wind`]: wind profile and seeded turbulence.
+//! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
+//! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
+//!   commands held between control instants.
+//! - [`table1`]: the paper's Table 1 recomputed from first principles.
+//!
+//! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
 pub mod atmosphere;
+pub mod config;
+pub mod model;
+pub mod sensors;
+pub mod sim;
+pub mod statics;
+pub mod table1;
+pub mod wind;

@@ -1,5 +1,325 @@
-//! `balloon-sim`: the simulator process. Being written.
+//! `balloon-sim`: the simulator process.
+//!
+//! - `inspect --altitude H`: atmosphere and statics of the configured vehicle, as JSON.
+//! - `run --duration T --out FILE.csv [--blower CSV]`: open-loop model study (no autopilot).
+//! - `table1`: the paper's Table 1 recomputed (markdown).
+//!
+//! Exit codes: 0 success, 2 invalid configuration or arguments, 1 other failures.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use balloon_sim::atmosphere::Atmosphere;
+use balloon_sim::config::Config;
+use balloon_sim::model::{Actuators, Phase};
+use balloon_sim::sim::Simulator;
+use balloon_sim::statics::VehicleMasses;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Parser)]
+#[command(name = "balloon-sim", version, about = "Balloon-plus-pod vehicle simulator")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the atmosphere and the statics of the configured vehicle at an altitude.
+    Inspect {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Geometric altitude, m AMSL.
+        #[arg(long, allow_negative_numbers = true)]
+        altitude: f64,
+    },
+    /// Open-loop run of the model (released at t = 0) writing a CSV time series.
+    Run {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Blower schedule CSV: `time_s,blower_cmd_kgs` rows, each held until the next.
+        #[arg(long)]
+        blower: Option<PathBuf>,
+        /// Simulated duration, s.
+        #[arg(long)]
+        duration: f64,
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Output sample rate, Hz.
+        #[arg(long, default_value_t = 1.0)]
+        sample_hz: f64,
+    },
+    /// Print the paper's Table 1 next to the values recomputed from first principles.
+    Table1 {
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+/// Errors that map to exit code 2.
+#[derive(Debug)]
+struct UsageError;
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("invalid input")
+    }
+}
+impl std::error::Error for UsageError {}
+
+fn load_config(path: Option<&Path>) -> Result<Config> {
+    Config::load_or_default(path).map_err(|e| anyhow::Error::new(UsageError).context(e.to_string()))
+}
+
 fn main() {
-    eprintln!("balloon-sim: not yet implemented");
-    std::process::exit(1);
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect { config, altitude } => inspect(config.as_deref(), altitude),
+        Command::Run {
+            config,
+            blower,
+            duration,
+            out,
+            sample_hz,
+        } => run(config.as_deref(), blower.as_deref(), duration, &out, sample_hz),
+        Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
+            print!(
+                "{}",
+                balloon_sim::table1::to_markdown(&balloon_sim::table1::table1(&cfg))
+            );
+        }),
+    };
+    if let Err(e) = result {
+        eprintln!("balloon-sim: error: {e:#}");
+        let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
+        std::process::exit(code);
+    }
+}
+
+fn usage(msg: String) -> anyhow::Error {
+    anyhow::Error::new(UsageError).context(msg)
+}
+
+fn inspect(config: Option<&Path>, altitude_m: f64) -> Result<()> {
+    let cfg = load_config(config)?;
+    if !altitude_m.is_finite() || !(-400.0..=40_000.0).contains(&altitude_m) {
+        return Err(usage(format!(
+            "--altitude {altitude_m} is out of range: allowed [-400, 40000] m"
+        )));
+    }
+    let atm = cfg.atmosphere;
+    let amb = atm.at(altitude_m);
+    let m = VehicleMasses::from_config(&cfg);
+    let air = cfg.gas.initial_ballonet_air_kg;
+    let json = serde_json::json!({
+        "altitude_m": altitude_m,
+        "temperature_k": amb.temperature_k,
+        "pressure_pa": amb.pressure_pa,
+        "density_kgm3": amb.density_kgm3,
+        "gravity_mps2": amb.gravity_mps2,
+        "geopotential_altitude_m": Atmosphere::geopotential_m(altitude_m),
+        "helium_volume_m3": m.slack_helium_volume_m3(&atm, altitude_m),
+        "ballonet_volume_m3": air * balloon_sim::atmosphere::R_AIR_JKGK * amb.temperature_k / amb.pressure_pa,
+        "free_lift_kg": m.slack_free_lift_kg(&atm, altitude_m),
+        "configured_fill_dp_pa": m.full_dp_pa(&atm, altitude_m, air),
+        "neutral_ballonet_air_kg": m.neutral_air_kg(&atm, altitude_m),
+        "equilibrium_dp_pa": m.equilibrium_dp_pa(&atm, altitude_m),
+        "heaviness_kg_per_pa": m.heaviness_kg_per_pa(&atm, altitude_m),
+        "ceiling_altitude_m": m.ceiling_altitude_m(&atm, air),
+        "float_altitude_m": m.float_altitude_m(&atm, air),
+        "max_altitude_m": m.max_altitude_m(&atm),
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(())
+}
+
+/// A piecewise-constant blower schedule.
+fn load_blower(path: &Path) -> Result<Vec<(f64, f64)>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read blower schedule {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') || (i == 0 && line.starts_with("time")) {
+            continue;
+        }
+        let parts: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parse = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
+        match parts.as_slice() {
+            [t, f] => match (parse(t), parse(f)) {
+                (Some(t), Some(f)) => rows.push((t, f)),
+                _ => {
+                    return Err(usage(format!(
+                        "{}:{}: expected two numbers `time_s,blower_cmd_kgs`, got `{line}`",
+                        path.display(),
+                        i + 1
+                    )));
+                }
+            },
+            _ => {
+                return Err(usage(format!(
+                    "{}:{}: expected 2 columns `time_s,blower_cmd_kgs`, got {}",
+                    path.display(),
+                    i + 1,
+                    parts.len()
+                )));
+            }
+        }
+    }
+    if rows.windows(2).any(|w| w[1].0 < w[0].0) {
+        return Err(usage(format!(
+            "{}: times must be non-decreasing",
+            path.display()
+        )));
+    }
+    Ok(rows)
+}
+
+const CSV_HEADER: &str = "time_s,phase,regime,altitude_m,north_m,east_m,vn_mps,ve_mps,vd_mps,\
+accel_down_mps2,roll_deg,pitch_deg,yaw_deg,ambient_pressure_pa,ambient_temp_k,density_kgm3,\
+wind_n_mps,wind_e_mps,internal_pressure_pa,dp_pa,helium_volume_m3,ballonet_volume_m3,\
+helium_temp_k,air_temp_k,helium_superheat_k,air_superheat_k,ballonet_air_kg,blower_cmd_kgs,\
+blower_flow_kgs,relief_flow_kgs,buoyancy_n,weight_n,drag_up_n,net_lift_n,cable_tension_n,\
+pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m";
+
+fn run(
+    config: Option<&Path>,
+    blower: Option<&Path>,
+    duration_s: f64,
+    out: &Path,
+    sample_hz: f64,
+) -> Result<()> {
+    let cfg = load_config(config)?;
+    if !duration_s.is_finite() || !(0.0..=1.0e7).contains(&duration_s) {
+        return Err(usage(format!(
+            "--duration {duration_s} is out of range: allowed [0, 1e7] s"
+        )));
+    }
+    if !sample_hz.is_finite() || sample_hz <= 0.0 || sample_hz > cfg.integration.rate_hz {
+        return Err(usage(format!(
+            "--sample-hz {sample_hz} is out of range: allowed (0, {}] Hz",
+            cfg.integration.rate_hz
+        )));
+    }
+    let schedule = match blower {
+        Some(p) => load_blower(p)?,
+        None => Vec::new(),
+    };
+    let file = std::fs::File::create(out)
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{CSV_HEADER}")?;
+
+    let mut sim = Simulator::new(&cfg);
+    sim.release();
+    let steps = (duration_s / sim.step_s()).round() as u64;
+    let sample_every = ((1.0 / sample_hz) / sim.step_s()).round().max(1.0) as u64;
+    let bar = if steps > 200_000 {
+        let b = ProgressBar::new(steps);
+        b.set_style(
+            ProgressStyle::with_template("{bar:40} {percent}% sim {msg} eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut next = 0usize;
+    for i in 0..=steps {
+        let t = sim.time_s();
+        while next < schedule.len() && schedule[next].0 <= t + 1e-9 {
+            sim.set_actuators(Actuators {
+                blower_cmd_kgs: schedule[next].1,
+            });
+            next += 1;
+        }
+        if i % sample_every == 0 {
+            write_row(&mut w, &sim)?;
+        }
+        if i == steps {
+            break;
+        }
+        if sim.step() == Phase::Burst {
+            write_row(&mut w, &sim)?;
+            eprintln!(
+                "balloon-sim: envelope burst at t = {:.1} s (dp > {} Pa)",
+                sim.time_s(),
+                cfg.envelope.burst_dp_pa
+            );
+            break;
+        }
+        if i % 10_000 == 0 {
+            bar.set_position(i);
+            bar.set_message(format!("{:.0} s", sim.time_s()));
+        }
+    }
+    bar.finish_and_clear();
+    w.flush()?;
+    if sim.state.phase == Phase::Burst {
+        bail!("flight ended by an envelope burst; the CSV holds the run up to it");
+    }
+    Ok(())
+}
+
+fn write_row(w: &mut impl Write, sim: &Simulator) -> Result<()> {
+    let o = sim.outputs();
+    let d = f64::to_degrees;
+    let phase = match o.phase {
+        Phase::Held => 0,
+        Phase::Flying => 1,
+        Phase::Landed => 2,
+        Phase::Burst => 3,
+    };
+    let regime = match o.regime {
+        balloon_sim::model::Regime::Slack => 0,
+        balloon_sim::model::Regime::Full => 1,
+    };
+    let t_amb = o.ambient.temperature_k;
+    let v = [
+        o.time_s,
+        phase as f64,
+        regime as f64,
+        o.altitude_m,
+        o.position_ned_m[0],
+        o.position_ned_m[1],
+        o.velocity_ned_mps[0],
+        o.velocity_ned_mps[1],
+        o.velocity_ned_mps[2],
+        o.acceleration_ned_mps2[2],
+        d(o.attitude_rpy_rad[0]),
+        d(o.attitude_rpy_rad[1]),
+        d(o.attitude_rpy_rad[2]),
+        o.ambient.pressure_pa,
+        t_amb,
+        o.ambient.density_kgm3,
+        o.wind_ned_mps[0],
+        o.wind_ned_mps[1],
+        o.internal_pressure_pa,
+        o.dp_pa,
+        o.helium_volume_m3,
+        o.ballonet_volume_m3,
+        o.helium_temperature_k,
+        o.air_temperature_k,
+        o.helium_temperature_k - t_amb,
+        o.air_temperature_k - t_amb,
+        o.ballonet_air_kg,
+        sim.actuators.blower_cmd_kgs,
+        o.blower_flow_kgs,
+        o.relief_flow_kgs,
+        o.buoyancy_n,
+        o.weight_n,
+        o.drag_up_n,
+        o.net_lift_n,
+        o.cable_tension_n,
+        d(o.pod_theta_rad),
+        d(o.pod_phi_rad),
+        o.pod_body_m[0],
+        o.pod_body_m[1],
+        o.pod_body_m[2],
+    ];
+    let line: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
+    writeln!(w, "{}", line.join(","))?;
+    Ok(())
 }

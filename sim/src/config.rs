@@ -1,0 +1,641 @@
+//! Simulator configuration: TOML, strict (`deny_unknown_fields`), validated once.
+//!
+//! Built-in defaults are the paper's Table 1 where it is consistent, with thermal
+//! coefficients chosen so that the helium superheat at float is near the ~2 K the paper
+//! reports (see `docs/model.md`). `sim/configs/paper.toml` holds the paper's literal values.
+//! A typo in a key is an error, never silently a default: a misspelt `helium_mas_kg`
+//! would otherwise fly the default fill.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::atmosphere::Atmosphere;
+
+/// A configuration that could not be loaded or is out of range.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("invalid config {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("config field `{field}` = {value} is out of range: allowed {allowed}")]
+    OutOfRange {
+        field: &'static str,
+        value: f64,
+        allowed: String,
+    },
+    #[error("config field `{field}`: {reason}")]
+    Invalid { field: &'static str, reason: String },
+}
+
+/// Envelope, structure and aerodynamics of the buoyancy body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvelopeConfig {
+    /// Maximum (design) volume of the envelope, m^3. Paper: 1280 (a 13.5 m sphere).
+    pub volume_m3: f64,
+    /// Envelope design limit of the pressure difference, Pa.
+    pub design_dp_limit_pa: f64,
+    /// Pressure difference at which the envelope bursts and the flight ends, Pa.
+    pub burst_dp_pa: f64,
+    /// Mass of envelope, blower and structure, kg (Table 1: 62.7).
+    pub structure_mass_kg: f64,
+    /// Structure centre of gravity below the centre of volume, m (Table 1: 4).
+    pub structure_cg_below_centre_m: f64,
+    /// Suspension point below the centre of volume, m (Table 1 pod at 14.5 m - 7.5 m cable).
+    pub suspension_offset_m: f64,
+    /// Drag coefficient of the balloon on the equivalent-sphere area (paper: 0.5).
+    pub drag_coefficient: f64,
+    /// Virtual (added) mass coefficient times displaced air mass (paper: 0.5).
+    pub virtual_mass_coefficient: f64,
+    /// Moments of inertia about the centre of volume (x, y, z), kg m^2.
+    pub inertia_kgm2: [f64; 3],
+    /// Aerodynamic rotational damping, N m s/rad (the paper's C_l, C_m, C_n are not given).
+    pub rotational_damping_nms: f64,
+    /// Relief valve on the ballonet (vents air above its opening pressure).
+    pub relief_valve: ReliefValveConfig,
+}
+
+impl Default for EnvelopeConfig {
+    fn default() -> Self {
+        Self {
+            volume_m3: 1280.0,
+            design_dp_limit_pa: 500.0,
+            burst_dp_pa: 800.0,
+            structure_mass_kg: 62.7,
+            structure_cg_below_centre_m: 4.0,
+            suspension_offset_m: 7.0,
+            drag_coefficient: 0.5,
+            virtual_mass_coefficient: 0.5,
+            // Thin shell of structure (2/3 m r^2) plus gas sphere (2/5 m r^2), r = 6.74 m.
+            inertia_kgm2: [2300.0, 2300.0, 2300.0],
+            rotational_damping_nms: 300.0,
+            relief_valve: ReliefValveConfig::default(),
+        }
+    }
+}
+
+/// Optional ballonet relief valve: orifice flow `Cd A sqrt(2 rho_air (dp - open))`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReliefValveConfig {
+    pub enabled: bool,
+    /// Pressure difference at which the valve opens, Pa.
+    pub open_dp_pa: f64,
+    /// Discharge coefficient times orifice area, m^2.
+    pub discharge_area_m2: f64,
+}
+
+impl Default for ReliefValveConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            open_dp_pa: 520.0,
+            discharge_area_m2: 0.02,
+        }
+    }
+}
+
+/// Lifting gas and ballonet air.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GasConfig {
+    /// Helium mass, kg (Table 1: 15.5).
+    pub helium_mass_kg: f64,
+    /// Ballonet air at launch, kg (Table 1: 5.546).
+    pub initial_ballonet_air_kg: f64,
+    /// Specific gas constant of helium, J/(kg K): R / M_He = 8.314462 / 0.0040026.
+    pub helium_gas_constant_jkgk: f64,
+    /// Specific heat of helium at constant pressure, J/(kg K) (monatomic: 5/2 R_He).
+    pub helium_cp_jkgk: f64,
+    /// Specific heat of air at constant pressure, J/(kg K) (diatomic: 7/2 R_air).
+    pub air_cp_jkgk: f64,
+}
+
+impl Default for GasConfig {
+    fn default() -> Self {
+        Self {
+            helium_mass_kg: 15.5,
+            initial_ballonet_air_kg: 5.546,
+            helium_gas_constant_jkgk: 2077.26,
+            helium_cp_jkgk: 5193.1,
+            air_cp_jkgk: 1004.7,
+        }
+    }
+}
+
+/// The slung pod.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PodConfig {
+    pub mass_kg: f64,
+    pub cable_length_m: f64,
+    pub drag_coefficient: f64,
+    /// Frontal area of the pod, m^2 (not given by the paper).
+    pub reference_area_m2: f64,
+}
+
+impl Default for PodConfig {
+    fn default() -> Self {
+        Self {
+            mass_kg: 30.0,
+            cable_length_m: 7.5,
+            drag_coefficient: 0.5,
+            reference_area_m2: 0.5,
+        }
+    }
+}
+
+/// The two-way blower of the ballonet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BlowerConfig {
+    /// Maximum mass flow in either direction, kg/s.
+    pub max_flow_kgs: f64,
+    /// First-order response time constant, s.
+    pub time_constant_s: f64,
+}
+
+impl Default for BlowerConfig {
+    fn default() -> Self {
+        Self {
+            max_flow_kgs: 0.5,
+            time_constant_s: 2.0,
+        }
+    }
+}
+
+/// Heat transfer (Eq 23 with corrected signs). Areas: A1 = A2 = V_gas^(2/3), A3 = V_air^(2/3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThermalConfig {
+    /// Solar irradiance, W/m^2 (paper: 1367). 0 turns the sun off.
+    pub solar_flux_wm2: f64,
+    /// Fraction of the irradiance on A1 absorbed by the gas (paper: 0.4; default 0.045,
+    /// which gives ~2 K helium superheat with K1 = 30).
+    pub absorptivity: f64,
+    /// Heat transfer coefficient gas <-> ambient through the film, W/(m^2 K) (paper K1 = 30).
+    pub external_coefficient_wm2k: f64,
+    /// Heat transfer coefficient helium <-> ballonet air, W/(m^2 K) (paper K2 = 10).
+    pub internal_coefficient_wm2k: f64,
+}
+
+impl Default for ThermalConfig {
+    fn default() -> Self {
+        Self {
+            solar_flux_wm2: 1367.0,
+            absorptivity: 0.045,
+            external_coefficient_wm2k: 30.0,
+            internal_coefficient_wm2k: 10.0,
+        }
+    }
+}
+
+/// Launch site.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LaunchConfig {
+    /// Geometric altitude of the launch point (centre of the envelope), m AMSL (paper: 10).
+    pub altitude_m: f64,
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// Ground elevation at the launch site, m AMSL (the pod lands here).
+    pub ground_altitude_m: f64,
+}
+
+impl Default for LaunchConfig {
+    fn default() -> Self {
+        Self {
+            altitude_m: 10.0,
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+            ground_altitude_m: 0.0,
+        }
+    }
+}
+
+/// Horizontal wind: a table of (altitude m, north m/s, east m/s), linearly interpolated,
+/// held constant beyond its ends; plus optional seeded turbulence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindConfig {
+    pub profile: Vec<[f64; 3]>,
+    pub turbulence: TurbulenceConfig,
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        // Mid-latitude (40 N) annual-mean shape: westerlies growing to a ~28 m/s jet near
+        // 11-12 km, falling to a ~4 m/s minimum near 20 km (the "low wind zone" the paper
+        // cites), easterly drift above. Rounded from CIRA-86 zonal means, with a weak
+        // meridional component so that both pod angles are exercised.
+        Self {
+            profile: vec![
+                [0.0, 1.0, 4.0],
+                [1_000.0, 1.5, 7.0],
+                [3_000.0, 2.0, 12.0],
+                [6_000.0, 2.5, 19.0],
+                [9_000.0, 3.0, 25.0],
+                [11_500.0, 3.0, 28.0],
+                [14_000.0, 2.0, 18.0],
+                [17_000.0, 1.0, 9.0],
+                [20_000.0, 0.5, 4.0],
+                [23_000.0, 0.0, 1.0],
+                [26_000.0, 0.0, -3.0],
+                [32_000.0, 0.0, -8.0],
+            ],
+            turbulence: TurbulenceConfig::default(),
+        }
+    }
+}
+
+/// First-order Gauss-Markov gusts added to the profile wind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TurbulenceConfig {
+    pub enabled: bool,
+    /// Standard deviation of each horizontal gust component, m/s.
+    pub horizontal_sigma_mps: f64,
+    /// Standard deviation of the vertical gust, m/s.
+    pub vertical_sigma_mps: f64,
+    /// Correlation time, s.
+    pub time_constant_s: f64,
+    pub seed: u64,
+}
+
+impl Default for TurbulenceConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            horizontal_sigma_mps: 1.0,
+            vertical_sigma_mps: 0.2,
+            time_constant_s: 60.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Which equations of motion to integrate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fidelity {
+    /// Balloon rigid body (6 DOF) plus pod on the cable (2 DOF): the paper's Eq 31.
+    Full8Dof,
+    /// Balloon as a level point mass plus the pod (the paper's Eq 33).
+    PointMass,
+}
+
+/// Numerical integration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegrationConfig {
+    /// Fixed RK4 step rate, Hz.
+    pub rate_hz: f64,
+    pub fidelity: Fidelity,
+}
+
+impl Default for IntegrationConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 10.0,
+            fidelity: Fidelity::Full8Dof,
+        }
+    }
+}
+
+/// Sensor noise and bias (1-sigma white noise unless named bias). Defaults are typical of
+/// flight hardware: a MEMS barometer, a differential pressure transducer, thermistors,
+/// a GNSS receiver and a thermal mass-flow meter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    pub enabled: bool,
+    pub seed: u64,
+    pub static_pressure_noise_pa: f64,
+    pub static_pressure_bias_pa: f64,
+    pub dp_noise_pa: f64,
+    pub dp_bias_pa: f64,
+    pub temperature_noise_k: f64,
+    pub gps_altitude_noise_m: f64,
+    pub gps_velocity_noise_mps: f64,
+    pub flow_noise_kgs: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            seed: 7,
+            static_pressure_noise_pa: 2.0,
+            static_pressure_bias_pa: 0.0,
+            dp_noise_pa: 1.0,
+            dp_bias_pa: 0.0,
+            temperature_noise_k: 0.2,
+            gps_altitude_noise_m: 3.0,
+            gps_velocity_noise_mps: 0.1,
+            flow_noise_kgs: 0.003,
+        }
+    }
+}
+
+/// Everything the simulator needs.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub envelope: EnvelopeConfig,
+    pub gas: GasConfig,
+    pub pod: PodConfig,
+    pub blower: BlowerConfig,
+    pub thermal: ThermalConfig,
+    pub launch: LaunchConfig,
+    pub atmosphere: Atmosphere,
+    pub wind: WindConfig,
+    pub integration: IntegrationConfig,
+    pub sensors: SensorConfig,
+}
+
+fn check(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            field,
+            value,
+            allowed: format!("[{lo}, {hi}]"),
+        })
+    }
+}
+
+fn check_positive(field: &'static str, value: f64, hi: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 && value <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            field,
+            value,
+            allowed: format!("(0, {hi}]"),
+        })
+    }
+}
+
+impl Config {
+    /// Parses TOML text and validates it. `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let mut cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.atmosphere = cfg.atmosphere.rebuilt();
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Loads `path` if given, else the built-in defaults.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok(Self::default()),
+        }
+    }
+
+    /// Integration step, s.
+    pub fn step_s(&self) -> f64 {
+        1.0 / self.integration.rate_hz
+    }
+
+    /// Checks every numeric field against its physical range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let e = &self.envelope;
+        check_positive("envelope.volume_m3", e.volume_m3, 1.0e6)?;
+        check_positive("envelope.design_dp_limit_pa", e.design_dp_limit_pa, 1.0e5)?;
+        check(
+            "envelope.burst_dp_pa",
+            e.burst_dp_pa,
+            e.design_dp_limit_pa,
+            1.0e5,
+        )?;
+        check_positive("envelope.structure_mass_kg", e.structure_mass_kg, 1.0e5)?;
+        check(
+            "envelope.structure_cg_below_centre_m",
+            e.structure_cg_below_centre_m,
+            0.0,
+            1000.0,
+        )?;
+        check(
+            "envelope.suspension_offset_m",
+            e.suspension_offset_m,
+            0.0,
+            1000.0,
+        )?;
+        check("envelope.drag_coefficient", e.drag_coefficient, 0.0, 10.0)?;
+        check(
+            "envelope.virtual_mass_coefficient",
+            e.virtual_mass_coefficient,
+            0.0,
+            2.0,
+        )?;
+        for (i, name) in [
+            "envelope.inertia_kgm2[0]",
+            "envelope.inertia_kgm2[1]",
+            "envelope.inertia_kgm2[2]",
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            check_positive(name, e.inertia_kgm2[i], 1.0e9)?;
+        }
+        check(
+            "envelope.rotational_damping_nms",
+            e.rotational_damping_nms,
+            0.0,
+            1.0e7,
+        )?;
+        check(
+            "envelope.relief_valve.open_dp_pa",
+            e.relief_valve.open_dp_pa,
+            0.0,
+            1.0e5,
+        )?;
+        check(
+            "envelope.relief_valve.discharge_area_m2",
+            e.relief_valve.discharge_area_m2,
+            0.0,
+            100.0,
+        )?;
+        let g = &self.gas;
+        check_positive("gas.helium_mass_kg", g.helium_mass_kg, 1.0e5)?;
+        check(
+            "gas.initial_ballonet_air_kg",
+            g.initial_ballonet_air_kg,
+            0.0,
+            1.0e5,
+        )?;
+        check_positive(
+            "gas.helium_gas_constant_jkgk",
+            g.helium_gas_constant_jkgk,
+            1.0e5,
+        )?;
+        check(
+            "gas.helium_cp_jkgk",
+            g.helium_cp_jkgk,
+            g.helium_gas_constant_jkgk * 1.0001,
+            1.0e5,
+        )?;
+        check(
+            "gas.air_cp_jkgk",
+            g.air_cp_jkgk,
+            crate::atmosphere::R_AIR_JKGK * 1.0001,
+            1.0e5,
+        )?;
+        let p = &self.pod;
+        check_positive("pod.mass_kg", p.mass_kg, 1.0e5)?;
+        check_positive("pod.cable_length_m", p.cable_length_m, 1000.0)?;
+        check("pod.drag_coefficient", p.drag_coefficient, 0.0, 10.0)?;
+        check("pod.reference_area_m2", p.reference_area_m2, 0.0, 1000.0)?;
+        check_positive("blower.max_flow_kgs", self.blower.max_flow_kgs, 100.0)?;
+        check_positive("blower.time_constant_s", self.blower.time_constant_s, 1000.0)?;
+        let t = &self.thermal;
+        check("thermal.solar_flux_wm2", t.solar_flux_wm2, 0.0, 2000.0)?;
+        check("thermal.absorptivity", t.absorptivity, 0.0, 1.0)?;
+        check(
+            "thermal.external_coefficient_wm2k",
+            t.external_coefficient_wm2k,
+            0.0,
+            1000.0,
+        )?;
+        check(
+            "thermal.internal_coefficient_wm2k",
+            t.internal_coefficient_wm2k,
+            0.0,
+            1000.0,
+        )?;
+        let l = &self.launch;
+        check("launch.altitude_m", l.altitude_m, -400.0, 9000.0)?;
+        check("launch.latitude_deg", l.latitude_deg, -90.0, 90.0)?;
+        check("launch.longitude_deg", l.longitude_deg, -180.0, 180.0)?;
+        check(
+            "launch.ground_altitude_m",
+            l.ground_altitude_m,
+            -400.0,
+            l.altitude_m,
+        )?;
+        check(
+            "atmosphere.temperature_offset_k",
+            self.atmosphere.temperature_offset_k,
+            -50.0,
+            50.0,
+        )?;
+        check(
+            "atmosphere.pressure_scale",
+            self.atmosphere.pressure_scale,
+            0.8,
+            1.2,
+        )?;
+        let w = &self.wind;
+        if w.profile.is_empty() {
+            return Err(ConfigError::Invalid {
+                field: "wind.profile",
+                reason: "needs at least one [altitude_m, north_mps, east_mps] row".into(),
+            });
+        }
+        for row in &w.profile {
+            check("wind.profile altitude", row[0], -500.0, 100_000.0)?;
+            check("wind.profile north_mps", row[1], -200.0, 200.0)?;
+            check("wind.profile east_mps", row[2], -200.0, 200.0)?;
+        }
+        if w.profile.windows(2).any(|r| r[1][0] <= r[0][0]) {
+            return Err(ConfigError::Invalid {
+                field: "wind.profile",
+                reason: "altitudes must be strictly increasing".into(),
+            });
+        }
+        let tu = &w.turbulence;
+        check(
+            "wind.turbulence.horizontal_sigma_mps",
+            tu.horizontal_sigma_mps,
+            0.0,
+            50.0,
+        )?;
+        check(
+            "wind.turbulence.vertical_sigma_mps",
+            tu.vertical_sigma_mps,
+            0.0,
+            20.0,
+        )?;
+        check_positive(
+            "wind.turbulence.time_constant_s",
+            tu.time_constant_s,
+            1.0e5,
+        )?;
+        check("integration.rate_hz", self.integration.rate_hz, 1.0, 10_000.0)?;
+        let s = &self.sensors;
+        for (name, v, hi) in [
+            ("sensors.static_pressure_noise_pa", s.static_pressure_noise_pa, 1.0e3),
+            ("sensors.dp_noise_pa", s.dp_noise_pa, 1.0e3),
+            ("sensors.temperature_noise_k", s.temperature_noise_k, 50.0),
+            ("sensors.gps_altitude_noise_m", s.gps_altitude_noise_m, 1.0e3),
+            ("sensors.gps_velocity_noise_mps", s.gps_velocity_noise_mps, 100.0),
+            ("sensors.flow_noise_kgs", s.flow_noise_kgs, 10.0),
+        ] {
+            check(name, v, 0.0, hi)?;
+        }
+        check(
+            "sensors.static_pressure_bias_pa",
+            s.static_pressure_bias_pa,
+            -1.0e3,
+            1.0e3,
+        )?;
+        check("sensors.dp_bias_pa", s.dp_bias_pa, -1.0e3, 1.0e3)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        Config::default().validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_with_its_name() {
+        let err = Config::from_toml_str("[gas]\nhelium_mas_kg = 3.0\n", "t").unwrap_err();
+        assert!(err.to_string().contains("helium_mas_kg"), "{err}");
+    }
+
+    #[test]
+    fn negative_mass_names_field_and_range() {
+        let err = Config::from_toml_str("[pod]\nmass_kg = -1.0\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("pod.mass_kg") && msg.contains("(0, "), "{msg}");
+    }
+
+    #[test]
+    fn nan_is_rejected() {
+        let err = Config::from_toml_str("[gas]\nhelium_mass_kg = nan\n", "t").unwrap_err();
+        assert!(err.to_string().contains("gas.helium_mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn partial_file_keeps_other_defaults() {
+        let cfg = Config::from_toml_str("[blower]\nmax_flow_kgs = 0.3\n", "t").unwrap();
+        assert_eq!(cfg.blower.max_flow_kgs, 0.3);
+        assert_eq!(cfg.gas, GasConfig::default());
+    }
+}

@@ -1,0 +1,675 @@
+//! The vehicle model: coupled thermodynamics of the helium cell and the air ballonet, the
+//! blower, and the 8-DOF motion of the balloon rigid body with the pod on its cable.
+//!
+//! Frames (fixed once for the whole project): the world frame is local NED (x north,
+//! y east, z down) with its origin at sea level below the launch point, so that
+//! `altitude_m = -position_ned_m.z`. The body frame is FRD with its origin at the centre of
+//! volume of the envelope; the suspension point is `s = [0, 0, d]` in body axes. Pod angles
+//! follow the paper's Eq 1: the pod sits at `s + l` with
+//! `l = [-L sin(theta_L), L cos(theta_L) sin(phi_L), L cos(theta_L) cos(phi_L)]` (body axes).
+//!
+//! Thermodynamics: both cells share one internal pressure `P_in` (the ballonet membrane
+//! carries no load). The envelope is *slack* when the gases at ambient pressure would fill
+//! less than the envelope volume V (then `P_in = P_amb`), and *full* otherwise (then
+//! `V_He + V_air = V` and `P_in = (m_He R_He T_He + m_air R_air T_air) / V`). The regime is a
+//! function of the state, `P_in = max(P_amb, P_full)`, so switching is exact and cannot
+//! chatter. Gas temperatures follow the first law in enthalpy form,
+//! `m c_p dT/dt = Q + V dP_in/dt + mdot_in c_p (T_in - T)`; in the full regime `dP_in/dt`
+//! follows from the two energy equations and the gas law (a coupled 2x2 system, solved in
+//! closed form below).
+//!
+//! Motion: Newton-Euler for the balloon (about its centre of volume, with the structure's
+//! centre of gravity below it) and for the pod as a point mass, coupled by the cable
+//! tension T along the cable; the inextensible cable is the constraint that makes the pod's
+//! two angles the only extra degrees of freedom. The accelerations and T solve one linear
+//! system (9x9 for the 8-DOF model, 6x6 for the point-mass reduction). See `docs/model.md`.
+
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
+use serde::Serialize;
+
+use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
+use crate::config::{Config, Fidelity};
+use crate::wind::WindProfile;
+
+/// Below this ballonet air mass (kg) the air temperature equation uses this mass as its
+/// heat capacity, so that an almost empty ballonet does not make the step stiff.
+const MIN_AIR_HEAT_CAPACITY_MASS_KG: f64 = 0.5;
+
+/// Number of integrated state variables.
+pub const N: usize = 28;
+
+/// Indices of the integrated state vector.
+mod ix {
+    pub const POS: usize = 0; // 0..3 position NED, m
+    pub const VEL: usize = 3; // 3..6 velocity of the centre of volume, NED, m/s
+    pub const QUAT: usize = 6; // 6..10 attitude body->NED, (w, x, y, z)
+    pub const OMEGA: usize = 10; // 10..13 body rates FRD, rad/s
+    pub const POD_ANG: usize = 13; // theta_L, phi_L, rad
+    pub const POD_RATE: usize = 15; // theta_L dot, phi_L dot, rad/s
+    pub const T_HE: usize = 17; // K
+    pub const T_AIR: usize = 18; // K
+    pub const M_AIR: usize = 19; // kg
+    pub const FLOW: usize = 20; // actual blower mass flow, kg/s (+ inflates)
+    pub const BLOWN: usize = 21; // integrated blower flow, kg
+    pub const VENTED: usize = 22; // integrated relief-valve flow, kg (>= 0)
+    pub const Q_HE: usize = 23; // integrated heat into helium, J
+    pub const Q_AIR: usize = 24; // integrated heat into ballonet air, J
+    pub const W_HE: usize = 25; // integrated work done by helium, integral of P dV, J
+    pub const W_AIR: usize = 26; // integrated work done by ballonet air, J
+    pub const H_AIR: usize = 27; // integrated enthalpy carried in (+) / out (-) with air, J
+}
+
+pub type StateVector = SVector<f64, N>;
+
+/// Commands the model accepts, held constant over a step (zero-order hold).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Actuators {
+    /// Commanded blower mass flow, kg/s; positive inflates the ballonet. Clamped to the
+    /// blower's limit by the model.
+    pub blower_cmd_kgs: f64,
+}
+
+/// Envelope regime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Regime {
+    Slack,
+    Full,
+}
+
+/// How the flight is going.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Held at the launch site until released.
+    Held,
+    Flying,
+    /// Back on the ground (pod at ground level).
+    Landed,
+    /// The envelope burst: the flight is over, the state is frozen.
+    Burst,
+}
+
+/// The full simulated state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    pub time_s: f64,
+    pub x: StateVector,
+    /// Helium mass, kg: constant (no valve on the helium cell).
+    pub helium_mass_kg: f64,
+    pub phase: Phase,
+    /// Gust velocity added to the profile wind, NED m/s (held over a step).
+    pub gust_ned_mps: Vector3<f64>,
+}
+
+impl State {
+    pub fn altitude_m(&self) -> f64 {
+        -self.x[ix::POS + 2]
+    }
+    pub fn position_ned_m(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(ix::POS).into()
+    }
+    pub fn velocity_ned_mps(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(ix::VEL).into()
+    }
+    pub fn attitude(&self) -> UnitQuaternion<f64> {
+        quat_of(&self.x)
+    }
+    pub fn body_rates_rps(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(ix::OMEGA).into()
+    }
+    pub fn pod_angles_rad(&self) -> (f64, f64) {
+        (self.x[ix::POD_ANG], self.x[ix::POD_ANG + 1])
+    }
+    pub fn helium_temperature_k(&self) -> f64 {
+        self.x[ix::T_HE]
+    }
+    pub fn air_temperature_k(&self) -> f64 {
+        self.x[ix::T_AIR]
+    }
+    pub fn ballonet_air_kg(&self) -> f64 {
+        self.x[ix::M_AIR]
+    }
+    pub fn blower_flow_kgs(&self) -> f64 {
+        self.x[ix::FLOW]
+    }
+    /// Integrated blower flow since launch, kg.
+    pub fn blown_air_kg(&self) -> f64 {
+        self.x[ix::BLOWN]
+    }
+    /// Integrated relief-valve outflow since launch, kg.
+    pub fn vented_air_kg(&self) -> f64 {
+        self.x[ix::VENTED]
+    }
+    /// Energy accounts (J): heat into helium, heat into air, work by helium, work by air,
+    /// enthalpy carried into the ballonet with the air flows.
+    pub fn energy_accounts_j(&self) -> [f64; 5] {
+        [
+            self.x[ix::Q_HE],
+            self.x[ix::Q_AIR],
+            self.x[ix::W_HE],
+            self.x[ix::W_AIR],
+            self.x[ix::H_AIR],
+        ]
+    }
+}
+
+fn quat_of(x: &StateVector) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+        x[ix::QUAT],
+        x[ix::QUAT + 1],
+        x[ix::QUAT + 2],
+        x[ix::QUAT + 3],
+    ))
+}
+
+/// Everything observable about the vehicle at one instant (derived from the state).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Outputs {
+    pub time_s: f64,
+    pub phase: Phase,
+    pub regime: Regime,
+    pub altitude_m: f64,
+    pub position_ned_m: [f64; 3],
+    pub velocity_ned_mps: [f64; 3],
+    pub acceleration_ned_mps2: [f64; 3],
+    /// Euler angles roll, pitch, yaw, rad.
+    pub attitude_rpy_rad: [f64; 3],
+    pub body_rates_rps: [f64; 3],
+    pub ambient: AmbientState,
+    pub wind_ned_mps: [f64; 3],
+    pub internal_pressure_pa: f64,
+    /// Internal minus ambient pressure, Pa (both cells).
+    pub dp_pa: f64,
+    pub helium_volume_m3: f64,
+    pub ballonet_volume_m3: f64,
+    pub helium_temperature_k: f64,
+    pub air_temperature_k: f64,
+    pub helium_mass_kg: f64,
+    pub ballonet_air_kg: f64,
+    pub blower_flow_kgs: f64,
+    pub relief_flow_kgs: f64,
+    /// Buoyancy rho V_gas g, N.
+    pub buoyancy_n: f64,
+    /// Weight of balloon, gases and pod, N.
+    pub weight_n: f64,
+    /// Vertical aerodynamic force on balloon and pod, N, positive up.
+    pub drag_up_n: f64,
+    /// Buoyancy minus weight, N (positive = lighter than air).
+    pub net_lift_n: f64,
+    pub cable_tension_n: f64,
+    pub pod_theta_rad: f64,
+    pub pod_phi_rad: f64,
+    /// Pod position relative to the centre of volume, body axes, m.
+    pub pod_body_m: [f64; 3],
+    /// Pod position in the world frame, m.
+    pub pod_ned_m: [f64; 3],
+}
+
+/// Rates and algebraic quantities from one evaluation of the equations.
+#[derive(Debug, Clone, Copy)]
+struct Evaluation {
+    dx: StateVector,
+    regime: Regime,
+    ambient: AmbientState,
+    wind_ned: Vector3<f64>,
+    p_in: f64,
+    v_he: f64,
+    v_air: f64,
+    relief_kgs: f64,
+    buoyancy_n: f64,
+    weight_n: f64,
+    drag_up_n: f64,
+    tension_n: f64,
+    pod_body: Vector3<f64>,
+}
+
+/// The vehicle model: parameters plus the equations. Stateless; see [`State`].
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub cfg: Config,
+    pub wind: WindProfile,
+    atm: Atmosphere,
+    r_he: f64,
+    cp_he: f64,
+    cp_air: f64,
+    /// Structure centre of gravity in body axes, m.
+    structure_cg_body: Vector3<f64>,
+    suspension_body: Vector3<f64>,
+    inertia: Matrix3<f64>,
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+impl Model {
+    pub fn new(cfg: &Config) -> Self {
+        let e = &cfg.envelope;
+        Self {
+            cfg: cfg.clone(),
+            wind: WindProfile::new(&cfg.wind.profile),
+            atm: cfg.atmosphere,
+            r_he: cfg.gas.helium_gas_constant_jkgk,
+            cp_he: cfg.gas.helium_cp_jkgk,
+            cp_air: cfg.gas.air_cp_jkgk,
+            structure_cg_body: Vector3::new(0.0, 0.0, e.structure_cg_below_centre_m),
+            suspension_body: Vector3::new(0.0, 0.0, e.suspension_offset_m),
+            inertia: Matrix3::from_diagonal(&Vector3::from(e.inertia_kgm2)),
+        }
+    }
+
+    pub fn atmosphere(&self) -> &Atmosphere {
+        &self.atm
+    }
+
+    /// The vehicle at the launch site, held, gases at ambient temperature, pod hanging.
+    pub fn initial_state(&self) -> State {
+        let h0 = self.cfg.launch.altitude_m;
+        let amb = self.atm.at(h0);
+        let mut x = StateVector::zeros();
+        x[ix::POS + 2] = -h0;
+        x[ix::QUAT] = 1.0;
+        x[ix::T_HE] = amb.temperature_k;
+        x[ix::T_AIR] = amb.temperature_k;
+        x[ix::M_AIR] = self.cfg.gas.initial_ballonet_air_kg;
+        State {
+            time_s: 0.0,
+            x,
+            helium_mass_kg: self.cfg.gas.helium_mass_kg,
+            phase: Phase::Held,
+            gust_ned_mps: Vector3::zeros(),
+        }
+    }
+
+    /// Gas state from temperatures and masses: (regime, P_in, V_He, V_air).
+    fn gas_state(&self, state: &State, x: &StateVector, p_amb: f64) -> (Regime, f64, f64, f64) {
+        let m_air = x[ix::M_AIR].max(0.0);
+        let nrt_he = state.helium_mass_kg * self.r_he * x[ix::T_HE];
+        let nrt_air = m_air * R_AIR_JKGK * x[ix::T_AIR];
+        let p_full = (nrt_he + nrt_air) / self.cfg.envelope.volume_m3;
+        let (regime, p_in) = if p_full > p_amb {
+            (Regime::Full, p_full)
+        } else {
+            (Regime::Slack, p_amb)
+        };
+        (regime, p_in, nrt_he / p_in, nrt_air / p_in)
+    }
+
+    /// The right-hand side of the model equations.
+    fn evaluate(&self, state: &State, x: &StateVector, act: &Actuators) -> Evaluation {
+        let cfg = &self.cfg;
+        let altitude = -x[ix::POS + 2];
+        let amb = self.atm.at(altitude);
+        let (rho, g, p_amb, t_amb) = (
+            amb.density_kgm3,
+            amb.gravity_mps2,
+            amb.pressure_pa,
+            amb.temperature_k,
+        );
+        let moving = state.phase == Phase::Flying;
+
+        // ---- Gases ----
+        let m_he = state.helium_mass_kg;
+        let m_air = x[ix::M_AIR].max(0.0);
+        let (t_he, t_air) = (x[ix::T_HE], x[ix::T_AIR]);
+        let (regime, p_in, v_he, v_air) = self.gas_state(state, x, p_amb);
+        let v_gas = v_he + v_air;
+        let dp = p_in - p_amb;
+
+        // ---- Blower and relief valve ----
+        let max_flow = cfg.blower.max_flow_kgs;
+        let cmd = act.blower_cmd_kgs.clamp(-max_flow, max_flow);
+        let cmd = if cmd.is_finite() { cmd } else { 0.0 };
+        let flow_state = x[ix::FLOW];
+        let d_flow = (cmd - flow_state) / cfg.blower.time_constant_s;
+        // No deflation below empty.
+        let blower_kgs = if m_air <= 0.0 && flow_state < 0.0 {
+            0.0
+        } else {
+            flow_state
+        };
+        let rv = &cfg.envelope.relief_valve;
+        let relief_kgs = if rv.enabled && dp > rv.open_dp_pa && m_air > 0.0 {
+            let rho_air_in = p_in / (R_AIR_JKGK * t_air);
+            -rv.discharge_area_m2 * (2.0 * rho_air_in * (dp - rv.open_dp_pa)).sqrt()
+        } else {
+            0.0
+        };
+        let mdot_air = blower_kgs + relief_kgs;
+        // Inflow brings ambient air's enthalpy; outflow carries the ballonet air's own.
+        let (inflow_kgs, outflow_kgs) = if mdot_air >= 0.0 {
+            (mdot_air, 0.0)
+        } else {
+            (0.0, mdot_air)
+        };
+
+        // ---- Heat (Eq 23, areas from the current gas volume) ----
+        let th = &cfg.thermal;
+        let area = v_gas.powf(2.0 / 3.0);
+        let t_mean = (t_he * v_he + t_air * v_air) / v_gas;
+        let q_ext = th.external_coefficient_wm2k * area * (t_amb - t_mean)
+            + th.solar_flux_wm2 * th.absorptivity * area;
+        let q_int = th.internal_coefficient_wm2k * v_air.powf(2.0 / 3.0) * (t_air - t_he);
+        let q_he = q_ext * v_he / v_gas + q_int;
+        let q_air = q_ext * v_air / v_gas - q_int;
+
+        // ---- Velocities ----
+        let vel: Vector3<f64> = x.fixed_rows::<3>(ix::VEL).into();
+        let vz_down = if moving { vel.z } else { 0.0 };
+
+        // ---- Temperatures and internal pressure ----
+        let c_he = m_he * self.cp_he;
+        let c_air = m_air.max(MIN_AIR_HEAT_CAPACITY_MASS_KG) * self.cp_air;
+        let a_he = q_he / c_he;
+        let b_he = v_he / c_he;
+        let a_air = (q_air + inflow_kgs * self.cp_air * (t_amb - t_air)) / c_air;
+        let b_air = v_air / c_air;
+        let dp_in_dt = match regime {
+            // Slack: the internal pressure is the ambient one at the moving balloon.
+            Regime::Slack => rho * g * vz_down,
+            // Full: V dP/dt = R_He m_He dT_He/dt + R_air (m_air dT_air/dt + mdot T_air).
+            Regime::Full => {
+                let v = cfg.envelope.volume_m3;
+                (self.r_he * m_he * a_he + R_AIR_JKGK * (m_air * a_air + mdot_air * t_air))
+                    / (v - self.r_he * m_he * b_he - R_AIR_JKGK * m_air * b_air)
+            }
+        };
+        let dt_he = a_he + b_he * dp_in_dt;
+        let dt_air = a_air + b_air * dp_in_dt;
+        // Volume rates for the work accounts: V = m R T / P.
+        let dv_he = v_he * (dt_he / t_he - dp_in_dt / p_in);
+        let dv_air = if m_air > 0.0 {
+            R_AIR_JKGK * (mdot_air * t_air + m_air * dt_air) / p_in - v_air * dp_in_dt / p_in
+        } else {
+            0.0
+        };
+
+        // ---- Forces ----
+        let wind = self.wind.at(altitude) + state.gust_ned_mps;
+        let r_eq = (3.0 * v_gas / (4.0 * std::f64::consts::PI)).cbrt();
+        let s_ref = std::f64::consts::PI * r_eq * r_eq;
+        let e = &cfg.envelope;
+        let m_body = e.structure_mass_kg + m_he + m_air;
+        let m_added = e.virtual_mass_coefficient * rho * v_gas;
+        let m_pod = cfg.pod.mass_kg;
+        let down = Vector3::new(0.0, 0.0, 1.0);
+        let buoyancy = rho * v_gas * g;
+        let v_rel = wind - vel;
+        let f_drag_b = 0.5 * rho * e.drag_coefficient * s_ref * v_rel.norm() * v_rel;
+        let f_balloon = m_body * g * down - buoyancy * down + f_drag_b;
+
+        let q = quat_of(x);
+        let rot = q.to_rotation_matrix().into_inner(); // body -> NED
+        let rot_t = rot.transpose();
+        let omega: Vector3<f64> = if cfg.integration.fidelity == Fidelity::Full8Dof {
+            x.fixed_rows::<3>(ix::OMEGA).into()
+        } else {
+            Vector3::zeros()
+        };
+        let (th_l, ph_l) = (x[ix::POD_ANG], x[ix::POD_ANG + 1]);
+        let (thd, phd) = (x[ix::POD_RATE], x[ix::POD_RATE + 1]);
+        let len = cfg.pod.cable_length_m;
+        let (st, ct, sp, cp) = (th_l.sin(), th_l.cos(), ph_l.sin(), ph_l.cos());
+        let l_vec = Vector3::new(-len * st, len * ct * sp, len * ct * cp);
+        let a_l = SMatrix::<f64, 3, 2>::new(
+            -len * ct,
+            0.0,
+            -len * st * sp,
+            len * ct * cp,
+            -len * st * cp,
+            -len * ct * sp,
+        );
+        // Second-derivative terms of l (Eq 3 with its typo corrected: theta_dot phi_dot).
+        let b_l = Vector3::new(
+            len * st * thd * thd,
+            -len * ct * sp * thd * thd - 2.0 * len * st * cp * thd * phd - len * ct * sp * phd * phd,
+            -len * ct * cp * thd * thd + 2.0 * len * st * sp * thd * phd - len * ct * cp * phd * phd,
+        );
+        let p_body = self.suspension_body + l_vec;
+        let pdot_body = a_l * Vector2::new(thd, phd);
+        let e_body = l_vec / len; // unit vector suspension -> pod
+        let e_world = rot * e_body;
+        let v_pod = vel + rot * (pdot_body + omega.cross(&p_body));
+        let wind_pod = self.wind.at(altitude - (rot * p_body).z) + state.gust_ned_mps;
+        let v_rel_p = wind_pod - v_pod;
+        let f_drag_p =
+            0.5 * rho * cfg.pod.drag_coefficient * cfg.pod.reference_area_m2 * v_rel_p.norm() * v_rel_p;
+        let f_pod = m_pod * g * down + f_drag_p;
+
+        let mut dx = StateVector::zeros();
+        let tension;
+        let accel;
+        if !moving {
+            // Held or landed: no motion; the cable carries the pod's weight.
+            tension = m_pod * g;
+            accel = Vector3::zeros();
+        } else if cfg.integration.fidelity == Fidelity::Full8Dof {
+            // Unknowns z = [a_O (NED, 3), alpha (body, 3), theta_dd, phi_dd, T].
+            let mut a = SMatrix::<f64, 9, 9>::zeros();
+            let mut b = SVector::<f64, 9>::zeros();
+            let rg = self.structure_cg_body;
+            let ms = e.structure_mass_kg; // only the structure is off-centre
+            // Balloon translation (NED): (m_b + m_a) a_O + m_s R (alpha x r_g) - T e = F - m_s R w x (w x r_g)
+            a.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(Matrix3::identity() * (m_body + m_added)));
+            a.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-ms * rot * skew(&rg)));
+            a.fixed_view_mut::<3, 1>(0, 8).copy_from(&(-e_world));
+            b.fixed_rows_mut::<3>(0)
+                .copy_from(&(f_balloon - ms * rot * omega.cross(&omega.cross(&rg))));
+            // Balloon rotation about O (body): I alpha + m_s r_g x (R^T a_O) - s x (T e_b) = M - w x I w
+            a.fixed_view_mut::<3, 3>(3, 0)
+                .copy_from(&(ms * skew(&rg) * rot_t));
+            a.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.inertia);
+            a.fixed_view_mut::<3, 1>(3, 8)
+                .copy_from(&(-self.suspension_body.cross(&e_body)));
+            let gravity_moment = rg.cross(&(rot_t * (ms * g * down)));
+            let drag_moment = -e.rotational_damping_nms * omega;
+            b.fixed_rows_mut::<3>(3).copy_from(
+                &(gravity_moment + drag_moment - omega.cross(&(self.inertia * omega))),
+            );
+            // Pod (body axes): m_p (R^T a_O - p x alpha + A_L qdd) + T e_b = R^T F_p - m_p (w x (w x p) + 2 w x pdot + B_L)
+            a.fixed_view_mut::<3, 3>(6, 0).copy_from(&(m_pod * rot_t));
+            a.fixed_view_mut::<3, 3>(6, 3)
+                .copy_from(&(-m_pod * skew(&p_body)));
+            a.fixed_view_mut::<3, 2>(6, 6).copy_from(&(m_pod * a_l));
+            a.fixed_view_mut::<3, 1>(6, 8).copy_from(&e_body);
+            b.fixed_rows_mut::<3>(6).copy_from(
+                &(rot_t * f_pod
+                    - m_pod
+                        * (omega.cross(&omega.cross(&p_body))
+                            + 2.0 * omega.cross(&pdot_body)
+                            + b_l)),
+            );
+            let z = a.lu().solve(&b).unwrap_or_else(SVector::zeros);
+            accel = Vector3::new(z[0], z[1], z[2]);
+            tension = z[8];
+            dx.fixed_rows_mut::<3>(ix::OMEGA)
+                .copy_from(&Vector3::new(z[3], z[4], z[5]));
+            dx[ix::POD_RATE] = z[6];
+            dx[ix::POD_RATE + 1] = z[7];
+            let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
+            dx[ix::QUAT] = qd.w;
+            dx[ix::QUAT + 1] = qd.i;
+            dx[ix::QUAT + 2] = qd.j;
+            dx[ix::QUAT + 3] = qd.k;
+        } else {
+            // Point mass (level balloon, no rotation). Unknowns [a_O (3), theta_dd, phi_dd, T].
+            let mut a = SMatrix::<f64, 6, 6>::zeros();
+            let mut b = SVector::<f64, 6>::zeros();
+            a.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(Matrix3::identity() * (m_body + m_added)));
+            a.fixed_view_mut::<3, 1>(0, 5).copy_from(&(-e_world));
+            b.fixed_rows_mut::<3>(0).copy_from(&f_balloon);
+            a.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m_pod * rot_t));
+            a.fixed_view_mut::<3, 2>(3, 3).copy_from(&(m_pod * a_l));
+            a.fixed_view_mut::<3, 1>(3, 5).copy_from(&e_body);
+            b.fixed_rows_mut::<3>(3)
+                .copy_from(&(rot_t * f_pod - m_pod * b_l));
+            let z = a.lu().solve(&b).unwrap_or_else(SVector::zeros);
+            accel = Vector3::new(z[0], z[1], z[2]);
+            tension = z[5];
+            dx[ix::POD_RATE] = z[3];
+            dx[ix::POD_RATE + 1] = z[4];
+        }
+        if moving {
+            dx.fixed_rows_mut::<3>(ix::POS).copy_from(&vel);
+            dx.fixed_rows_mut::<3>(ix::VEL).copy_from(&accel);
+            dx[ix::POD_ANG] = thd;
+            dx[ix::POD_ANG + 1] = phd;
+        }
+        dx[ix::T_HE] = dt_he;
+        dx[ix::T_AIR] = dt_air;
+        dx[ix::M_AIR] = mdot_air;
+        dx[ix::FLOW] = d_flow;
+        dx[ix::BLOWN] = blower_kgs;
+        dx[ix::VENTED] = -relief_kgs;
+        dx[ix::Q_HE] = q_he;
+        dx[ix::Q_AIR] = q_air;
+        dx[ix::W_HE] = p_in * dv_he;
+        dx[ix::W_AIR] = p_in * dv_air;
+        dx[ix::H_AIR] = self.cp_air * (inflow_kgs * t_amb + outflow_kgs * t_air);
+
+        let drag_up = -(f_drag_b.z + f_drag_p.z);
+        Evaluation {
+            dx,
+            regime,
+            ambient: amb,
+            wind_ned: wind,
+            p_in,
+            v_he,
+            v_air,
+            relief_kgs,
+            buoyancy_n: buoyancy,
+            weight_n: (m_body + m_pod) * g,
+            drag_up_n: drag_up,
+            tension_n: tension,
+            pod_body: p_body,
+        }
+    }
+
+    /// Advances the state by one RK4 step of `dt_s` with the actuators held.
+    /// Returns the phase after the step (a burst ends integration for good).
+    pub fn step(&self, state: &mut State, act: &Actuators, dt_s: f64) -> Phase {
+        if state.phase == Phase::Burst {
+            state.time_s += dt_s;
+            return Phase::Burst;
+        }
+        let x0 = state.x;
+        let k1 = self.evaluate(state, &x0, act).dx;
+        let k2 = self.evaluate(state, &(x0 + k1 * (0.5 * dt_s)), act).dx;
+        let k3 = self.evaluate(state, &(x0 + k2 * (0.5 * dt_s)), act).dx;
+        let k4 = self.evaluate(state, &(x0 + k3 * dt_s), act).dx;
+        state.x = x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0);
+        state.time_s += dt_s;
+        let q = quat_of(&state.x);
+        state.x[ix::QUAT] = q.w;
+        state.x[ix::QUAT + 1] = q.i;
+        state.x[ix::QUAT + 2] = q.j;
+        state.x[ix::QUAT + 3] = q.k;
+
+        let amb = self.atm.at(state.altitude_m());
+        let (_, p_in, _, _) = self.gas_state(state, &state.x, amb.pressure_pa);
+        if p_in - amb.pressure_pa > self.cfg.envelope.burst_dp_pa {
+            state.phase = Phase::Burst;
+        } else if state.phase == Phase::Flying {
+            // Ground contact: the pod hangs d + L below the centre of volume.
+            let pod_clearance = self.cfg.envelope.suspension_offset_m + self.cfg.pod.cable_length_m;
+            let ground = self.cfg.launch.ground_altitude_m;
+            if state.altitude_m() - pod_clearance < ground && state.x[ix::VEL + 2] > 0.0 {
+                state.phase = Phase::Landed;
+                state.x[ix::POS + 2] = -(ground + pod_clearance);
+                state.x.fixed_rows_mut::<3>(ix::VEL).fill(0.0);
+                state.x.fixed_rows_mut::<3>(ix::OMEGA).fill(0.0);
+                state.x.fixed_rows_mut::<4>(ix::POD_ANG).fill(0.0);
+            }
+        }
+        state.phase
+    }
+
+    /// Releases a held (or landed) vehicle: from now on it moves.
+    pub fn release(&self, state: &mut State) {
+        if matches!(state.phase, Phase::Held | Phase::Landed) {
+            state.phase = Phase::Flying;
+        }
+    }
+
+    /// All observable quantities at the current state.
+    pub fn outputs(&self, state: &State, act: &Actuators) -> Outputs {
+        let ev = self.evaluate(state, &state.x, act);
+        let q = state.attitude();
+        let (roll, pitch, yaw) = q.euler_angles();
+        let pos = state.position_ned_m();
+        let pod_ned = pos + q * ev.pod_body;
+        let acc: Vector3<f64> = ev.dx.fixed_rows::<3>(ix::VEL).into();
+        Outputs {
+            time_s: state.time_s,
+            phase: state.phase,
+            regime: ev.regime,
+            altitude_m: state.altitude_m(),
+            position_ned_m: pos.into(),
+            velocity_ned_mps: state.velocity_ned_mps().into(),
+            acceleration_ned_mps2: acc.into(),
+            attitude_rpy_rad: [roll, pitch, yaw],
+            body_rates_rps: state.body_rates_rps().into(),
+            ambient: ev.ambient,
+            wind_ned_mps: ev.wind_ned.into(),
+            internal_pressure_pa: ev.p_in,
+            dp_pa: ev.p_in - ev.ambient.pressure_pa,
+            helium_volume_m3: ev.v_he,
+            ballonet_volume_m3: ev.v_air,
+            helium_temperature_k: state.helium_temperature_k(),
+            air_temperature_k: state.air_temperature_k(),
+            helium_mass_kg: state.helium_mass_kg,
+            ballonet_air_kg: state.ballonet_air_kg(),
+            blower_flow_kgs: ev.dx[ix::BLOWN],
+            relief_flow_kgs: ev.relief_kgs,
+            buoyancy_n: ev.buoyancy_n,
+            weight_n: ev.weight_n,
+            drag_up_n: ev.drag_up_n,
+            net_lift_n: ev.buoyancy_n - ev.weight_n,
+            cable_tension_n: ev.tension_n,
+            pod_theta_rad: state.x[ix::POD_ANG],
+            pod_phi_rad: state.x[ix::POD_ANG + 1],
+            pod_body_m: ev.pod_body.into(),
+            pod_ned_m: pod_ned.into(),
+        }
+    }
+
+    /// Internal energy of the gases, J: m c_v T for helium and for ballonet air.
+    pub fn internal_energy_j(&self, state: &State) -> (f64, f64) {
+        (
+            state.helium_mass_kg * (self.cp_he - self.r_he) * state.helium_temperature_k(),
+            state.ballonet_air_kg() * (self.cp_air - R_AIR_JKGK) * state.air_temperature_k(),
+        )
+    }
+
+    /// Sets the pod angles and rates (for tests and studies).
+    pub fn set_pod(&self, state: &mut State, theta_rad: f64, phi_rad: f64, rates_rps: [f64; 2]) {
+        state.x[ix::POD_ANG] = theta_rad;
+        state.x[ix::POD_ANG + 1] = phi_rad;
+        state.x[ix::POD_RATE] = rates_rps[0];
+        state.x[ix::POD_RATE + 1] = rates_rps[1];
+    }
+
+    /// Places the vehicle at an altitude with gases at ambient temperature (studies, tests).
+    pub fn place_at(&self, state: &mut State, altitude_m: f64, air_kg: f64) {
+        let amb = self.atm.at(altitude_m);
+        state.x[ix::POS + 2] = -altitude_m;
+        state.x[ix::T_HE] = amb.temperature_k;
+        state.x[ix::T_AIR] = amb.temperature_k;
+        state.x[ix::M_AIR] = air_kg;
+    }
+
+    /// Sets gas temperatures (studies, tests).
+    pub fn set_gas_temperatures(&self, state: &mut State, helium_k: f64, air_k: f64) {
+        state.x[ix::T_HE] = helium_k;
+        state.x[ix::T_AIR] = air_k;
+    }
+
+    /// Sets the velocity of the centre of volume (studies, tests).
+    pub fn set_velocity(&self, state: &mut State, velocity_ned_mps: Vector3<f64>) {
+        state.x.fixed_rows_mut::<3>(ix::VEL).copy_from(&velocity_ned_mps);
+    }
+}

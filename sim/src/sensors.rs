@@ -1,0 +1,130 @@
+//! What the hardware measures: ambient static pressure, envelope pressure difference, gas
+//! and ambient temperatures, GNSS position and velocity, attitude, and the blower's
+//! flow meter; each with seeded white noise and, where a sensor drifts, a bias.
+//!
+//! The autopilot's estimator sees only these readings, never the model's truth state.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+use crate::config::{LaunchConfig, SensorConfig};
+use crate::model::Outputs;
+
+/// Mean Earth radius for the local tangent-plane to latitude/longitude conversion, m.
+const EARTH_MEAN_RADIUS_M: f64 = 6_371_008.8;
+
+/// One set of sensor readings, in SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SensorReadings {
+    pub time_s: f64,
+    pub static_pressure_pa: f64,
+    /// Envelope internal minus ambient pressure, Pa.
+    pub dp_pa: f64,
+    pub helium_temperature_k: f64,
+    pub air_temperature_k: f64,
+    pub ambient_temperature_k: f64,
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// GNSS altitude, m AMSL.
+    pub gps_altitude_m: f64,
+    pub gps_velocity_ned_mps: [f64; 3],
+    pub attitude_rpy_rad: [f64; 3],
+    pub body_rates_rps: [f64; 3],
+    /// Blower flow meter, kg/s (positive into the ballonet).
+    pub blower_flow_kgs: f64,
+}
+
+/// Turns truth outputs into readings.
+#[derive(Debug, Clone)]
+pub struct SensorModel {
+    cfg: SensorConfig,
+    origin_lat_deg: f64,
+    origin_lon_deg: f64,
+    rng: ChaCha8Rng,
+}
+
+impl SensorModel {
+    pub fn new(cfg: &SensorConfig, launch: &LaunchConfig) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            origin_lat_deg: launch.latitude_deg,
+            origin_lon_deg: launch.longitude_deg,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+        }
+    }
+
+    fn noise(&mut self, sigma: f64) -> f64 {
+        if self.cfg.enabled && sigma > 0.0 {
+            let n: f64 = StandardNormal.sample(&mut self.rng);
+            sigma * n
+        } else {
+            0.0
+        }
+    }
+
+    fn bias(&self, b: f64) -> f64 {
+        if self.cfg.enabled { b } else { 0.0 }
+    }
+
+    /// Readings of the vehicle described by `out`.
+    pub fn measure(&mut self, out: &Outputs) -> SensorReadings {
+        let c = self.cfg.clone();
+        let [north, east, _] = out.position_ned_m;
+        let lat = self.origin_lat_deg + (north / EARTH_MEAN_RADIUS_M).to_degrees();
+        let lon = self.origin_lon_deg
+            + (east / (EARTH_MEAN_RADIUS_M * self.origin_lat_deg.to_radians().cos())).to_degrees();
+        let v = out.velocity_ned_mps;
+        SensorReadings {
+            time_s: out.time_s,
+            static_pressure_pa: out.ambient.pressure_pa
+                + self.bias(c.static_pressure_bias_pa)
+                + self.noise(c.static_pressure_noise_pa),
+            dp_pa: out.dp_pa + self.bias(c.dp_bias_pa) + self.noise(c.dp_noise_pa),
+            helium_temperature_k: out.helium_temperature_k + self.noise(c.temperature_noise_k),
+            air_temperature_k: out.air_temperature_k + self.noise(c.temperature_noise_k),
+            ambient_temperature_k: out.ambient.temperature_k + self.noise(c.temperature_noise_k),
+            latitude_deg: lat,
+            longitude_deg: lon,
+            gps_altitude_m: out.altitude_m + self.noise(c.gps_altitude_noise_m),
+            gps_velocity_ned_mps: [
+                v[0] + self.noise(c.gps_velocity_noise_mps),
+                v[1] + self.noise(c.gps_velocity_noise_mps),
+                v[2] + self.noise(c.gps_velocity_noise_mps),
+            ],
+            attitude_rpy_rad: out.attitude_rpy_rad,
+            body_rates_rps: out.body_rates_rps,
+            blower_flow_kgs: out.blower_flow_kgs + self.noise(c.flow_noise_kgs),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::sim::Simulator;
+
+    #[test]
+    fn disabled_sensors_read_the_truth() {
+        let mut cfg = Config::default();
+        cfg.sensors.enabled = false;
+        let sim = Simulator::new(&cfg);
+        let out = sim.outputs();
+        let r = SensorModel::new(&cfg.sensors, &cfg.launch).measure(&out);
+        assert_eq!(r.static_pressure_pa, out.ambient.pressure_pa);
+        assert_eq!(r.gps_altitude_m, out.altitude_m);
+        assert_eq!(r.latitude_deg, cfg.launch.latitude_deg);
+    }
+
+    #[test]
+    fn noise_is_seeded() {
+        let cfg = Config::default();
+        let out = Simulator::new(&cfg).outputs();
+        let a = SensorModel::new(&cfg.sensors, &cfg.launch).measure(&out);
+        let b = SensorModel::new(&cfg.sensors, &cfg.launch).measure(&out);
+        assert_eq!(a, b);
+        assert_ne!(a.gps_altitude_m, out.altitude_m);
+    }
+}
