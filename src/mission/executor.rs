@@ -326,8 +326,6 @@ mod tests {
         Executor::new(plan, ExecutorConfig::default()).unwrap()
     }
 
-    const SETTLED: f64 = 0.0;
-
     #[test]
     fn empty_plan_is_finished_at_once() {
         let out = executor(vec![]).step(0.0, 10.0, 0.0);

@@ -606,16 +606,16 @@ pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
         jump_ids.push(simple.do_jump_id);
     }
     // DO_JUMP param1 names the target's doJumpId; make it the target's item number.
-    for index in 0..items.len() {
-        if items[index].command != cmd::DO_JUMP {
+    for (index, item) in items.iter_mut().enumerate() {
+        if item.command != cmd::DO_JUMP {
             continue;
         }
-        let id = f64::from(items[index].param1);
+        let id = f64::from(item.param1);
         let target = jump_ids
             .iter()
             .position(|&jump_id| jump_id.is_some_and(|j| j as f64 == id));
         match target {
-            Some(target) => items[index].param1 = target as f32,
+            Some(target) => item.param1 = target as f32,
             None => return Err(at(Location::Item(index), ParseReason::JumpIdMissing(id))),
         }
     }
@@ -817,7 +817,7 @@ mod tests {
         let file = parse(&text).unwrap();
         assert_eq!(file.format, FileFormat::QgcWpl);
         assert!(same(&file.items, &items), "{text}");
-        assert_eq!(file.items[0].current, true);
+        assert!(file.items[0].current);
         assert_eq!(file.home, Some(home()));
         assert_eq!(
             file.sources,
