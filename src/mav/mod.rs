@@ -1,1 +1,60 @@
-//! MAVLink boundary. (being written)
+//! # MAVLink boundary
+//!
+//! The only module that imports the `mavlink` crate (0.21, ardupilotmega dialect, a superset
+//! of common). Everything MAVLink-shaped enters and leaves the vehicle here.
+//!
+//! # Layout
+//! - [`endpoint`]: `udpout:HOST:PORT` / `udpin:ADDR:PORT` URLs, binding, and the pure
+//!   [`PeerTable`](endpoint::PeerTable) (last-heard time and outgoing sequence per peer).
+//! - [`codec`]: datagram to frames (MAVLink 1 and 2, several per datagram, garbage skipped,
+//!   every rejection counted and [classified](codec::classify)); message to MAVLink 2 bytes with
+//!   the vehicle's [`Identity`](codec::Identity); raw `COMMAND_LONG` / `COMMAND_INT` /
+//!   `COMMAND_ACK` for command ids the dialect lacks. Pure.
+//! - [`tlog`]: the `.tlog` format (big-endian µs timestamp + raw frame) that pymavlink's
+//!   `mavlogdump.py`, MAVExplorer and QGroundControl read.
+//! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
+//!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
+//!
+//! The crate's own `udpin` connection is not used: it answers only the most recent sender and
+//! sends nothing before it has heard one (see `shared/notes/mavlink-interop.md`). The crate is
+//! used for what it is good at: the dialect's message types, their CRC extras, payload parsing
+//! and MAVLink 2 serialisation.
+//!
+//! # Unknown command ids
+//! `COMMAND_LONG` / `COMMAND_INT` with a command id that is not in the dialect's `MavCmd` enum
+//! fail to parse in the crate (`ParserError::InvalidEnum { enum_type: "MavCmd" }`). The codec
+//! decodes them by hand into [`codec::RawCommand`] ([`codec::Inbound::Command`]); the vehicle
+//! answers with [`codec::RawCommand::ack`] and [`link::MavLink::send_command_ack`], which
+//! writes the `COMMAND_ACK` by hand too (its `command` field is a `MavCmd` as well).
+//!
+//! # Known limitations
+//! - **No MAVLink 2 signing.** Signed frames are accepted without checking the signature
+//!   (counted in `LinkStats::frames_in_signed`), `SETUP_SIGNING` is not handled and nothing
+//!   we send is signed. Anyone who can reach the port can command the vehicle.
+//! - **UDP only.** No TCP, serial or radio-modem framing; a serial link would need a stream
+//!   decoder that keeps partial frames between reads (the codec works per datagram).
+//! - **One dialect.** Messages outside ardupilotmega are counted as `unknown_message` and
+//!   dropped; their CRC cannot be checked, so they cannot be forwarded either (no routing).
+//! - **No target filtering.** Frames addressed to other systems are handed up like any other;
+//!   the vehicle decides what is for it.
+//! - **Signed or 32-bit-system-id frames are never sent**; frames with the crate's
+//!   non-standard 32-bit system id flag are rejected on input.
+//! - **Peers are source addresses.** A ground station that sends from one port and listens on
+//!   another is not supported on `udpin`; use a `udpout` link to its listening port.
+//! - **`udpout` broadcasts go to the configured remote only**, not to other addresses that
+//!   answered on the same socket (they still get replies through `send_to`).
+//! - A `udpin` socket tracks at most [`endpoint::MAX_PEERS`] peers.
+
+pub mod codec;
+pub mod endpoint;
+pub mod link;
+pub mod tlog;
+
+/// The dialect the vehicle speaks, re-exported so that conversion code elsewhere in this
+/// module tree names one path.
+pub use mavlink::dialects::ardupilotmega as dialect;
+pub use mavlink::{MavHeader, MavlinkVersion};
+
+pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, Severity};
+pub use endpoint::Endpoint;
+pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received};

@@ -1,0 +1,522 @@
+//! The async MAVLink link: one endpoint socket, its peers, its counters, its tlog.
+//!
+//! Owns the socket I/O around the pure parts: [`super::endpoint`] says where to send,
+//! [`super::codec`] turns bytes into frames and back, [`super::tlog`] records both directions.
+//!
+//! All methods take `&self`, so one `Arc<MavLink>` can serve a receive task and a telemetry
+//! task at once. [`MavLink::recv`] is cancel-safe (a datagram is queued in the same poll that
+//! reads it), so it can sit in a `tokio::select!` next to timers. Receive problems that are not
+//! fatal (garbage, bad CRCs, unknown ids, ICMP "port unreachable" from a closed ground
+//! station) are counted in [`LinkStats`] and logged, never returned: `recv` only returns a
+//! message or a fatal error.
+
+use std::collections::VecDeque;
+use std::io;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, SystemTime};
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+use tokio::net::UdpSocket;
+use tokio::time::Instant;
+
+use super::codec::{
+    self, CodecError, Identity, Inbound, RawCommandAck, Severity, encode, encode_command_ack,
+};
+use super::endpoint::{DEFAULT_PEER_TIMEOUT, Endpoint, MAX_PEERS, PeerTable};
+use super::tlog::{TlogError, TlogWriter};
+
+/// Receive buffer size: the largest UDP payload, so no datagram is ever cut short.
+const RECV_BUFFER_LEN: usize = 65_536;
+
+/// How often buffered tlog records are flushed to the OS at most. A crash loses at most this
+/// much log; a flush per datagram would be one syscall per telemetry message.
+const TLOG_FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+
+/// How a link is set up.
+#[derive(Debug, Clone)]
+pub struct LinkConfig {
+    /// Our system and component id on every frame we send.
+    pub identity: Identity,
+    /// Silence after which a `udpin` peer stops receiving broadcasts.
+    pub peer_timeout: Duration,
+    /// Record every frame received and sent to this `.tlog` file.
+    pub tlog: Option<PathBuf>,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            identity: Identity::DEFAULT,
+            peer_timeout: DEFAULT_PEER_TIMEOUT,
+            tlog: None,
+        }
+    }
+}
+
+/// One message received.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received {
+    /// Where it came from: pass this to [`MavLink::send_to`] to answer.
+    pub peer: SocketAddr,
+    /// Sender ids and sequence number.
+    pub header: MavHeader,
+    /// MAVLink 1 or 2.
+    pub version: MavlinkVersion,
+    /// `true` if it carried a (NOT verified) MAVLink 2 signature.
+    pub signed: bool,
+    /// The message, or a command the dialect cannot represent.
+    pub message: Inbound,
+}
+
+/// Counters of one link. Every received byte ends up in exactly one of `frames_in` (as part of
+/// a frame) or `bytes_skipped`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Datagrams received.
+    pub datagrams_in: u64,
+    /// Valid frames received (MAVLink 1 and 2).
+    pub frames_in: u64,
+    /// Of those, MAVLink 1 frames.
+    pub frames_in_v1: u64,
+    /// Of those, signed frames accepted without verification.
+    pub frames_in_signed: u64,
+    /// Received bytes that were not part of a valid frame.
+    pub bytes_skipped: u64,
+    /// Runs of bytes without a frame marker.
+    pub no_frame: u64,
+    /// Frames cut short by the end of the datagram.
+    pub truncated: u64,
+    /// MAVLink 2 frames with flags we do not support.
+    pub unsupported_flags: u64,
+    /// Frames with a message id not in the dialect.
+    pub unknown_message: u64,
+    /// Frames whose checksum did not match.
+    pub bad_crc: u64,
+    /// Frames whose payload the dialect rejected.
+    pub malformed: u64,
+    /// Receive errors from the socket that were not fatal.
+    pub recv_errors: u64,
+    /// Frames sent.
+    pub frames_out: u64,
+    /// Sends that failed.
+    pub send_errors: u64,
+}
+
+impl LinkStats {
+    fn count(&mut self, err: &CodecError) {
+        let counter = match err {
+            CodecError::NoFrame { .. } => &mut self.no_frame,
+            CodecError::Truncated { .. } => &mut self.truncated,
+            CodecError::UnsupportedFlags { .. } => &mut self.unsupported_flags,
+            CodecError::UnknownMessage { .. } => &mut self.unknown_message,
+            CodecError::BadCrc { .. } => &mut self.bad_crc,
+            CodecError::Malformed { .. } => &mut self.malformed,
+        };
+        *counter += 1;
+    }
+}
+
+/// What can go wrong on a link.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// The endpoint's socket could not be bound (or its host resolved).
+    #[error("cannot open MAVLink endpoint {endpoint}")]
+    Bind {
+        /// The endpoint.
+        endpoint: Endpoint,
+        /// The OS error.
+        source: io::Error,
+    },
+    /// Reading the socket failed.
+    #[error("MAVLink receive failed on {local}")]
+    Recv {
+        /// Our local address.
+        local: SocketAddr,
+        /// The OS error.
+        source: io::Error,
+    },
+    /// Sending to a peer failed.
+    #[error("MAVLink send to {peer} failed")]
+    Send {
+        /// The destination.
+        peer: SocketAddr,
+        /// The OS error.
+        source: io::Error,
+    },
+    /// The tlog could not be created or written.
+    #[error(transparent)]
+    Tlog(#[from] TlogError),
+}
+
+impl LinkError {
+    /// How serious this error is; see [`classify_io`].
+    pub fn severity(&self) -> Severity {
+        match self {
+            LinkError::Bind { .. } | LinkError::Tlog(_) => Severity::Fatal,
+            LinkError::Recv { source, .. } | LinkError::Send { source, .. } => classify_io(source),
+        }
+    }
+}
+
+/// Classifies a socket error. On UDP most errors concern one datagram or one peer, not the
+/// socket: an ICMP "port unreachable" from a ground station that closed shows up as
+/// `ConnectionRefused` on the next call, a route flap as `NetworkUnreachable`, a full send
+/// buffer as `WouldBlock`. Anything else (a closed descriptor, no permission) is fatal.
+pub fn classify_io(err: &io::Error) -> Severity {
+    use io::ErrorKind::*;
+    match err.kind() {
+        Interrupted | WouldBlock | TimedOut => Severity::Transient,
+        ConnectionRefused | ConnectionReset | ConnectionAborted | HostUnreachable
+        | NetworkUnreachable | NetworkDown | AddrNotAvailable => Severity::Transient,
+        // EMSGSIZE: one oversize datagram.
+        _ if err.raw_os_error() == Some(90) => Severity::Transient,
+        _ => Severity::Fatal,
+    }
+}
+
+struct State {
+    peers: PeerTable,
+    /// Frames received but not yet returned by `recv`.
+    pending: VecDeque<Received>,
+    stats: LinkStats,
+    tlog: Option<TlogWriter<std::io::BufWriter<std::fs::File>>>,
+    last_tlog_flush: Instant,
+    /// Sequence for the fixed `udpout` remote and for destinations not in the peer table.
+    fallback_sequence: u8,
+    /// The first tlog write error, reported once by the next `recv`/`send`.
+    tlog_error: Option<TlogError>,
+}
+
+/// A MAVLink link over one UDP socket.
+pub struct MavLink {
+    socket: UdpSocket,
+    local: SocketAddr,
+    endpoint: Endpoint,
+    /// `Some` for `udpout`: broadcasts go here, heard or not.
+    remote: Option<SocketAddr>,
+    identity: Identity,
+    state: Mutex<State>,
+}
+
+impl std::fmt::Debug for MavLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MavLink")
+            .field("endpoint", &self.endpoint)
+            .field("local", &self.local)
+            .field("remote", &self.remote)
+            .field("identity", &self.identity)
+            .finish_non_exhaustive()
+    }
+}
+
+impl MavLink {
+    /// Binds the endpoint's socket and opens the tlog, if any.
+    pub async fn open(endpoint: &Endpoint, config: LinkConfig) -> Result<Self, LinkError> {
+        let bind_error = |source| LinkError::Bind {
+            endpoint: endpoint.clone(),
+            source,
+        };
+        let bound = endpoint.bind().await.map_err(bind_error)?;
+        let local = bound.socket.local_addr().map_err(bind_error)?;
+        let tlog = config.tlog.as_ref().map(TlogWriter::create).transpose()?;
+        tracing::info!(%endpoint, %local, remote = ?bound.remote, "MAVLink link open");
+        Ok(Self {
+            socket: bound.socket,
+            local,
+            endpoint: endpoint.clone(),
+            remote: bound.remote,
+            identity: config.identity,
+            state: Mutex::new(State {
+                peers: PeerTable::new(config.peer_timeout, MAX_PEERS),
+                pending: VecDeque::new(),
+                stats: LinkStats::default(),
+                tlog,
+                last_tlog_flush: Instant::now(),
+                fallback_sequence: 0,
+                tlog_error: None,
+            }),
+        })
+    }
+
+    /// The bound local address (the real port when the endpoint said port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// The endpoint this link was opened on.
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// Our ids on the wire.
+    pub fn identity(&self) -> Identity {
+        self.identity
+    }
+
+    /// Peers heard within the peer timeout, in the order first heard.
+    pub fn peers(&self) -> Vec<SocketAddr> {
+        self.lock().peers.live(Instant::now())
+    }
+
+    /// Where [`broadcast`](Self::broadcast) sends now: the fixed remote for `udpout`, every
+    /// live peer for `udpin`.
+    pub fn broadcast_targets(&self) -> Vec<SocketAddr> {
+        match self.remote {
+            Some(remote) => vec![remote],
+            None => self.peers(),
+        }
+    }
+
+    /// A snapshot of the counters.
+    pub fn stats(&self) -> LinkStats {
+        self.lock().stats
+    }
+
+    /// Receives the next message. Cancel-safe. Returns an error only when the socket fails in a
+    /// way classified [`Severity::Fatal`] or the tlog cannot be written.
+    pub async fn recv(&self) -> Result<Received, LinkError> {
+        let mut buf = vec![0u8; RECV_BUFFER_LEN];
+        loop {
+            {
+                let mut state = self.lock();
+                if let Some(err) = state.tlog_error.take() {
+                    return Err(err.into());
+                }
+                if let Some(received) = state.pending.pop_front() {
+                    return Ok(received);
+                }
+            }
+            match self.socket.recv_from(&mut buf).await {
+                Ok((n, peer)) => self.ingest(&buf[..n], peer),
+                Err(source) => {
+                    let err = LinkError::Recv {
+                        local: self.local,
+                        source,
+                    };
+                    if err.severity() == Severity::Fatal {
+                        return Err(err);
+                    }
+                    tracing::debug!(error = %err, "MAVLink receive error, continuing");
+                    self.lock().stats.recv_errors += 1;
+                }
+            }
+        }
+    }
+
+    /// Decodes one datagram into the pending queue. Synchronous: no await between the socket
+    /// read and the queue, which is what makes `recv` cancel-safe.
+    fn ingest(&self, datagram: &[u8], peer: SocketAddr) {
+        let now = Instant::now();
+        let wall = SystemTime::now();
+        let mut state = self.lock();
+        let state = &mut *state;
+        state.stats.datagrams_in += 1;
+        let mut in_frames = 0usize;
+        for item in codec::frames(datagram) {
+            match item {
+                Ok(frame) => {
+                    in_frames += frame.bytes.len();
+                    state.stats.frames_in += 1;
+                    if frame.version == MavlinkVersion::V1 {
+                        state.stats.frames_in_v1 += 1;
+                    }
+                    if frame.signed {
+                        state.stats.frames_in_signed += 1;
+                    }
+                    if let Some(tlog) = state.tlog.as_mut()
+                        && let Err(e) = tlog.write_frame(wall, &frame.bytes)
+                    {
+                        state.tlog_error.get_or_insert(e);
+                    }
+                    state.pending.push_back(Received {
+                        peer,
+                        header: frame.header,
+                        version: frame.version,
+                        signed: frame.signed,
+                        message: frame.message,
+                    });
+                }
+                Err(err) => {
+                    state.stats.count(&err);
+                    match codec::classify(&err) {
+                        Severity::Silent => {
+                            tracing::debug!(%peer, error = %err, "MAVLink frame dropped")
+                        }
+                        _ => tracing::warn!(%peer, error = %err, "MAVLink frame dropped"),
+                    }
+                }
+            }
+        }
+        state.stats.bytes_skipped += (datagram.len() - in_frames) as u64;
+        // Only a sender of valid MAVLink becomes a peer: a port scanner gets no telemetry.
+        if in_frames > 0 && state.peers.heard(peer, now) {
+            tracing::info!(%peer, local = %self.local, "new MAVLink peer");
+        }
+        for gone in state.peers.expire(now) {
+            tracing::info!(peer = %gone, "MAVLink peer timed out");
+        }
+        Self::maybe_flush_tlog(state, now);
+    }
+
+    /// Sends `msg` to `peer` as MAVLink 2 with our identity and the peer's own sequence.
+    pub async fn send_to(&self, peer: SocketAddr, msg: &MavMessage) -> Result<(), LinkError> {
+        let bytes = self.prepare(peer, |seq| encode(self.identity, seq, msg))?;
+        tracing::trace!(%peer, msg = msg.message_name(), "MAVLink send");
+        self.transmit(peer, &bytes).await
+    }
+
+    /// Sends a `COMMAND_ACK` with a raw command id (for commands the dialect lacks) to `peer`.
+    pub async fn send_command_ack(
+        &self,
+        peer: SocketAddr,
+        ack: &RawCommandAck,
+    ) -> Result<(), LinkError> {
+        let bytes = self.prepare(peer, |seq| encode_command_ack(self.identity, seq, ack))?;
+        self.transmit(peer, &bytes).await
+    }
+
+    /// Sends `msg` to every [broadcast target](Self::broadcast_targets). Per-peer failures that
+    /// are not fatal are counted and logged; returns how many sends succeeded.
+    pub async fn broadcast(&self, msg: &MavMessage) -> Result<usize, LinkError> {
+        let mut sent = 0;
+        for peer in self.broadcast_targets() {
+            match self.send_to(peer, msg).await {
+                Ok(()) => sent += 1,
+                Err(err) if err.severity() != Severity::Fatal => {
+                    tracing::debug!(error = %err, "MAVLink broadcast to one peer failed");
+                }
+                Err(err) => return Err(err),
+            }
+        }
+        Ok(sent)
+    }
+
+    /// Takes the sequence number for `peer`, encodes, and logs the frame to the tlog.
+    fn prepare(
+        &self,
+        peer: SocketAddr,
+        encode_with: impl FnOnce(u8) -> Vec<u8>,
+    ) -> Result<Vec<u8>, LinkError> {
+        let mut state = self.lock();
+        let state = &mut *state;
+        if let Some(err) = state.tlog_error.take() {
+            return Err(err.into());
+        }
+        let seq = match state.peers.take_sequence(peer) {
+            Some(seq) => seq,
+            None => {
+                let seq = state.fallback_sequence;
+                state.fallback_sequence = seq.wrapping_add(1);
+                seq
+            }
+        };
+        let bytes = encode_with(seq);
+        if let Some(tlog) = state.tlog.as_mut() {
+            tlog.write_frame(SystemTime::now(), &bytes)?;
+        }
+        Self::maybe_flush_tlog(state, Instant::now());
+        Ok(bytes)
+    }
+
+    async fn transmit(&self, peer: SocketAddr, bytes: &[u8]) -> Result<(), LinkError> {
+        match self.socket.send_to(bytes, peer).await {
+            Ok(_) => {
+                self.lock().stats.frames_out += 1;
+                Ok(())
+            }
+            Err(source) => {
+                self.lock().stats.send_errors += 1;
+                Err(LinkError::Send { peer, source })
+            }
+        }
+    }
+
+    fn maybe_flush_tlog(state: &mut State, now: Instant) {
+        if now.saturating_duration_since(state.last_tlog_flush) < TLOG_FLUSH_INTERVAL {
+            return;
+        }
+        state.last_tlog_flush = now;
+        if let Some(tlog) = state.tlog.as_mut()
+            && let Err(e) = tlog.flush()
+        {
+            state.tlog_error.get_or_insert(e);
+        }
+    }
+
+    /// Flushes the tlog now (also done on drop).
+    pub fn flush_tlog(&self) -> Result<(), LinkError> {
+        let mut state = self.lock();
+        match state.tlog.as_mut() {
+            Some(tlog) => Ok(tlog.flush()?),
+            None => Ok(()),
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A panic while holding the lock leaves counters and queues consistent enough to go on.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Drop for MavLink {
+    fn drop(&mut self) {
+        if let Some(tlog) = self.lock().tlog.as_mut()
+            && let Err(e) = tlog.flush()
+        {
+            tracing::warn!(error = %e, "tlog flush on close failed");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn classify_io_connection_refused_is_transient() {
+        let e = io::Error::from(io::ErrorKind::ConnectionRefused);
+        assert_eq!(classify_io(&e), Severity::Transient);
+    }
+
+    #[test]
+    fn classify_io_would_block_is_transient() {
+        let e = io::Error::from(io::ErrorKind::WouldBlock);
+        assert_eq!(classify_io(&e), Severity::Transient);
+    }
+
+    #[test]
+    fn classify_io_unreachable_is_transient() {
+        let e = io::Error::from(io::ErrorKind::NetworkUnreachable);
+        assert_eq!(classify_io(&e), Severity::Transient);
+    }
+
+    #[test]
+    fn classify_io_message_too_long_is_transient() {
+        let e = io::Error::from_raw_os_error(90);
+        assert_eq!(classify_io(&e), Severity::Transient);
+    }
+
+    #[test]
+    fn classify_io_bad_descriptor_is_fatal() {
+        let e = io::Error::from_raw_os_error(9); // EBADF
+        assert_eq!(classify_io(&e), Severity::Fatal);
+    }
+
+    #[test]
+    fn classify_io_permission_denied_is_fatal() {
+        let e = io::Error::from(io::ErrorKind::PermissionDenied);
+        assert_eq!(classify_io(&e), Severity::Fatal);
+    }
+
+    #[test]
+    fn bind_and_tlog_errors_are_fatal() {
+        let e = LinkError::Bind {
+            endpoint: "udpin:0.0.0.0:1".parse().unwrap(),
+            source: io::Error::from(io::ErrorKind::AddrInUse),
+        };
+        assert_eq!(e.severity(), Severity::Fatal);
+    }
+}
