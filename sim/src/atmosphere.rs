@@ -10,9 +10,10 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Gas constant of air, J/(kg K): R* / M0 of the 1976 standard (8.31432 / 0.0289644).
-/// One value for air everywhere, ambient and ballonet (errata).
-pub const R_AIR_JKGK: f64 = 287.052_87;
+/// Gas constant of air, J/(kg K): R* / M0 of the 1976 standard (8.31432 / 0.0289644 =
+/// 287.05307). One value for air everywhere, ambient and ballonet (errata). Written as the
+/// quotient: the literal that stood here (287.05287) was 7e-7 off its own definition.
+pub const R_AIR_JKGK: f64 = 8.314_32 / 0.028_964_4;
 /// Standard gravity, m/s^2.
 pub const G0_MPS2: f64 = 9.806_65;
 /// Effective Earth radius of the 1976 standard for the geopotential conversion, m.
@@ -183,7 +184,11 @@ mod tests {
         let atm = Atmosphere::standard();
         for (h, t, p, rho) in TABLE {
             let a = atm.at(h);
-            assert!((a.temperature_k - t).abs() < 0.01, "T at {h}: {}", a.temperature_k);
+            assert!(
+                (a.temperature_k - t).abs() < 0.01,
+                "T at {h}: {}",
+                a.temperature_k
+            );
             assert!(
                 ((a.pressure_pa - p) / p).abs() < 2e-4,
                 "P at {h}: {}",

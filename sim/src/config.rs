@@ -507,7 +507,11 @@ impl Config {
         check("pod.drag_coefficient", p.drag_coefficient, 0.0, 10.0)?;
         check("pod.reference_area_m2", p.reference_area_m2, 0.0, 1000.0)?;
         check_positive("blower.max_flow_kgs", self.blower.max_flow_kgs, 100.0)?;
-        check_positive("blower.time_constant_s", self.blower.time_constant_s, 1000.0)?;
+        check_positive(
+            "blower.time_constant_s",
+            self.blower.time_constant_s,
+            1000.0,
+        )?;
         let t = &self.thermal;
         check("thermal.solar_flux_wm2", t.solar_flux_wm2, 0.0, 2000.0)?;
         check("thermal.absorptivity", t.absorptivity, 0.0, 1.0)?;
@@ -576,19 +580,32 @@ impl Config {
             0.0,
             20.0,
         )?;
-        check_positive(
-            "wind.turbulence.time_constant_s",
-            tu.time_constant_s,
-            1.0e5,
+        check_positive("wind.turbulence.time_constant_s", tu.time_constant_s, 1.0e5)?;
+        check(
+            "integration.rate_hz",
+            self.integration.rate_hz,
+            1.0,
+            10_000.0,
         )?;
-        check("integration.rate_hz", self.integration.rate_hz, 1.0, 10_000.0)?;
         let s = &self.sensors;
         for (name, v, hi) in [
-            ("sensors.static_pressure_noise_pa", s.static_pressure_noise_pa, 1.0e3),
+            (
+                "sensors.static_pressure_noise_pa",
+                s.static_pressure_noise_pa,
+                1.0e3,
+            ),
             ("sensors.dp_noise_pa", s.dp_noise_pa, 1.0e3),
             ("sensors.temperature_noise_k", s.temperature_noise_k, 50.0),
-            ("sensors.gps_altitude_noise_m", s.gps_altitude_noise_m, 1.0e3),
-            ("sensors.gps_velocity_noise_mps", s.gps_velocity_noise_mps, 100.0),
+            (
+                "sensors.gps_altitude_noise_m",
+                s.gps_altitude_noise_m,
+                1.0e3,
+            ),
+            (
+                "sensors.gps_velocity_noise_mps",
+                s.gps_velocity_noise_mps,
+                100.0,
+            ),
             ("sensors.flow_noise_kgs", s.flow_noise_kgs, 10.0),
         ] {
             check(name, v, 0.0, hi)?;

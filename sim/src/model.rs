@@ -237,6 +237,8 @@ pub struct Model {
     structure_cg_body: Vector3<f64>,
     suspension_body: Vector3<f64>,
     inertia: Matrix3<f64>,
+    /// Captive balloon: see [`Model::with_captive_balloon`].
+    captive_balloon: bool,
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -256,7 +258,17 @@ impl Model {
             structure_cg_body: Vector3::new(0.0, 0.0, e.structure_cg_below_centre_m),
             suspension_body: Vector3::new(0.0, 0.0, e.suspension_offset_m),
             inertia: Matrix3::from_diagonal(&Vector3::from(e.inertia_kgm2)),
+            captive_balloon: false,
         }
+    }
+
+    /// A captive balloon (as on a tether or a test rig): its translational and angular
+    /// accelerations are held at zero, so it keeps its velocity, rates and attitude, while
+    /// the pod swings freely on its cable under gravity, drag and the cable tension. Used to
+    /// put the pod in a steady relative wind (the static cable angles of Eq 38, corrected).
+    pub fn with_captive_balloon(mut self, captive: bool) -> Self {
+        self.captive_balloon = captive;
+        self
     }
 
     pub fn atmosphere(&self) -> &Atmosphere {
@@ -338,11 +350,10 @@ impl Model {
         };
         let mdot_air = blower_kgs + relief_kgs;
         // Inflow brings ambient air's enthalpy; outflow carries the ballonet air's own.
-        let (inflow_kgs, outflow_kgs) = if mdot_air >= 0.0 {
-            (mdot_air, 0.0)
-        } else {
-            (0.0, mdot_air)
-        };
+        // The streams are kept apart: the blower inflating while the valve vents is ambient
+        // air in *and* ballonet air out, not a net inflow of ambient air.
+        let inflow_kgs = blower_kgs.max(0.0);
+        let outflow_kgs = blower_kgs.min(0.0) + relief_kgs;
 
         // ---- Heat (Eq 23, areas from the current gas volume) ----
         let th = &cfg.thermal;
@@ -423,8 +434,11 @@ impl Model {
         // Second-derivative terms of l (Eq 3 with its typo corrected: theta_dot phi_dot).
         let b_l = Vector3::new(
             len * st * thd * thd,
-            -len * ct * sp * thd * thd - 2.0 * len * st * cp * thd * phd - len * ct * sp * phd * phd,
-            -len * ct * cp * thd * thd + 2.0 * len * st * sp * thd * phd - len * ct * cp * phd * phd,
+            -len * ct * sp * thd * thd
+                - 2.0 * len * st * cp * thd * phd
+                - len * ct * sp * phd * phd,
+            -len * ct * cp * thd * thd + 2.0 * len * st * sp * thd * phd
+                - len * ct * cp * phd * phd,
         );
         let p_body = self.suspension_body + l_vec;
         let pdot_body = a_l * Vector2::new(thd, phd);
@@ -433,8 +447,12 @@ impl Model {
         let v_pod = vel + rot * (pdot_body + omega.cross(&p_body));
         let wind_pod = self.wind.at(altitude - (rot * p_body).z) + state.gust_ned_mps;
         let v_rel_p = wind_pod - v_pod;
-        let f_drag_p =
-            0.5 * rho * cfg.pod.drag_coefficient * cfg.pod.reference_area_m2 * v_rel_p.norm() * v_rel_p;
+        let f_drag_p = 0.5
+            * rho
+            * cfg.pod.drag_coefficient
+            * cfg.pod.reference_area_m2
+            * v_rel_p.norm()
+            * v_rel_p;
         let f_pod = m_pod * g * down + f_drag_p;
 
         let mut dx = StateVector::zeros();
@@ -444,6 +462,25 @@ impl Model {
             // Held or landed: no motion; the cable carries the pod's weight.
             tension = m_pod * g;
             accel = Vector3::zeros();
+        } else if self.captive_balloon {
+            // The pod rows of the systems below with a_O = 0 and alpha = 0.
+            // Unknowns [theta_dd, phi_dd, T].
+            let mut a = Matrix3::<f64>::zeros();
+            a.fixed_view_mut::<3, 2>(0, 0).copy_from(&(m_pod * a_l));
+            a.set_column(2, &e_body);
+            let b = rot_t * f_pod
+                - m_pod
+                    * (omega.cross(&omega.cross(&p_body)) + 2.0 * omega.cross(&pdot_body) + b_l);
+            let z = a.lu().solve(&b).unwrap_or_else(Vector3::zeros);
+            accel = Vector3::zeros();
+            tension = z[2];
+            dx[ix::POD_RATE] = z[0];
+            dx[ix::POD_RATE + 1] = z[1];
+            let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
+            dx[ix::QUAT] = qd.w;
+            dx[ix::QUAT + 1] = qd.i;
+            dx[ix::QUAT + 2] = qd.j;
+            dx[ix::QUAT + 3] = qd.k;
         } else if cfg.integration.fidelity == Fidelity::Full8Dof {
             // Unknowns z = [a_O (NED, 3), alpha (body, 3), theta_dd, phi_dd, T].
             let mut a = SMatrix::<f64, 9, 9>::zeros();
@@ -466,9 +503,8 @@ impl Model {
                 .copy_from(&(-self.suspension_body.cross(&e_body)));
             let gravity_moment = rg.cross(&(rot_t * (ms * g * down)));
             let drag_moment = -e.rotational_damping_nms * omega;
-            b.fixed_rows_mut::<3>(3).copy_from(
-                &(gravity_moment + drag_moment - omega.cross(&(self.inertia * omega))),
-            );
+            b.fixed_rows_mut::<3>(3)
+                .copy_from(&(gravity_moment + drag_moment - omega.cross(&(self.inertia * omega))));
             // Pod (body axes): m_p (R^T a_O - p x alpha + A_L qdd) + T e_b = R^T F_p - m_p (w x (w x p) + 2 w x pdot + B_L)
             a.fixed_view_mut::<3, 3>(6, 0).copy_from(&(m_pod * rot_t));
             a.fixed_view_mut::<3, 3>(6, 3)
@@ -563,6 +599,7 @@ impl Model {
         let k4 = self.evaluate(state, &(x0 + k3 * dt_s), act).dx;
         state.x = x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0);
         state.time_s += dt_s;
+        self.stop_outflow_at_empty(&x0, &mut state.x);
         let q = quat_of(&state.x);
         state.x[ix::QUAT] = q.w;
         state.x[ix::QUAT + 1] = q.i;
@@ -586,6 +623,30 @@ impl Model {
             }
         }
         state.phase
+    }
+
+    /// No deflation below empty, across a whole step. The rate rule in `evaluate` stops the
+    /// outflow once the ballonet is empty, but an RK4 step that starts just above empty
+    /// still removes up to `|flow| dt` (its stages average rates taken on both sides of
+    /// empty), which left a negative air mass behind. The air that the step removed beyond
+    /// empty is put back, and taken off the flow accounts that removed it (blower and relief
+    /// valve, in proportion), so that air = initial + blown - vented stays exact; the work
+    /// and enthalpy accounts are corrected by the same mass (`R T` and `c_p T` per kg), so
+    /// the first law still closes.
+    fn stop_outflow_at_empty(&self, x0: &StateVector, x: &mut StateVector) {
+        let deficit = -x[ix::M_AIR];
+        let by_blower = (x0[ix::BLOWN] - x[ix::BLOWN]).max(0.0);
+        let by_valve = (x[ix::VENTED] - x0[ix::VENTED]).max(0.0);
+        let removed = by_blower + by_valve;
+        if deficit <= 0.0 || removed <= 0.0 {
+            return;
+        }
+        let t_air = x[ix::T_AIR];
+        x[ix::M_AIR] = 0.0;
+        x[ix::BLOWN] += deficit * by_blower / removed;
+        x[ix::VENTED] -= deficit * by_valve / removed;
+        x[ix::W_AIR] += deficit * R_AIR_JKGK * t_air;
+        x[ix::H_AIR] += deficit * self.cp_air * t_air;
     }
 
     /// Releases a held (or landed) vehicle: from now on it moves.
@@ -670,6 +731,9 @@ impl Model {
 
     /// Sets the velocity of the centre of volume (studies, tests).
     pub fn set_velocity(&self, state: &mut State, velocity_ned_mps: Vector3<f64>) {
-        state.x.fixed_rows_mut::<3>(ix::VEL).copy_from(&velocity_ned_mps);
+        state
+            .x
+            .fixed_rows_mut::<3>(ix::VEL)
+            .copy_from(&velocity_ned_mps);
     }
 }

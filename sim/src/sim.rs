@@ -49,7 +49,8 @@ impl Simulator {
     /// One integration step.
     pub fn step(&mut self) -> Phase {
         self.state.gust_ned_mps = self.turbulence.advance(self.step_s);
-        self.model.step(&mut self.state, &self.actuators, self.step_s)
+        self.model
+            .step(&mut self.state, &self.actuators, self.step_s)
     }
 
     /// Steps for `duration_s` (rounded to whole steps). Stops early on a burst.

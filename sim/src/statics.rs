@@ -89,7 +89,8 @@ impl VehicleMasses {
 
     /// Net heaviness (kg, positive = sinks) of a full envelope from its pressure difference.
     pub fn heaviness_from_dp_kg(&self, atm: &Atmosphere, altitude_m: f64, dp_pa: f64) -> f64 {
-        (dp_pa - self.equilibrium_dp_pa(atm, altitude_m)) * self.heaviness_kg_per_pa(atm, altitude_m)
+        (dp_pa - self.equilibrium_dp_pa(atm, altitude_m))
+            * self.heaviness_kg_per_pa(atm, altitude_m)
     }
 
     /// Lowest altitude (m) at which a fill with `air_kg` of ballonet air fills the envelope
@@ -147,7 +148,10 @@ mod tests {
         for h in [10_000.0, 15_000.0, 20_000.0] {
             let air = m.neutral_air_kg(&atm, h);
             let dp = m.full_dp_pa(&atm, h, air);
-            assert!((dp - m.equilibrium_dp_pa(&atm, h)).abs() < 1e-6, "{h}: {dp}");
+            assert!(
+                (dp - m.equilibrium_dp_pa(&atm, h)).abs() < 1e-6,
+                "{h}: {dp}"
+            );
         }
     }
 

@@ -19,7 +19,11 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
-#[command(name = "balloon-sim", version, about = "Balloon-plus-pod vehicle simulator")]
+#[command(
+    name = "balloon-sim",
+    version,
+    about = "Balloon-plus-pod vehicle simulator"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -83,7 +87,13 @@ fn main() {
             duration,
             out,
             sample_hz,
-        } => run(config.as_deref(), blower.as_deref(), duration, &out, sample_hz),
+        } => run(
+            config.as_deref(),
+            blower.as_deref(),
+            duration,
+            &out,
+            sample_hz,
+        ),
         Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
             print!(
                 "{}",
@@ -93,7 +103,11 @@ fn main() {
     };
     if let Err(e) = result {
         eprintln!("balloon-sim: error: {e:#}");
-        let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
+        let code = if e.downcast_ref::<UsageError>().is_some() {
+            2
+        } else {
+            1
+        };
         std::process::exit(code);
     }
 }
@@ -207,8 +221,8 @@ fn run(
         Some(p) => load_blower(p)?,
         None => Vec::new(),
     };
-    let file = std::fs::File::create(out)
-        .with_context(|| format!("cannot create {}", out.display()))?;
+    let file =
+        std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{CSV_HEADER}")?;
 
