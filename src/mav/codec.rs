@@ -635,7 +635,7 @@ mod tests {
     use super::*;
     use mavlink::dialects::ardupilotmega::{
         COMMAND_ACK_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavModeFlag, MavState,
-        MavType, PING_DATA,
+        MavType, TIMESYNC_DATA,
     };
     use mavlink::{MAVLinkV1MessageRaw, MavHeader};
     use proptest::prelude::*;
@@ -1034,15 +1034,21 @@ mod tests {
 
     #[test]
     fn v1_frame_of_message_with_extensions_zero_fills_them() {
-        let ping = MavMessage::PING(PING_DATA {
-            time_usec: 123,
-            seq: 4,
-            target_system: 0,
-            target_component: 0,
-        });
-        let (frames, errors) = collect(&v1(gcs(0), &ping));
+        // TIMESYNC.target_system/target_component are MAVLink 2 extensions.
+        let mut sync = TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 123,
+            target_system: 7,
+            target_component: 8,
+        };
+        let (frames, errors) = collect(&v1(gcs(0), &MavMessage::TIMESYNC(sync.clone())));
         assert!(errors.is_empty(), "{errors:?}");
-        assert_eq!(frames[0].message, Inbound::Message(ping));
+        sync.target_system = 0;
+        sync.target_component = 0;
+        assert_eq!(
+            frames[0].message,
+            Inbound::Message(MavMessage::TIMESYNC(sync))
+        );
     }
 
     #[test]
