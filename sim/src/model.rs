@@ -35,6 +35,9 @@ use crate::wind::WindProfile;
 /// heat capacity, so that an almost empty ballonet does not make the step stiff.
 const MIN_AIR_HEAT_CAPACITY_MASS_KG: f64 = 0.5;
 
+/// Cross-section of the sphere of volume V over V^(2/3): pi (3 / (4 pi))^(2/3) = 1.20899.
+const EQUIVALENT_SPHERE_AREA_PER_V23: f64 = 1.208_993_965_512_352_3;
+
 /// Number of integrated state variables.
 pub const N: usize = 28;
 
@@ -357,11 +360,14 @@ impl Model {
 
         // ---- Heat (Eq 23, areas from the current gas volume) ----
         let th = &cfg.thermal;
-        let area = v_gas.powf(2.0 / 3.0);
+        // V^(2/3) as the square of a cube root: cheaper than powf, used three times below.
+        let cbrt_v_gas = v_gas.cbrt();
+        let area = cbrt_v_gas * cbrt_v_gas;
         let t_mean = (t_he * v_he + t_air * v_air) / v_gas;
         let q_ext = th.external_coefficient_wm2k * area * (t_amb - t_mean)
             + th.solar_flux_wm2 * th.absorptivity * area;
-        let q_int = th.internal_coefficient_wm2k * v_air.powf(2.0 / 3.0) * (t_air - t_he);
+        let cbrt_v_air = v_air.cbrt();
+        let q_int = th.internal_coefficient_wm2k * cbrt_v_air * cbrt_v_air * (t_air - t_he);
         let q_he = q_ext * v_he / v_gas + q_int;
         let q_air = q_ext * v_air / v_gas - q_int;
 
@@ -398,8 +404,8 @@ impl Model {
 
         // ---- Forces ----
         let wind = self.wind.at(altitude) + state.gust_ned_mps;
-        let r_eq = (3.0 * v_gas / (4.0 * std::f64::consts::PI)).cbrt();
-        let s_ref = std::f64::consts::PI * r_eq * r_eq;
+        // Equivalent-sphere area pi r^2 with r = (3 V / 4 pi)^(1/3): pi^(1/3) (3/4)^(2/3) V^(2/3).
+        let s_ref = EQUIVALENT_SPHERE_AREA_PER_V23 * area;
         let e = &cfg.envelope;
         let m_body = e.structure_mass_kg + m_he + m_air;
         let m_added = e.virtual_mass_coefficient * rho * v_gas;
@@ -482,72 +488,79 @@ impl Model {
             dx[ix::QUAT + 2] = qd.j;
             dx[ix::QUAT + 3] = qd.k;
         } else if cfg.integration.fidelity == Fidelity::Full8Dof {
-            // Unknowns z = [a_O (NED, 3), alpha (body, 3), theta_dd, phi_dd, T].
-            let mut a = SMatrix::<f64, 9, 9>::zeros();
-            let mut b = SVector::<f64, 9>::zeros();
+            // The 9x9 system in the unknowns [a_O (NED, 3), alpha (body, 3), theta_dd,
+            // phi_dd, T], in three block rows (docs/model.md, "Equations of motion"):
+            //   [ M I   U ] [a_O]   [b_a]
+            //   [ L     D ] [ z ] = [b_z],   z = [alpha, theta_dd, phi_dd, T],
+            // with M = m_b + m_a. The balloon's translational block is M times the identity,
+            // so a_O is eliminated first (Schur complement): (D - L U / M) z = b_z - L b_a / M,
+            // then a_O = (b_a - U z) / M. Same solution as the full LU, a 6x6 instead of 9x9.
             let rg = self.structure_cg_body;
             let ms = e.structure_mass_kg; // only the structure is off-centre
+            let mut u = SMatrix::<f64, 3, 6>::zeros();
+            let mut l = SMatrix::<f64, 6, 3>::zeros();
+            let mut d = SMatrix::<f64, 6, 6>::zeros();
+            let mut b_z = SVector::<f64, 6>::zeros();
             // Balloon translation (NED): (m_b + m_a) a_O + m_s R (alpha x r_g) - T e = F - m_s R w x (w x r_g)
-            a.fixed_view_mut::<3, 3>(0, 0)
-                .copy_from(&(Matrix3::identity() * (m_body + m_added)));
-            a.fixed_view_mut::<3, 3>(0, 3)
+            u.fixed_view_mut::<3, 3>(0, 0)
                 .copy_from(&(-ms * rot * skew(&rg)));
-            a.fixed_view_mut::<3, 1>(0, 8).copy_from(&(-e_world));
-            b.fixed_rows_mut::<3>(0)
-                .copy_from(&(f_balloon - ms * rot * omega.cross(&omega.cross(&rg))));
+            u.set_column(5, &(-e_world));
+            let b_a = f_balloon - ms * rot * omega.cross(&omega.cross(&rg));
             // Balloon rotation about O (body): I alpha + m_s r_g x (R^T a_O) - s x (T e_b) = M - w x I w
-            a.fixed_view_mut::<3, 3>(3, 0)
+            l.fixed_view_mut::<3, 3>(0, 0)
                 .copy_from(&(ms * skew(&rg) * rot_t));
-            a.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.inertia);
-            a.fixed_view_mut::<3, 1>(3, 8)
+            d.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.inertia);
+            d.fixed_view_mut::<3, 1>(0, 5)
                 .copy_from(&(-self.suspension_body.cross(&e_body)));
             let gravity_moment = rg.cross(&(rot_t * (ms * g * down)));
             let drag_moment = -e.rotational_damping_nms * omega;
-            b.fixed_rows_mut::<3>(3)
+            b_z.fixed_rows_mut::<3>(0)
                 .copy_from(&(gravity_moment + drag_moment - omega.cross(&(self.inertia * omega))));
             // Pod (body axes): m_p (R^T a_O - p x alpha + A_L qdd) + T e_b = R^T F_p - m_p (w x (w x p) + 2 w x pdot + B_L)
-            a.fixed_view_mut::<3, 3>(6, 0).copy_from(&(m_pod * rot_t));
-            a.fixed_view_mut::<3, 3>(6, 3)
+            l.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m_pod * rot_t));
+            d.fixed_view_mut::<3, 3>(3, 0)
                 .copy_from(&(-m_pod * skew(&p_body)));
-            a.fixed_view_mut::<3, 2>(6, 6).copy_from(&(m_pod * a_l));
-            a.fixed_view_mut::<3, 1>(6, 8).copy_from(&e_body);
-            b.fixed_rows_mut::<3>(6).copy_from(
+            d.fixed_view_mut::<3, 2>(3, 3).copy_from(&(m_pod * a_l));
+            d.fixed_view_mut::<3, 1>(3, 5).copy_from(&e_body);
+            b_z.fixed_rows_mut::<3>(3).copy_from(
                 &(rot_t * f_pod
                     - m_pod
                         * (omega.cross(&omega.cross(&p_body))
                             + 2.0 * omega.cross(&pdot_body)
                             + b_l)),
             );
-            let z = a.lu().solve(&b).unwrap_or_else(SVector::zeros);
-            accel = Vector3::new(z[0], z[1], z[2]);
-            tension = z[8];
+            let inv_m = 1.0 / (m_body + m_added);
+            let z = (d - l * u * inv_m)
+                .lu()
+                .solve(&(b_z - l * b_a * inv_m))
+                .unwrap_or_else(SVector::zeros);
+            accel = (b_a - u * z) * inv_m;
+            tension = z[5];
             dx.fixed_rows_mut::<3>(ix::OMEGA)
-                .copy_from(&Vector3::new(z[3], z[4], z[5]));
-            dx[ix::POD_RATE] = z[6];
-            dx[ix::POD_RATE + 1] = z[7];
+                .copy_from(&Vector3::new(z[0], z[1], z[2]));
+            dx[ix::POD_RATE] = z[3];
+            dx[ix::POD_RATE + 1] = z[4];
             let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
             dx[ix::QUAT] = qd.w;
             dx[ix::QUAT + 1] = qd.i;
             dx[ix::QUAT + 2] = qd.j;
             dx[ix::QUAT + 3] = qd.k;
         } else {
-            // Point mass (level balloon, no rotation). Unknowns [a_O (3), theta_dd, phi_dd, T].
-            let mut a = SMatrix::<f64, 6, 6>::zeros();
-            let mut b = SVector::<f64, 6>::zeros();
-            a.fixed_view_mut::<3, 3>(0, 0)
-                .copy_from(&(Matrix3::identity() * (m_body + m_added)));
-            a.fixed_view_mut::<3, 1>(0, 5).copy_from(&(-e_world));
-            b.fixed_rows_mut::<3>(0).copy_from(&f_balloon);
-            a.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m_pod * rot_t));
-            a.fixed_view_mut::<3, 2>(3, 3).copy_from(&(m_pod * a_l));
-            a.fixed_view_mut::<3, 1>(3, 5).copy_from(&e_body);
-            b.fixed_rows_mut::<3>(3)
-                .copy_from(&(rot_t * f_pod - m_pod * b_l));
-            let z = a.lu().solve(&b).unwrap_or_else(SVector::zeros);
-            accel = Vector3::new(z[0], z[1], z[2]);
-            tension = z[5];
-            dx[ix::POD_RATE] = z[3];
-            dx[ix::POD_RATE + 1] = z[4];
+            // Point mass (level balloon, no rotation): the 6x6 system in [a_O (3), theta_dd,
+            // phi_dd, T]
+            //   (m_b + m_a) a_O - T e = F_b                       (balloon, NED)
+            //   m_p (R^T a_O + A_L qdd) + T e_b = R^T F_p - m_p B_L (pod, body axes)
+            // reduced the same way: a_O = (F_b + T e) / M leaves 3x3 in [theta_dd, phi_dd, T].
+            let inv_m = 1.0 / (m_body + m_added);
+            let mut k = Matrix3::<f64>::zeros();
+            k.fixed_view_mut::<3, 2>(0, 0).copy_from(&(m_pod * a_l));
+            k.set_column(2, &(e_body + m_pod * inv_m * (rot_t * e_world)));
+            let rhs = rot_t * f_pod - m_pod * b_l - m_pod * inv_m * (rot_t * f_balloon);
+            let z = k.lu().solve(&rhs).unwrap_or_else(Vector3::zeros);
+            tension = z[2];
+            accel = (f_balloon + tension * e_world) * inv_m;
+            dx[ix::POD_RATE] = z[0];
+            dx[ix::POD_RATE + 1] = z[1];
         }
         if moving {
             dx.fixed_rows_mut::<3>(ix::POS).copy_from(&vel);
@@ -735,5 +748,18 @@ impl Model {
             .x
             .fixed_rows_mut::<3>(ix::VEL)
             .copy_from(&velocity_ned_mps);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equivalent_sphere_area_constant() {
+        let v = 1280.0f64;
+        let r = (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();
+        let area = std::f64::consts::PI * r * r;
+        assert!((EQUIVALENT_SPHERE_AREA_PER_V23 * v.powf(2.0 / 3.0) / area - 1.0).abs() < 1e-15);
     }
 }
