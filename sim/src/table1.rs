@@ -112,7 +112,8 @@ pub fn table1(cfg: &Config) -> Vec<Row> {
             paper: 91.82,
             computed: v_he0,
             input: false,
-            note: "m_He R_He T / P at 10 m; the paper's R_He = 2078.6 and rounding",
+            note: "m_He R_He T / P at 10 m; the paper's R_He = 2078.6 explains 0.06 %, the \
+                   other 0.12 % is not reproducible (the paper's gross lift follows from it)",
         },
         Row {
             quantity: "Ballonet volume at 10 m",
@@ -129,7 +130,8 @@ pub fn table1(cfg: &Config) -> Vec<Row> {
             computed: m.equilibrium_dp_pa(&atm, 20_000.0),
             input: false,
             note: "equilibrium dp of a full neutral envelope, T/V (m_He (R_He - R_air) - \
-                   m_fixed R_air): independent of the air mass; 200 Pa is a rounded design value",
+                   m_fixed R_air): independent of the air mass; a small difference of large \
+                   terms: the paper's R_air = 286.7 and R_He = 2078.6 give 202.7 Pa, its 200",
         },
         Row {
             quantity: "Maximum pressure difference",
@@ -161,7 +163,8 @@ pub fn table1(cfg: &Config) -> Vec<Row> {
             paper: 96.875,
             computed: (a0.density_kgm3 - rho_he0) * v_he0,
             input: false,
-            note: "(rho - rho_He) V_He at 10 m: displaced air minus helium mass",
+            note: "(rho - rho_He) V_He at 10 m: displaced air minus helium mass; the paper's \
+                   value is rho(10 m) times its own 91.82 m^3 minus 15.5 kg",
         },
         Row {
             quantity: "Lift at 10 m (free lift)",
@@ -170,7 +173,9 @@ pub fn table1(cfg: &Config) -> Vec<Row> {
             computed: m.slack_free_lift_kg(&atm, h0),
             input: false,
             note: "gross lift - m_struc - m_p; ballonet air adds nothing in the slack regime. \
-                   The paper's 4.1164 does not follow from its own 96.875 - 62.7 - 30 = 4.175",
+                   A 4 kg difference of ~110 kg terms: the helium volume's -0.18 % is a few \
+                   % here. The paper's 4.1164 does not follow from its own 96.875 - 62.7 - 30 = \
+                   4.175",
         },
         Row {
             quantity: "Maximum flow rate of the blower",

@@ -897,3 +897,47 @@ fn inflating_past_the_burst_pressure_ends_the_flight_without_panicking() {
     assert_eq!(o.phase, Phase::Burst);
     assert!(o.altitude_m.is_finite() && o.dp_pa.is_finite());
 }
+
+// ---------------------------------------------------------------------------------------
+// Launch acceleration and virtual mass
+// ---------------------------------------------------------------------------------------
+
+/// At release the vertical acceleration is the free lift over the total inertia, the
+/// virtual mass included: a = L_free g / (m_s + m_He + m_air + m_p + C_vm rho V_gas).
+/// (Errata: the paper's reported 0.28 m/s^2 corresponds to C_vm near 0.25, not its 0.5.)
+#[test]
+fn launch_acceleration_is_free_lift_over_total_inertia_with_virtual_mass() {
+    for c_vm in [0.5, 0.25] {
+        let mut cfg = Config::default();
+        calm(&mut cfg);
+        cfg.envelope.virtual_mass_coefficient = c_vm;
+        let model = Model::new(&cfg);
+        let mut s = model.initial_state();
+        model.release(&mut s);
+        let o = model.outputs(&s, &Actuators::default());
+        let h = cfg.launch.altitude_m;
+        let a = Atmosphere::standard().at(h);
+        let m = VehicleMasses::from_config(&cfg);
+        let free_lift_n = m.slack_free_lift_kg(&Atmosphere::standard(), h) * a.gravity_mps2;
+        let v_gas = o.helium_volume_m3 + o.ballonet_volume_m3;
+        let inertia = cfg.envelope.structure_mass_kg
+            + cfg.gas.helium_mass_kg
+            + cfg.gas.initial_ballonet_air_kg
+            + cfg.pod.mass_kg
+            + c_vm * a.density_kgm3 * v_gas;
+        let expected_up = free_lift_n / inertia;
+        let up = -o.acceleration_ned_mps2[2];
+        println!(
+            "launch acceleration with C_vm = {c_vm}: {up:.4} m/s^2 up (free lift {:.3} kg, \
+             inertia {inertia:.1} kg; paper: 0.28)",
+            free_lift_n / a.gravity_mps2
+        );
+        assert!(
+            (up / expected_up - 1.0).abs() < 1e-9,
+            "{up} vs {expected_up}"
+        );
+        assert!(
+            o.acceleration_ned_mps2[0].abs() < 1e-12 && o.acceleration_ned_mps2[1].abs() < 1e-12
+        );
+    }
+}
