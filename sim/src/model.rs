@@ -394,13 +394,11 @@ impl Model {
         };
         let dt_he = a_he + b_he * dp_in_dt;
         let dt_air = a_air + b_air * dp_in_dt;
-        // Volume rates for the work accounts: V = m R T / P.
+        // Volume rates for the work accounts: V = m R T / P. (Also at an empty ballonet:
+        // air blown into it makes volume at R T / P per kg.)
         let dv_he = v_he * (dt_he / t_he - dp_in_dt / p_in);
-        let dv_air = if m_air > 0.0 {
-            R_AIR_JKGK * (mdot_air * t_air + m_air * dt_air) / p_in - v_air * dp_in_dt / p_in
-        } else {
-            0.0
-        };
+        let dv_air =
+            R_AIR_JKGK * (mdot_air * t_air + m_air * dt_air) / p_in - v_air * dp_in_dt / p_in;
 
         // ---- Forces ----
         let wind = self.wind.at(altitude) + state.gust_ned_mps;

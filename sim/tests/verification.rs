@@ -941,3 +941,35 @@ fn launch_acceleration_is_free_lift_over_total_inertia_with_virtual_mass() {
         );
     }
 }
+
+/// Regression: the work account skipped P dV whenever the ballonet was exactly empty, so
+/// the first air blown back into an empty ballonet did no work on the account (an RK4
+/// stage taken at zero mass with the flow already positive).
+#[test]
+fn work_account_counts_air_blown_into_an_empty_ballonet() {
+    let mut cfg = Config::default();
+    calm(&mut cfg);
+    cfg.integration.rate_hz = 1.0;
+    let model = Model::new(&cfg);
+    let mut s = released_at_float(&model, TABLE1_AIR_KG);
+    run(&model, &mut s, 40, |_| -0.5, |_, _| {});
+    assert_eq!(s.ballonet_air_kg(), 0.0);
+    let w0 = s.energy_accounts_j()[3];
+    let o = model.outputs(&s, &Actuators::default());
+    let (mut p_prev, mut v_prev, mut pdv) = (o.internal_pressure_pa, o.ballonet_volume_m3, 0.0);
+    run(
+        &model,
+        &mut s,
+        6,
+        |_| 0.5,
+        |_, o| {
+            pdv += 0.5 * (o.internal_pressure_pa + p_prev) * (o.ballonet_volume_m3 - v_prev);
+            p_prev = o.internal_pressure_pa;
+            v_prev = o.ballonet_volume_m3;
+        },
+    );
+    let w = s.energy_accounts_j()[3] - w0;
+    println!("refill from empty: W_air account {w:.1} J, trapezoid P dV {pdv:.1} J");
+    assert!(s.ballonet_air_kg() > 0.5);
+    assert!((w / pdv - 1.0).abs() < 1e-3, "{w} vs {pdv}");
+}
