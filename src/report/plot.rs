@@ -294,6 +294,16 @@ fn draw_panel<DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
 
+    // One data pixel, in data units: lines are drawn three times, shifted by a pixel
+    // right and up, for a 2 px look. `plotters` draws wider strokes as one mitred
+    // polygon per path, which leaves holes in dense zig-zags and shoots spikes far
+    // outside the plot at sharp reversals (a one-sample `dp_pa` spike), so every stroke
+    // here is 1 px.
+    let (plot_w, plot_h) = chart.plotting_area().dim_in_pixel();
+    let px_x = (x_range.1 - x_range.0) / f64::from(plot_w.max(1));
+    let px_y = (y_range.1 - y_range.0) / f64::from(plot_h.max(1));
+    let offsets = [(0.0, 0.0), (px_x, 0.0), (0.0, px_y)];
+
     let legend_font = (FAMILY, LEGEND_FONT_PX).into_font().color(&BLACK);
     let legend_y = (LEGEND_HEIGHT_PX / 2) as i32;
     // Legend entries start where the plot's y axis is, so they read as the panel's.
@@ -301,10 +311,16 @@ fn draw_panel<DB: DrawingBackend>(
     for (i, ((header, _), runs)) in columns.iter().zip(&runs).enumerate() {
         let colour = LINE_COLOURS[i % LINE_COLOURS.len()];
         chart
-            .draw_series(
-                runs.iter()
-                    .map(|run| PathElement::new(run.clone(), colour.stroke_width(2))),
-            )
+            .draw_series(runs.iter().flat_map(|run| {
+                offsets.iter().map(move |&(dx, dy)| {
+                    PathElement::new(
+                        run.iter()
+                            .map(|&(x, y)| (x + dx, y + dy))
+                            .collect::<Vec<_>>(),
+                        colour.stroke_width(1),
+                    )
+                })
+            }))
             .map_err(err)?;
 
         let label = if runs.is_empty() {
