@@ -249,7 +249,7 @@ fn run(
             });
             next += 1;
         }
-        if i % sample_every == 0 {
+        if i.is_multiple_of(sample_every) {
             write_row(&mut w, &sim)?;
         }
         if i == steps {
@@ -264,7 +264,7 @@ fn run(
             );
             break;
         }
-        if i % 10_000 == 0 {
+        if i.is_multiple_of(10_000) {
             bar.set_position(i);
             bar.set_message(format!("{:.0} s", sim.time_s()));
         }

@@ -1,0 +1,592 @@
+//! The flight core: modes, arming, release, targets, missions, and the control pipeline
+//! estimator -> controller -> envelope protection -> blower. Pure: no sockets, no
+//! clocks. The caller feeds sensor readings with their timestamps and gets the actuator
+//! command; ground-station requests arrive as method calls and are refused with a reason.
+//!
+//! Product rules:
+//! - The vehicle starts held on the ground. Arming alone does not release it; a takeoff
+//!   command or a mission start does (the "autonomous vertical takeoff").
+//! - Targets are metres AMSL; out-of-range or non-finite targets are refused and the
+//!   previous target stays.
+//! - Every blower command, manual ones included, passes the envelope protection.
+
+use serde::Serialize;
+
+use crate::control::protection::{EnvelopeProtection, ProtectionAction};
+use crate::control::{ControlOutput, Controller, ControllerKind};
+use crate::estimator::{Estimate, Estimator, Measurements};
+use crate::mission::{Executor, ExecutorConfig, MissionItem, MissionLimits, Plan, validate};
+use crate::vehicle::VehicleParams;
+
+/// Flight modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightMode {
+    /// Blower by operator command (still protected).
+    Manual,
+    /// Hold / guided: fly to the current altitude target.
+    AltitudeHold,
+    /// Fly the mission.
+    Mission,
+}
+
+impl FlightMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Manual => "MANUAL",
+            Self::AltitudeHold => "ALTHOLD",
+            Self::Mission => "MISSION",
+        }
+    }
+}
+
+/// Why a request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    #[error("altitude {value} m is out of range: allowed [{min:.0}, {max:.0}] m AMSL")]
+    AltitudeOutOfRange { value: f64, min: f64, max: f64 },
+    #[error("blower flow {value} kg/s is out of range: allowed [-{max}, {max}] kg/s")]
+    FlowOutOfRange { value: f64, max: f64 },
+    #[error("vehicle is not armed")]
+    NotArmed,
+    #[error("no mission loaded")]
+    NoMission,
+    #[error("refusing to disarm in flight")]
+    InFlight,
+    #[error("{0}")]
+    Mission(String),
+    #[error("manual blower command needs MANUAL mode")]
+    NotManual,
+}
+
+/// Events for the operator (STATUSTEXT on MAVLink).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Event {
+    pub time_s: f64,
+    /// MAV_SEVERITY-like: 0 emergency .. 6 info.
+    pub severity: u8,
+    pub text: String,
+}
+
+/// Mission progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionState {
+    NoMission,
+    NotStarted,
+    Active,
+    Paused,
+    Complete,
+}
+
+/// Tunable settings (the parameters of the autopilot).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Settings {
+    pub controller: ControllerKind,
+    /// Control period, s (paper: 1 s).
+    pub control_period_s: f64,
+    /// Paper controller: threshold per period, Pa.
+    pub paper_threshold_pa: f64,
+    pub executor: ExecutorConfig,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            controller: ControllerKind::Cascade,
+            control_period_s: 1.0,
+            paper_threshold_pa: 20.0,
+            executor: ExecutorConfig::default(),
+        }
+    }
+}
+
+/// What the core asks of the hardware.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ActuatorCommand {
+    pub blower_cmd_kgs: f64,
+    /// Release the launch hold (latched once set).
+    pub release: bool,
+}
+
+/// The autopilot's state and logic.
+#[derive(Debug, Clone)]
+pub struct Autopilot {
+    params: VehicleParams,
+    settings: Settings,
+    estimator: Estimator,
+    controller: Controller,
+    protection: EnvelopeProtection,
+    armed: bool,
+    released: bool,
+    mode: FlightMode,
+    target_altitude_m: Option<f64>,
+    manual_blower_kgs: f64,
+    mission_items: Vec<MissionItem>,
+    mission: Option<Executor>,
+    mission_state: MissionState,
+    mission_started_s: f64,
+    mission_current: u16,
+    reached: Vec<u16>,
+    last_control_s: Option<f64>,
+    last_sample_s: Option<f64>,
+    raw_cmd_kgs: f64,
+    output: ControlOutput,
+    command: ActuatorCommand,
+    protection_action: ProtectionAction,
+    events: Vec<Event>,
+    now_s: f64,
+    link_lost: bool,
+}
+
+impl Autopilot {
+    pub fn new(params: VehicleParams, settings: Settings) -> Self {
+        let mut controller = Controller::new(settings.controller, params);
+        if let Controller::Paper(p) = &mut controller {
+            p.cfg.threshold_pa = settings.paper_threshold_pa;
+        }
+        Self {
+            params,
+            settings,
+            estimator: Estimator::new(params),
+            controller,
+            protection: {
+                let mut p = EnvelopeProtection::new(params.dp_limit_pa, params.blower_max_flow_kgs);
+                p.blower_time_constant_s = params.blower_time_constant_s;
+                p
+            },
+            armed: false,
+            released: false,
+            mode: FlightMode::AltitudeHold,
+            target_altitude_m: None,
+            manual_blower_kgs: 0.0,
+            mission_items: Vec::new(),
+            mission: None,
+            mission_state: MissionState::NoMission,
+            mission_started_s: 0.0,
+            mission_current: 0,
+            reached: Vec::new(),
+            last_control_s: None,
+            last_sample_s: None,
+            raw_cmd_kgs: 0.0,
+            output: ControlOutput::default(),
+            command: ActuatorCommand {
+                blower_cmd_kgs: 0.0,
+                release: false,
+            },
+            protection_action: ProtectionAction::None,
+            events: Vec::new(),
+            now_s: 0.0,
+            link_lost: false,
+        }
+    }
+
+    // ---- Accessors ----
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.estimator.estimate()
+    }
+    pub fn is_armed(&self) -> bool {
+        self.armed
+    }
+    pub fn is_released(&self) -> bool {
+        self.released
+    }
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+    pub fn target_altitude_m(&self) -> Option<f64> {
+        self.target_altitude_m
+    }
+    pub fn control_output(&self) -> &ControlOutput {
+        &self.output
+    }
+    pub fn command(&self) -> &ActuatorCommand {
+        &self.command
+    }
+    pub fn protection_action(&self) -> ProtectionAction {
+        self.protection_action
+    }
+    pub fn mission_items(&self) -> &[MissionItem] {
+        &self.mission_items
+    }
+    pub fn mission_state(&self) -> MissionState {
+        self.mission_state
+    }
+    pub fn mission_current(&self) -> u16 {
+        self.mission_current
+    }
+    /// Mission items completed since the last call (MISSION_ITEM_REACHED).
+    pub fn take_reached(&mut self) -> Vec<u16> {
+        std::mem::take(&mut self.reached)
+    }
+    /// Operator events since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+    pub fn time_s(&self) -> f64 {
+        self.now_s
+    }
+
+    fn event(&mut self, severity: u8, text: impl Into<String>) {
+        self.events.push(Event {
+            time_s: self.now_s,
+            severity,
+            text: text.into(),
+        });
+    }
+
+    /// The altitudes a target may have.
+    pub fn limits(&self) -> MissionLimits {
+        MissionLimits {
+            home_altitude_m: self.params.home_altitude_m,
+            min_altitude_m: self.params.min_altitude_m(),
+            max_altitude_m: self.params.max_altitude_m(),
+        }
+    }
+
+    fn check_altitude(&self, altitude_m: f64) -> Result<f64, Refusal> {
+        let l = self.limits();
+        if altitude_m.is_finite()
+            && altitude_m >= l.min_altitude_m
+            && altitude_m <= l.max_altitude_m
+        {
+            Ok(altitude_m)
+        } else {
+            Err(Refusal::AltitudeOutOfRange {
+                value: altitude_m,
+                min: l.min_altitude_m,
+                max: l.max_altitude_m,
+            })
+        }
+    }
+
+    // ---- Settings ----
+    /// Replaces parameters and settings (after a PARAM_SET). The controller is rebuilt
+    /// if its kind changed.
+    pub fn reconfigure(&mut self, params: VehicleParams, settings: Settings) {
+        let rebuild = settings.controller != self.settings.controller
+            || settings.paper_threshold_pa != self.settings.paper_threshold_pa;
+        self.params = params;
+        self.settings = settings;
+        self.estimator.set_params(params);
+        if rebuild {
+            self.controller = Controller::new(settings.controller, params);
+            if let Controller::Paper(p) = &mut self.controller {
+                p.cfg.threshold_pa = settings.paper_threshold_pa;
+            }
+        } else {
+            self.controller.set_params(params);
+        }
+        self.protection.limit_pa = params.dp_limit_pa;
+        self.protection.max_flow_kgs = params.blower_max_flow_kgs;
+        self.protection.blower_time_constant_s = params.blower_time_constant_s;
+    }
+
+    // ---- Operator requests ----
+    pub fn arm(&mut self, arm: bool) -> Result<(), Refusal> {
+        if arm == self.armed {
+            return Ok(());
+        }
+        if !arm && self.released {
+            return Err(Refusal::InFlight);
+        }
+        self.armed = arm;
+        self.event(6, if arm { "Armed" } else { "Disarmed" });
+        Ok(())
+    }
+
+    /// Forced disarm (MAVLink magic 21196): allowed in flight, the blower stops.
+    pub fn force_disarm(&mut self) {
+        self.armed = false;
+        self.event(4, "Disarmed by force: blower stopped");
+    }
+
+    /// NAV_TAKEOFF: release and climb to `altitude_m` (AMSL).
+    pub fn takeoff(&mut self, altitude_m: f64) -> Result<(), Refusal> {
+        let alt = self.check_altitude(altitude_m)?;
+        if !self.armed {
+            return Err(Refusal::NotArmed);
+        }
+        self.target_altitude_m = Some(alt);
+        self.mode = FlightMode::AltitudeHold;
+        if !self.released {
+            self.released = true;
+            self.event(6, format!("Takeoff: released, climbing to {alt:.0} m"));
+        }
+        Ok(())
+    }
+
+    /// A new altitude target (DO_CHANGE_ALTITUDE, DO_REPOSITION, position target).
+    /// Switches a mission or manual vehicle to altitude hold.
+    pub fn set_target_altitude(&mut self, altitude_m: f64) -> Result<(), Refusal> {
+        let alt = self.check_altitude(altitude_m)?;
+        self.target_altitude_m = Some(alt);
+        if self.mode != FlightMode::AltitudeHold {
+            self.set_mode(FlightMode::AltitudeHold)?;
+        }
+        Ok(())
+    }
+
+    pub fn set_mode(&mut self, mode: FlightMode) -> Result<(), Refusal> {
+        if mode == self.mode {
+            return Ok(());
+        }
+        match mode {
+            FlightMode::Mission => {
+                if self.mission.is_none() {
+                    return Err(Refusal::NoMission);
+                }
+                if self.mission_state == MissionState::Paused {
+                    self.mission_state = MissionState::Active;
+                }
+            }
+            FlightMode::AltitudeHold => {
+                if self.mission_state == MissionState::Active {
+                    self.mission_state = MissionState::Paused;
+                }
+                if self.target_altitude_m.is_none() {
+                    self.target_altitude_m = self.estimate().map(|e| e.altitude_m);
+                }
+            }
+            FlightMode::Manual => {
+                if self.mission_state == MissionState::Active {
+                    self.mission_state = MissionState::Paused;
+                }
+                self.manual_blower_kgs = 0.0;
+            }
+        }
+        self.event(6, format!("Mode {} -> {}", self.mode.name(), mode.name()));
+        self.mode = mode;
+        Ok(())
+    }
+
+    /// Manual blower flow (kg/s), only in MANUAL mode.
+    pub fn manual_blower(&mut self, flow_kgs: f64) -> Result<(), Refusal> {
+        let max = self.params.blower_max_flow_kgs;
+        if !flow_kgs.is_finite() || flow_kgs.abs() > max {
+            return Err(Refusal::FlowOutOfRange {
+                value: flow_kgs,
+                max,
+            });
+        }
+        if self.mode != FlightMode::Manual {
+            return Err(Refusal::NotManual);
+        }
+        self.manual_blower_kgs = flow_kgs;
+        Ok(())
+    }
+
+    /// Validates and installs a mission. The previous mission stays on error.
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        let plan = validate(&items, &self.limits()).map_err(|e| Refusal::Mission(e.to_string()))?;
+        self.install_plan(items, plan)
+    }
+
+    fn install_plan(&mut self, items: Vec<MissionItem>, plan: Plan) -> Result<(), Refusal> {
+        let exec = Executor::new(plan, self.settings.executor)
+            .map_err(|e| Refusal::Mission(e.to_string()))?;
+        let n = items.len();
+        self.mission_items = items;
+        self.mission = Some(exec);
+        self.mission_current = 0;
+        self.mission_state = if n == 0 {
+            MissionState::NoMission
+        } else {
+            MissionState::NotStarted
+        };
+        if self.mode == FlightMode::Mission {
+            self.mission_state = MissionState::Active;
+            self.mission_started_s = self.now_s;
+        }
+        self.event(6, format!("Mission of {n} items accepted"));
+        Ok(())
+    }
+
+    /// Clears the mission (MISSION_CLEAR_ALL).
+    pub fn clear_mission(&mut self) {
+        self.mission_items.clear();
+        self.mission = None;
+        self.mission_state = MissionState::NoMission;
+        if self.mode == FlightMode::Mission {
+            self.mode = FlightMode::AltitudeHold;
+        }
+    }
+
+    /// MISSION_START: releases the vehicle if held and flies the mission from item 0.
+    pub fn start_mission(&mut self) -> Result<(), Refusal> {
+        if self.mission.is_none() || self.mission_items.is_empty() {
+            return Err(Refusal::NoMission);
+        }
+        if !self.armed {
+            return Err(Refusal::NotArmed);
+        }
+        if self.mission_state == MissionState::Active && self.mode == FlightMode::Mission {
+            return Ok(()); // idempotent
+        }
+        if let Some(m) = &mut self.mission {
+            let _ = m.set_current(0);
+        }
+        self.mission_current = 0;
+        self.mission_started_s = self.now_s;
+        self.mission_state = MissionState::Active;
+        if !self.released {
+            self.released = true;
+            self.event(6, "Mission start: released");
+        }
+        if self.mode != FlightMode::Mission {
+            self.event(6, format!("Mode {} -> MISSION", self.mode.name()));
+            self.mode = FlightMode::Mission;
+        }
+        Ok(())
+    }
+
+    /// MISSION_SET_CURRENT.
+    pub fn set_mission_current(&mut self, seq: u16) -> Result<(), Refusal> {
+        let m = self.mission.as_mut().ok_or(Refusal::NoMission)?;
+        m.set_current(seq)
+            .map_err(|e| Refusal::Mission(e.to_string()))?;
+        self.mission_current = seq;
+        if self.mission_state == MissionState::Complete {
+            self.mission_state = MissionState::Active;
+        }
+        Ok(())
+    }
+
+    /// The simulator link was lost (true) or came back (false).
+    pub fn set_link_lost(&mut self, lost: bool) {
+        if lost != self.link_lost {
+            self.link_lost = lost;
+            if lost {
+                self.event(2, "Sensor link lost: failsafe, blower stopped");
+            } else {
+                self.event(5, "Sensor link restored: resuming");
+            }
+        }
+    }
+
+    pub fn link_lost(&self) -> bool {
+        self.link_lost
+    }
+
+    // ---- The control pipeline ----
+    /// Feeds one set of sensor readings; returns the actuator command to hold.
+    pub fn on_measurements(&mut self, m: &Measurements) -> ActuatorCommand {
+        if m.time_s.is_finite() {
+            self.now_s = m.time_s;
+        }
+        let Some(est) = self.estimator.update(m) else {
+            return self.command;
+        };
+        let sample_dt = self
+            .last_sample_s
+            .map_or(0.0, |t| (est.time_s - t).max(0.0));
+        self.last_sample_s = Some(est.time_s);
+        let due = match self.last_control_s {
+            None => true,
+            Some(t) => est.time_s - t >= self.settings.control_period_s - 1e-9,
+        };
+        if due {
+            self.control(&est);
+        }
+        self.protect(&est, m.blower_flow_kgs, sample_dt)
+    }
+
+    /// One control period: mission executor, then the controller (or the manual command).
+    fn control(&mut self, est: &Estimate) {
+        let dt = self
+            .last_control_s
+            .map_or(self.settings.control_period_s, |t| est.time_s - t);
+        self.last_control_s = Some(est.time_s);
+
+        if self.mode == FlightMode::Mission
+            && self.mission_state == MissionState::Active
+            && let Some(exec) = &mut self.mission
+        {
+            {
+                let out = exec.step(
+                    est.time_s - self.mission_started_s,
+                    est.altitude_m,
+                    est.vertical_speed_mps,
+                );
+                if let Some(t) = out.target_altitude_m {
+                    let min = self.params.landing_altitude_m();
+                    self.target_altitude_m = Some(t.max(min));
+                }
+                for seq in &out.reached {
+                    self.events.push(Event {
+                        time_s: self.now_s,
+                        severity: 6,
+                        text: format!("Mission item {seq} reached"),
+                    });
+                }
+                self.reached.extend_from_slice(&out.reached);
+                if let Some(c) = out.current_seq {
+                    self.mission_current = c;
+                }
+                if out.finished {
+                    self.mission_state = MissionState::Complete;
+                    self.event(6, "Mission complete");
+                }
+            }
+        }
+
+        let flying = self.flying();
+        let (raw, output) = match (self.mode, self.target_altitude_m) {
+            _ if !flying => (0.0, ControlOutput::default()),
+            (FlightMode::Manual, _) => (self.manual_blower_kgs, ControlOutput::default()),
+            (_, Some(target)) => {
+                let out = self.controller.step(est, target, dt);
+                (out.blower_cmd_kgs, out)
+            }
+            (_, None) => (0.0, ControlOutput::default()),
+        };
+        self.output = output;
+        self.raw_cmd_kgs = raw;
+    }
+
+    fn flying(&self) -> bool {
+        self.released && self.armed && !self.link_lost
+    }
+
+    /// The last stage, at every sample: envelope protection on the held command.
+    fn protect(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) -> ActuatorCommand {
+        let dp_per_kg_pa =
+            balloon_sim::atmosphere::R_AIR_JKGK * est.air_temperature_k / self.params.volume_m3;
+        let (cmd, action) = self.protection.apply(
+            self.raw_cmd_kgs,
+            est.dp_pa,
+            est.ballonet_air_kg,
+            flow_kgs,
+            dp_per_kg_pa,
+            dt_s,
+        );
+        if action != self.protection_action
+            && matches!(action, ProtectionAction::Deflate | ProtectionAction::Hold)
+        {
+            let sev = if action == ProtectionAction::Deflate {
+                3
+            } else {
+                4
+            };
+            self.event(sev, format!("Envelope protection: {}", action.describe()));
+        }
+        self.protection_action = action;
+        // Disarmed or link lost: blower stopped unless protection must deflate.
+        let cmd = if self.flying() || action == ProtectionAction::Deflate {
+            cmd
+        } else {
+            0.0
+        };
+        self.command = ActuatorCommand {
+            blower_cmd_kgs: cmd,
+            release: self.released,
+        };
+        self.command
+    }
+}
