@@ -217,48 +217,58 @@ fn atmosphere_matches_the_published_us76_table() {
 
 #[test]
 fn slack_ascent_without_heat_transfer_follows_both_adiabats() {
-    let mut cfg = Config::default();
-    no_heat(&mut cfg);
     // Without heat the helium cools at its own adiabatic lapse (13.7 K/km, against the
     // troposphere's 6.5): the Table 1 vehicle, with its 4 kg of free lift, stalls near
-    // 1.4 km. A lighter structure and pod carry this one through the tropopause and the
-    // lower stratosphere to the ceiling, so that the test spans two atmosphere layers.
-    cfg.envelope.structure_mass_kg = 20.0;
-    cfg.pod.mass_kg = 5.0;
-    let model = Model::new(&cfg);
-    let atm = *model.atmosphere();
-    let mut s = model.initial_state();
-    model.release(&mut s);
-    let a0 = atm.at(cfg.launch.altitude_m);
-    let (p0, t0) = (a0.pressure_pa, a0.temperature_k);
-    let k_he = cfg.gas.helium_gas_constant_jkgk / cfg.gas.helium_cp_jkgk;
-    let k_air = R_AIR_JKGK / cfg.gas.air_cp_jkgk;
-    let (mut worst_he, mut worst_air, mut top) = (0.0f64, 0.0f64, 0.0);
-    let mut coldest_he = 0.0f64;
-    let act = Actuators::default();
-    for _ in 0..200_000 {
-        model.step(&mut s, &act, cfg.step_s());
-        let o = model.outputs(&s, &act);
-        if o.regime != Regime::Slack {
-            break;
+    // 1.4 km and bobs there, still slack. A lighter structure and pod carry the second
+    // vehicle through the tropopause into the 20-32 km layer (it stalls near 21.2 km, still
+    // slack, its helium ~134 K below ambient), so that the test spans three layers.
+    for (name, structure_kg, pod_kg, top_range) in [
+        ("Table 1 vehicle", 62.7, 30.0, 1_000.0..2_000.0),
+        ("light vehicle", 20.0, 5.0, 20_000.0..25_000.0),
+    ] {
+        let mut cfg = Config::default();
+        no_heat(&mut cfg);
+        cfg.envelope.structure_mass_kg = structure_kg;
+        cfg.pod.mass_kg = pod_kg;
+        let model = Model::new(&cfg);
+        let atm = *model.atmosphere();
+        let mut s = model.initial_state();
+        model.release(&mut s);
+        let a0 = atm.at(cfg.launch.altitude_m);
+        let (p0, t0) = (a0.pressure_pa, a0.temperature_k);
+        let k_he = cfg.gas.helium_gas_constant_jkgk / cfg.gas.helium_cp_jkgk;
+        let k_air = R_AIR_JKGK / cfg.gas.air_cp_jkgk;
+        let (mut worst_he, mut worst_air, mut top) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut coldest_he, mut slack_steps) = (0.0f64, 0);
+        let act = Actuators::default();
+        for _ in 0..100_000 {
+            model.step(&mut s, &act, cfg.step_s());
+            let o = model.outputs(&s, &act);
+            if o.regime != Regime::Slack {
+                break;
+            }
+            slack_steps += 1;
+            assert_eq!(o.internal_pressure_pa, o.ambient.pressure_pa);
+            let ratio = o.internal_pressure_pa / p0;
+            let e_he = (o.helium_temperature_k / (t0 * ratio.powf(k_he)) - 1.0).abs();
+            let e_air = (o.air_temperature_k / (t0 * ratio.powf(k_air)) - 1.0).abs();
+            worst_he = worst_he.max(e_he);
+            worst_air = worst_air.max(e_air);
+            top = top.max(o.altitude_m);
+            coldest_he = coldest_he.min(o.helium_temperature_k - o.ambient.temperature_k);
         }
-        assert_eq!(o.internal_pressure_pa, o.ambient.pressure_pa);
-        let ratio = o.internal_pressure_pa / p0;
-        let e_he = (o.helium_temperature_k / (t0 * ratio.powf(k_he)) - 1.0).abs();
-        let e_air = (o.air_temperature_k / (t0 * ratio.powf(k_air)) - 1.0).abs();
-        worst_he = worst_he.max(e_he);
-        worst_air = worst_air.max(e_air);
-        top = o.altitude_m;
-        coldest_he = coldest_he.min(o.helium_temperature_k - o.ambient.temperature_k);
+        println!(
+            "adiabats, {name}: {:.0} s slack, highest {top:.0} m; worst relative error T_He \
+             {worst_he:.2e}, T_air {worst_air:.2e}; helium down to {coldest_he:.1} K below \
+             ambient",
+            slack_steps as f64 * cfg.step_s()
+        );
+        assert!(top_range.contains(&top), "{name}: highest point {top} m");
+        assert!(slack_steps > 10_000, "{name}: {slack_steps}");
+        assert!(worst_he < 1e-6 && worst_air < 1e-6);
+        // Errata: without sun the helium of a slack ascent is colder than the ambient air.
+        assert!(coldest_he < -5.0, "{coldest_he}");
     }
-    println!(
-        "adiabats: slack ascent to {top:.0} m, worst relative error T_He {worst_he:.2e}, \
-         T_air {worst_air:.2e}; helium down to {coldest_he:.1} K below ambient"
-    );
-    assert!(top > 15_000.0, "the slack ascent ended at {top} m");
-    assert!(worst_he < 1e-6 && worst_air < 1e-6);
-    // Errata: without sun the helium of a slack ascent is colder than the ambient air.
-    assert!(coldest_he < -50.0, "{coldest_he}");
 }
 
 // ---------------------------------------------------------------------------------------
@@ -791,7 +801,7 @@ fn static_cable_angles_match_corrected_eq38_in_a_steady_relative_wind() {
 // ---------------------------------------------------------------------------------------
 
 #[test]
-fn floats_at_its_ceiling_for_24_hours_without_wind_or_blower() {
+fn floats_for_24_hours_just_above_its_ceiling_without_wind_or_blower() {
     let mut cfg = Config::default();
     calm(&mut cfg);
     let model = Model::new(&cfg);
