@@ -547,10 +547,7 @@ fn inflating_while_venting_keeps_the_air_streams_apart() {
         },
     );
     assert!(both > 100, "blower and valve never ran together ({both})");
-    let [_, q_air, w_air, h_air, ..] = {
-        let a = s.energy_accounts_j();
-        [a[0], a[1], a[3], a[4]]
-    };
+    let [_, q_air, _, w_air, h_air] = s.energy_accounts_j();
     // In and out nearly balance: measure against the gross stream enthalpy, not the net.
     let gross = q_air.abs() + w_air.abs() + ledger.h_gross();
     let (_, u_air) = model.internal_energy_j(&s);
@@ -728,30 +725,22 @@ fn static_cable_angles_match_corrected_eq38_in_a_steady_relative_wind() {
         let h = 1_000.0;
         model.place_at(&mut s, h, TABLE1_AIR_KG);
         model.release(&mut s);
-        let mut max_rate = 0.0f64;
-        run(
-            &model,
-            &mut s,
-            3_000,
-            |_| 0.0,
-            |st, _| {
-                let _ = st;
-            },
-        );
-        // Settled: the pod is at rest in the body frame (which is the world frame here).
+        // 300 s for the swing to damp (the pod's drag damps it within a few periods).
+        run(&model, &mut s, 3_000, |_| 0.0, |_, _| {});
+        // Settled: the pod no longer moves relative to the (captive, level) balloon.
+        let (th0, ph0) = s.pod_angles_rad();
+        let mut drift = 0.0f64;
         run(
             &model,
             &mut s,
             10,
             |_| 0.0,
-            |_, o| {
-                let v_rel = [
-                    o.pod_ned_m[0] - o.position_ned_m[0],
-                    o.pod_ned_m[1] - o.position_ned_m[1],
-                ];
-                max_rate = max_rate.max(v_rel[0].abs().max(v_rel[1].abs()));
+            |st, _| {
+                let (th, ph) = st.pod_angles_rad();
+                drift = drift.max((th - th0).abs()).max((ph - ph0).abs());
             },
         );
+        assert!(drift < 1e-9, "the pod is still swinging: {drift} rad");
         let o = model.outputs(&s, &Actuators::default());
         assert_eq!(o.position_ned_m[2], -h, "the captive balloon moved");
         // Corrected Eq 38: the pod hangs along the external force on it.
