@@ -124,6 +124,8 @@ impl Default for Identity {
 
 /// What one received frame carries.
 #[derive(Debug, Clone, PartialEq)]
+// A parsed message is handled once and dropped; boxing it would only add an allocation.
+#[allow(clippy::large_enum_variant)]
 pub enum Inbound {
     /// A message the dialect parsed.
     Message(MavMessage),
@@ -1117,10 +1119,8 @@ mod tests {
             bytes in proptest::collection::vec(any::<u8>(), 0..600)
         ) {
             let mut consumed = 0usize;
-            for item in super::frames(&bytes) {
-                if let Ok(f) = item {
-                    consumed += f.bytes.len();
-                }
+            for f in super::frames(&bytes).flatten() {
+                consumed += f.bytes.len();
             }
             prop_assert!(consumed <= bytes.len());
         }
