@@ -258,7 +258,7 @@ fn report_summary_json_parses_back_with_targets_and_null_for_never_reached() {
         targets[2]["reached_at_s"].is_null(),
         "30 km is never reached"
     );
-    assert!(targets[2]["hold_rms_error_m"].is_null());
+    assert!(targets[2]["hold_error_m"].is_null());
     for t in targets {
         assert!(t["overshoot_m"].as_f64().expect("overshoot_m") >= 0.0);
     }

@@ -138,7 +138,7 @@ fn run(cli: &Cli) -> Result<()> {
             t.reached_at_s
                 .map_or("never".to_string(), |r| format!("at {r:.0} s")),
             t.overshoot_m,
-            t.hold_rms_error_m
+            t.hold_error_m
                 .map_or("-".to_string(), |h| format!("{h:.2} m"))
         );
     }

@@ -10,6 +10,10 @@
 //!
 //! # Known limitations
 //! - One face only: bold and italic requests fall back to the regular face.
+//! - Letter spacing is uneven by up to about a pixel: `plotters` 0.3.7's `ab_glyph`
+//!   renderer places each glyph's bounding box at the pen position, dropping the glyph's
+//!   left side bearing and sub-pixel offset (`pressu re` at 18 px). Text stays legible;
+//!   a fix belongs upstream.
 //! - Registration is process-global (that is how `plotters` keeps fonts); it happens
 //!   once, on first use, and is safe to call from several threads.
 

@@ -176,7 +176,7 @@ pub struct TargetSummary {
     /// Root-mean-square altitude error over the hold window (the last
     /// [`TargetCriteria::hold_fraction`] of the time between reaching and the segment's
     /// last sample), m; `None` (`null`) if the target was never reached.
-    pub hold_rms_error_m: Option<f64>,
+    pub hold_error_m: Option<f64>,
 }
 
 /// Parameters of [`target_summaries`].
@@ -243,7 +243,7 @@ impl TargetCriteria {
 /// - **overshoot_m**: `max(0, max(direction * e))` over the segment: how far the altitude
 ///   went beyond the target on the far side from where it started (only possible after
 ///   crossing it). 0 without a direction of travel.
-/// - **hold_rms_error_m**: `sqrt(mean(e^2))` over the samples at or after
+/// - **hold_error_m** (RMS): `sqrt(mean(e^2))` over the samples at or after
 ///   `reached + (1 - hold_fraction) * (last - reached)`, `last` being the segment's last
 ///   valid sample time; `None` if never reached.
 ///
@@ -348,7 +348,7 @@ fn summarise_segment(
         }),
     };
 
-    let hold_rms_error_m = reached_at_s.and_then(|reached| {
+    let hold_error_m = reached_at_s.and_then(|reached| {
         let last = samples.last().map_or(reached, |&(t, _)| t);
         let from = reached + (1.0 - criteria.hold_fraction) * (last - reached);
         let (sum_sq, n) = samples
@@ -363,7 +363,7 @@ fn summarise_segment(
         commanded_at_s,
         reached_at_s,
         overshoot_m,
-        hold_rms_error_m,
+        hold_error_m,
     }
 }
 
@@ -406,7 +406,7 @@ mod tests {
         assert!((s.reached_at_s.unwrap() - 95.0).abs() < TOL, "{s:?}");
         assert!((s.overshoot_m - 30.0).abs() < TOL, "{s:?}");
         // Hold window: t >= 95 + 0.5 * (299 - 95) = 197, all +-5 m.
-        assert!((s.hold_rms_error_m.unwrap() - 5.0).abs() < TOL, "{s:?}");
+        assert!((s.hold_error_m.unwrap() - 5.0).abs() < TOL, "{s:?}");
     }
 
     #[test]
@@ -429,11 +429,11 @@ mod tests {
         let s = target_summaries(&t, &target, &altitude, &TargetCriteria::default()).unwrap();
         assert_eq!(s.len(), 1);
         assert_eq!(s[0].reached_at_s, None);
-        assert_eq!(s[0].hold_rms_error_m, None);
+        assert_eq!(s[0].hold_error_m, None);
         assert_eq!(s[0].overshoot_m, 0.0);
         let json = serde_json::to_value(&s[0]).unwrap();
         assert!(json["reached_at_s"].is_null());
-        assert!(json["hold_rms_error_m"].is_null());
+        assert!(json["hold_error_m"].is_null());
     }
 
     #[test]
@@ -457,7 +457,7 @@ mod tests {
         assert_eq!(s.len(), 2);
         assert_eq!(s[0].overshoot_m, 0.0);
         assert!((s[0].reached_at_s.unwrap() - 47.5).abs() < TOL, "{s:?}");
-        assert_eq!(s[0].hold_rms_error_m, Some(0.0));
+        assert_eq!(s[0].hold_error_m, Some(0.0));
         assert_eq!(s[1].altitude_m, 500.0);
         assert_eq!(s[1].commanded_at_s, 100.0);
         // Lowest point: 1,000 - 26 * 19 = 506 at t = 119, then 500: no undershoot yet.
@@ -485,7 +485,7 @@ mod tests {
         // e goes -10 -> +10 between t = 5 and 6; it enters the band (e = -1) at 5.45.
         assert!((s[0].reached_at_s.unwrap() - 5.45).abs() < TOL, "{s:?}");
         assert_eq!(s[0].overshoot_m, 10.0);
-        assert_eq!(s[0].hold_rms_error_m, Some(10.0));
+        assert_eq!(s[0].hold_error_m, Some(10.0));
     }
 
     #[test]
@@ -501,10 +501,10 @@ mod tests {
         // Started above: direction down, 290 is 10 m beyond.
         assert_eq!(s[0].overshoot_m, 10.0);
         // Window from 1 + 0.5 * (3 - 1) = 2: only the sample at t = 3 (t = 2 is NaN).
-        assert_eq!(s[0].hold_rms_error_m, Some(10.0));
+        assert_eq!(s[0].hold_error_m, Some(10.0));
         assert_eq!(s[1].commanded_at_s, 5.0);
         assert_eq!(s[1].overshoot_m, 0.0);
-        assert_eq!(s[1].hold_rms_error_m, Some(0.0));
+        assert_eq!(s[1].hold_error_m, Some(0.0));
     }
 
     #[test]
