@@ -12,6 +12,7 @@
 //!   executor, and the QGroundControl `.plan` / `QGC WPL 110` loaders.
 //! - [`autopilot`]: the flight core: modes, arming, release, targets, the control
 //!   pipeline. Pure; the processes wrap it.
+//! - [`params`]: the parameter table (REAL32 on the wire), ranges, atomic persistence.
 //! - [`sitl`]: the in-process closed loop (model + sensors + core) behind `balloon-sitl`.
 //! - [`report`]: what a closed-loop run writes: time-series CSV, `summary.json`, PNG plots.
 //! - [`mav`]: the only module that touches the `mavlink` crate: framing, UDP endpoints,
@@ -25,6 +26,7 @@ pub mod control;
 pub mod estimator;
 pub mod mav;
 pub mod mission;
+pub mod params;
 pub mod report;
 pub mod sitl;
 pub mod vehicle;

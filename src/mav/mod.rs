@@ -12,6 +12,8 @@
 //!   `COMMAND_ACK` for command ids the dialect lacks. Pure.
 //! - [`tlog`]: the `.tlog` format (big-endian µs timestamp + raw frame) that pymavlink's
 //!   `mavlogdump.py`, MAVExplorer and QGroundControl read.
+//! - [`server`]: the vehicle process: the autopilot core behind ground-station links and the
+//!   simulator (HIL) link; heartbeat, telemetry, commands, parameters.
 //! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
 //!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
 //!
@@ -48,6 +50,7 @@
 pub mod codec;
 pub mod endpoint;
 pub mod link;
+pub mod server;
 pub mod tlog;
 
 /// The dialect the vehicle speaks, re-exported so that conversion code elsewhere in this
