@@ -13,12 +13,15 @@
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
+//! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
+//!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`).
 //! - [`table1`]: the paper's Table 1 recomputed from first principles.
 //!
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
 pub mod atmosphere;
 pub mod config;
+pub mod hil;
 pub mod model;
 pub mod sensors;
 pub mod sim;
