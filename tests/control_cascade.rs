@@ -273,11 +273,10 @@ fn step_run(
     });
     let local = local_superheat(&f.samples[r1.clone()], seg.reach_s);
     let hot_local =
-        minimum_time_superheat_s(&f.params, start_m, to_m, DP_MIN_PA, DP_MAX_PA, |h| local(h));
+        minimum_time_superheat_s(&f.params, start_m, to_m, DP_MIN_PA, DP_MAX_PA, &local);
     let h90 = start_m + 0.9 * (to_m - start_m);
     let plain90 = minimum_time_s(&f.params, start_m, h90, DP_MIN_PA, DP_MAX_PA);
-    let hot90 =
-        minimum_time_superheat_s(&f.params, start_m, h90, DP_MIN_PA, DP_MAX_PA, |h| local(h));
+    let hot90 = minimum_time_superheat_s(&f.params, start_m, h90, DP_MIN_PA, DP_MAX_PA, &local);
     let max_w = f.samples[r1.clone()]
         .iter()
         .map(|s| s.w.abs())
