@@ -312,7 +312,12 @@ async fn udpout_sends_before_it_has_heard_anything() {
     let r = recv(&vehicle).await;
     assert_eq!(r.peer, gcs_addr);
     vehicle.send_to(r.peer, &ping(6)).await.unwrap();
-    assert_eq!(read_one(&gcs).await.message, Inbound::Message(ping(6)));
+    let reply = read_one(&gcs).await;
+    assert_eq!(reply.message, Inbound::Message(ping(6)));
+    assert_eq!(
+        reply.header.sequence, 1,
+        "the remote's sequence goes on from the heartbeat, no jump when it is heard"
+    );
 }
 
 #[tokio::test]

@@ -31,6 +31,9 @@ use super::tlog::{TlogError, TlogWriter};
 /// Receive buffer size: the largest UDP payload, so no datagram is ever cut short.
 const RECV_BUFFER_LEN: usize = 65_536;
 
+/// Linux's errno for "message too long".
+const EMSGSIZE: i32 = 90;
+
 /// How often buffered tlog records are flushed to the OS at most. A crash loses at most this
 /// much log; a flush per datagram would be one syscall per telemetry message.
 const TLOG_FLUSH_INTERVAL: Duration = Duration::from_secs(1);
@@ -171,8 +174,8 @@ pub fn classify_io(err: &io::Error) -> Severity {
         Interrupted | WouldBlock | TimedOut => Severity::Transient,
         ConnectionRefused | ConnectionReset | ConnectionAborted | HostUnreachable
         | NetworkUnreachable | NetworkDown | AddrNotAvailable => Severity::Transient,
-        // EMSGSIZE: one oversize datagram.
-        _ if err.raw_os_error() == Some(90) => Severity::Transient,
+        // One datagram too large for the path (EMSGSIZE has no ErrorKind).
+        _ if err.raw_os_error() == Some(EMSGSIZE) => Severity::Transient,
         _ => Severity::Fatal,
     }
 }
@@ -278,7 +281,8 @@ impl MavLink {
     /// Receives the next message. Cancel-safe. Returns an error only when the socket fails in a
     /// way classified [`Severity::Fatal`] or the tlog cannot be written.
     pub async fn recv(&self) -> Result<Received, LinkError> {
-        let mut buf = vec![0u8; RECV_BUFFER_LEN];
+        // Allocated only when the queue is empty and the socket must be read.
+        let mut buf: Vec<u8> = Vec::new();
         loop {
             {
                 let mut state = self.lock();
@@ -288,6 +292,9 @@ impl MavLink {
                 if let Some(received) = state.pending.pop_front() {
                     return Ok(received);
                 }
+            }
+            if buf.is_empty() {
+                buf = vec![0u8; RECV_BUFFER_LEN];
             }
             match self.socket.recv_from(&mut buf).await {
                 Ok((n, peer)) => self.ingest(&buf[..n], peer),
@@ -405,14 +412,18 @@ impl MavLink {
         if let Some(err) = state.tlog_error.take() {
             return Err(err.into());
         }
-        let seq = match state.peers.take_sequence(peer) {
-            Some(seq) => seq,
-            None => {
-                let seq = state.fallback_sequence;
-                state.fallback_sequence = seq.wrapping_add(1);
-                seq
-            }
+        // The udpout remote keeps the counter it started with before it was ever heard, so its
+        // sequence has no jump when it becomes a peer.
+        let peer_seq = if Some(peer) == self.remote {
+            None
+        } else {
+            state.peers.take_sequence(peer)
         };
+        let seq = peer_seq.unwrap_or_else(|| {
+            let seq = state.fallback_sequence;
+            state.fallback_sequence = seq.wrapping_add(1);
+            seq
+        });
         let bytes = encode_with(seq);
         if let Some(tlog) = state.tlog.as_mut() {
             tlog.write_frame(SystemTime::now(), &bytes)?;
@@ -495,7 +506,7 @@ mod tests {
 
     #[test]
     fn classify_io_message_too_long_is_transient() {
-        let e = io::Error::from_raw_os_error(90);
+        let e = io::Error::from_raw_os_error(EMSGSIZE);
         assert_eq!(classify_io(&e), Severity::Transient);
     }
 

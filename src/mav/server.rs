@@ -131,6 +131,7 @@ pub struct Vehicle {
     last_sent: HashMap<u32, Instant>,
     boot: Instant,
     last_readings: Option<Measurements>,
+    statustext_id: u16,
 }
 
 fn text<const N: usize>(s: &str) -> CharArray<N> {
@@ -201,6 +202,7 @@ impl Vehicle {
             last_sent: HashMap::new(),
             boot: Instant::now(),
             last_readings: None,
+            statustext_id: 0,
         })
     }
 
@@ -282,12 +284,7 @@ impl Vehicle {
 
     async fn flush_events(&mut self) {
         for e in self.ap.take_events() {
-            let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-                severity: severity(e.severity),
-                text: text(&e.text),
-                ..Default::default()
-            });
-            self.broadcast(&msg).await;
+            self.statustext(e.severity, &e.text).await;
         }
         for seq in self.ap.take_reached() {
             let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });
@@ -295,13 +292,29 @@ impl Vehicle {
         }
     }
 
-    async fn statustext(&self, sev: u8, s: &str) {
-        let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-            severity: severity(sev),
-            text: text(s),
-            ..Default::default()
-        });
-        self.broadcast(&msg).await;
+    /// STATUSTEXT, split into 50-character chunks sharing an id when longer (MAVLink 2).
+    async fn statustext(&mut self, sev: u8, s: &str) {
+        let chunks: Vec<String> = s
+            .chars()
+            .collect::<Vec<_>>()
+            .chunks(50)
+            .map(|c| c.iter().collect())
+            .collect();
+        let id = if chunks.len() > 1 {
+            self.statustext_id = self.statustext_id.wrapping_add(1).max(1);
+            self.statustext_id
+        } else {
+            0
+        };
+        for (i, chunk) in chunks.iter().enumerate() {
+            let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: severity(sev),
+                text: text(chunk),
+                id,
+                chunk_seq: i as u8,
+            });
+            self.broadcast(&msg).await;
+        }
     }
 
     // ---- Incoming ----
@@ -575,7 +588,10 @@ impl Vehicle {
             }
             cmd::DO_SET_MODE => match self.decode_mode(p[1], p[2]) {
                 Some(mode) => refused(self.ap.set_mode(mode)),
-                None => Some(Refusal::Mission(format!("unknown mode {} / {}", p[1], p[2]))),
+                None => Some(Refusal::Mission(format!(
+                    "unknown mode {} / {}",
+                    p[1], p[2]
+                ))),
             },
             cmd::MISSION_START => refused(self.ap.start_mission()),
             cmd::USER_1_BLOWER => refused(self.ap.manual_blower(f64::from(p[0]))),
