@@ -43,9 +43,9 @@ impl FlightMode {
 /// Why a request was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Refusal {
-    #[error("altitude {value} m is out of range: allowed [{min:.0}, {max:.0}] m AMSL")]
+    #[error("altitude {value} m out of range [{min:.0}, {max:.0}] AMSL")]
     AltitudeOutOfRange { value: f64, min: f64, max: f64 },
-    #[error("blower flow {value} kg/s is out of range: allowed [-{max}, {max}] kg/s")]
+    #[error("blower {value} kg/s out of range [-{max}, {max}]")]
     FlowOutOfRange { value: f64, max: f64 },
     #[error("vehicle is not armed")]
     NotArmed,
