@@ -3,16 +3,22 @@
 //! - `inspect --altitude H`: atmosphere and statics of the configured vehicle, as JSON.
 //! - `run --duration T --out FILE.csv [--blower CSV]`: open-loop model study (no autopilot).
 //! - `table1`: the paper's Table 1 recomputed (markdown).
+//! - `link [--connect HOST:PORT] [--speed X|max] [--duration T] [--out FILE.csv]`: the
+//!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
+//!   `balloon_sim::hil` for the wire contract).
 //!
 //! Exit codes: 0 success, 2 invalid configuration or arguments, 1 other failures.
 
 use std::io::Write;
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use balloon_sim::atmosphere::Atmosphere;
 use balloon_sim::config::Config;
+use balloon_sim::hil::{LinkEnd, LinkOptions};
 use balloon_sim::model::{Actuators, Phase};
+use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 use balloon_sim::statics::VehicleMasses;
 use clap::{Parser, Subcommand};
@@ -61,6 +67,42 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Fly the vehicle for an autopilot over the MAVLink 2 HIL link, in lockstep: sensor
+    /// sets out (HIL_SENSOR last), HIL_ACTUATOR_CONTROLS back (controls[0] = blower kg/s,
+    /// controls[1] = 1 releases the launch hold).
+    Link {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The autopilot's HIL address.
+        #[arg(long, default_value = "127.0.0.1:4560")]
+        connect: String,
+        /// Pacing: X > 0 keeps sim time at most X times wall time (1 = real time);
+        /// `max` runs as fast as the autopilot answers.
+        #[arg(long, default_value = "max", value_parser = parse_speed)]
+        speed: Speed,
+        /// Simulated duration, s (default: until burst or interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Output CSV file (the columns of `run`, at 1 Hz of sim time).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+/// `--speed`: a factor over real time, or unpaced.
+#[derive(Debug, Clone, Copy)]
+struct Speed(Option<f64>);
+
+fn parse_speed(s: &str) -> std::result::Result<Speed, String> {
+    if s.eq_ignore_ascii_case("max") {
+        return Ok(Speed(None));
+    }
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(Speed(Some(x))),
+        _ => Err(format!(
+            "`{s}` is not a speed: expected a number > 0 (1 = real time) or `max`"
+        )),
+    }
 }
 
 /// Errors that map to exit code 2.
@@ -94,6 +136,13 @@ fn main() {
             &out,
             sample_hz,
         ),
+        Command::Link {
+            config,
+            connect,
+            speed,
+            duration,
+            out,
+        } => link(config.as_deref(), &connect, speed, duration, out.as_deref()),
         Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
             print!(
                 "{}",
@@ -221,10 +270,7 @@ fn run(
         Some(p) => load_blower(p)?,
         None => Vec::new(),
     };
-    let file =
-        std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{CSV_HEADER}")?;
+    let mut csv = CsvOut::create(out, 0)?;
 
     let mut sim = Simulator::new(&cfg);
     sim.release();
@@ -250,13 +296,13 @@ fn run(
             next += 1;
         }
         if i.is_multiple_of(sample_every) {
-            write_row(&mut w, &sim)?;
+            csv.row(&sim)?;
         }
         if i == steps {
             break;
         }
         if sim.step() == Phase::Burst {
-            write_row(&mut w, &sim)?;
+            csv.row(&sim)?;
             eprintln!(
                 "balloon-sim: envelope burst at t = {:.1} s (dp > {} Pa)",
                 sim.time_s(),
@@ -270,8 +316,120 @@ fn run(
         }
     }
     bar.finish_and_clear();
-    w.flush()?;
+    csv.flush()?;
     if sim.state.phase == Phase::Burst {
+        bail!("flight ended by an envelope burst; the CSV holds the run up to it");
+    }
+    Ok(())
+}
+
+/// A CSV time series in the columns of [`CSV_HEADER`], shared by `run` and `link`.
+struct CsvOut {
+    w: std::io::BufWriter<std::fs::File>,
+    rows: u64,
+    /// Flush after every this many rows (0: only on [`CsvOut::flush`] and drop).
+    flush_every: u64,
+}
+
+impl CsvOut {
+    fn create(path: &Path, flush_every: u64) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "{CSV_HEADER}")?;
+        if flush_every > 0 {
+            w.flush()?;
+        }
+        Ok(Self {
+            w,
+            rows: 0,
+            flush_every,
+        })
+    }
+
+    fn row(&mut self, sim: &Simulator) -> Result<()> {
+        write_row(&mut self.w, sim)?;
+        self.rows += 1;
+        if self.flush_every > 0 && self.rows.is_multiple_of(self.flush_every) {
+            self.w.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.w.flush()?;
+        Ok(())
+    }
+}
+
+fn link(
+    config: Option<&Path>,
+    connect: &str,
+    speed: Speed,
+    duration_s: Option<f64>,
+    out: Option<&Path>,
+) -> Result<()> {
+    let cfg = load_config(config)?;
+    if let Some(d) = duration_s
+        && (!d.is_finite() || !(0.0..=1.0e7).contains(&d))
+    {
+        return Err(usage(format!(
+            "--duration {d} is out of range: allowed [0, 1e7] s"
+        )));
+    }
+    let peer: SocketAddr = connect
+        .to_socket_addrs()
+        .ok()
+        .and_then(|mut a| a.next())
+        .ok_or_else(|| usage(format!("--connect `{connect}` is not a HOST:PORT address")))?;
+    let local: SocketAddr = if peer.is_ipv4() {
+        "0.0.0.0:0"
+    } else {
+        "[::]:0"
+    }
+    .parse()?;
+    let socket = UdpSocket::bind(local).context("cannot bind a UDP socket")?;
+    // 1 Hz of sim time; flushed on every row so that an interrupted link loses nothing.
+    let sample_every = cfg.integration.rate_hz.round().max(1.0) as u64;
+    let mut csv = out.map(|p| CsvOut::create(p, 1)).transpose()?;
+
+    let mut sim = Simulator::new(&cfg);
+    let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
+    let opts = LinkOptions {
+        speed: speed.0,
+        duration_s,
+        ..LinkOptions::new(peer)
+    };
+    eprintln!(
+        "balloon-sim: HIL link from {} to {peer}",
+        socket.local_addr()?
+    );
+    let mut instant = 0u64;
+    let summary = balloon_sim::hil::run_link(&mut sim, &mut sensors, &socket, &opts, |sim| {
+        let burst = sim.state.phase == Phase::Burst;
+        if let Some(csv) = csv.as_mut()
+            && (burst || instant.is_multiple_of(sample_every))
+        {
+            csv.row(sim).map_err(std::io::Error::other)?;
+        }
+        instant += 1;
+        Ok(())
+    })?;
+    if let Some(csv) = csv.as_mut() {
+        csv.flush()?;
+    }
+    eprintln!(
+        "balloon-sim: link ended at t = {:.1} s after {} steps ({} resends)",
+        sim.time_s(),
+        summary.steps,
+        summary.resends
+    );
+    if summary.end == LinkEnd::Burst {
+        eprintln!(
+            "balloon-sim: envelope burst at t = {:.1} s (dp > {} Pa)",
+            sim.time_s(),
+            cfg.envelope.burst_dp_pa
+        );
         bail!("flight ended by an envelope burst; the CSV holds the run up to it");
     }
     Ok(())
