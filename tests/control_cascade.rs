@@ -374,9 +374,11 @@ fn climb_10_to_15_km_perfect_sensors() {
         "{}",
         seg.reach_s
     );
-    // Faster than the full-regime bound (with or without superheat): the cascade vents
-    // the ballonet to the neutral air of 15 km and climbs slack (dp = 0), where the
-    // lightness is not capped by (dp_eq - dp_min) V / (R T). See docs/control.md.
+    // The cascade vents the ballonet to the neutral air of 15 km and climbs slack (dp = 0),
+    // faster than the full-regime-only estimate (the test's own superheat-aware helper).
+    // `bound::minimum_time_s` allows the slack climb on the smallest body (empty ballonet),
+    // so it is a true lower bound: the run is above it, but ~30 % above, because emptying
+    // ~280 kg of ballonet air at 0.5 kg/s takes ~560 s that the bound does not charge.
     assert!(seg.min_dp_pa < 1.0, "went slack: min dp {}", seg.min_dp_pa);
     assert!(
         seg.reach_s < 0.95 * b.hot_local,
@@ -385,12 +387,17 @@ fn climb_10_to_15_km_perfect_sensors() {
         b.hot_local
     );
     assert!(
-        seg.reach_s > 0.75 * b.hot_local,
-        "{} vs {}",
+        seg.reach_s > b.plain,
+        "{} vs lower bound {}",
         seg.reach_s,
-        b.hot_local
+        b.plain
     );
-    assert!(seg.reach_s < b.plain, "{} vs {}", seg.reach_s, b.plain);
+    assert!(
+        seg.reach_s < 1.4 * b.plain,
+        "{} vs lower bound {}",
+        seg.reach_s,
+        b.plain
+    );
 }
 
 #[test]

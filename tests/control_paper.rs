@@ -253,49 +253,6 @@ fn literal_target_reading_asks_for_far_more_than_the_envelope_limit() {
     );
 }
 
-/// Corrected law, 20 -> 10 km in sunlight: crosses 10 km (within 50 m at ~8960 s) but
-/// does not stop; 9.47 km after 12000 s and still sinking. The commanded dp sits at the
-/// 450 Pa clamp in every period and protection holds inflation 92 % of the time: Eq 44
-/// assumes gases at ambient temperature, so its air mass makes ~720 Pa with the
-/// superheated gases.
-#[test]
-fn corrected_law_reaches_10_km_but_does_not_hold_it() {
-    let s = fly(
-        PaperConfig::corrected(),
-        20_000.0,
-        10_000.0,
-        SETTLE_S,
-        12_000.0,
-    );
-    assert!(!s.burst);
-    let t = s.reached_s.expect("reaches 10 km");
-    assert!(t > 7_000.0 && t < 11_000.0, "{t}");
-    assert!(s.final_alt_m < 9_700.0, "{}", s.final_alt_m);
-    assert!((s.max_dp_cmd_pa - 450.0).abs() < 1e-9);
-    assert!(s.max_implied_dp_pa > 600.0, "{}", s.max_implied_dp_pa);
-    assert!(hold_fraction(&s) > 0.8, "{:?}", s.protection);
-    assert!(s.max_dp_pa < 500.0, "{}", s.max_dp_pa);
-}
-
-/// Without sun the corrected law still does not hold: it passes 10 km and sinks to
-/// ~3.3 km; asked for 15 km from 10 km it passes 15 km and falls back to ~8.3 km.
-#[test]
-fn corrected_law_without_sun_does_not_hold_either() {
-    for (a, b, below) in [
-        (20_000.0, 10_000.0, 8_000.0),
-        (10_000.0, 15_000.0, 10_000.0),
-    ] {
-        let mut cfg = Config::default();
-        cfg.sensors.enabled = false;
-        cfg.thermal.solar_flux_wm2 = 0.0;
-        let s = fly_cfg(cfg, PaperConfig::corrected(), a, b, SETTLE_S, 12_000.0);
-        assert!(!s.burst);
-        assert!(s.reached_s.is_some());
-        assert!(s.final_alt_m < below, "{a}->{b}: {}", s.final_alt_m);
-        assert!(s.max_dp_pa < 500.0, "{}", s.max_dp_pa);
-    }
-}
-
 /// Literal, current reading, 10 -> 15 km: a slow climb (13.92 km after 8000 s), calm
 /// (8 sign changes), protection untouched.
 #[test]
@@ -331,10 +288,46 @@ fn literal_target_reading_climbs_to_15_km() {
     assert!(untouched(&s), "{:?}", s.protection);
 }
 
-/// Corrected, 10 -> 15 km in sunlight: never climbs; at 10 km the superheated gases
-/// already make ~440 Pa and the law commands 424-450 Pa, so it sinks (9.27 km at 8000 s).
+/// Corrected law, 20 -> 10 km in sunlight and without sun: reaches 10 km and holds it
+/// (final error ~16 m in sunlight, where the ~440 Pa equilibrium dp leaves little margin
+/// below the 450 Pa clamp; ~0.1 m without sun), dp below the limit, no burst. Regression:
+/// before the measured gas temperatures entered Eqs 39 and 43-44 it sank through 10 km
+/// (Eq 44 with gases at ambient temperature asked for ~720 Pa worth of air in sunlight).
 #[test]
-fn corrected_law_cannot_climb_from_10_km_in_sunlight() {
+fn corrected_law_reaches_and_holds_10_km() {
+    for sun in [1367.0, 0.0] {
+        let mut cfg = Config::default();
+        cfg.sensors.enabled = false;
+        cfg.thermal.solar_flux_wm2 = sun;
+        let s = fly_cfg(
+            cfg,
+            PaperConfig::corrected(),
+            20_000.0,
+            10_000.0,
+            SETTLE_S,
+            12_000.0,
+        );
+        assert!(!s.burst);
+        assert!(s.reached_s.is_some(), "sun {sun}: {s:?}");
+        assert!(
+            (s.final_alt_m - 10_000.0).abs() < 30.0,
+            "sun {sun}: {}",
+            s.final_alt_m
+        );
+        assert!(
+            10_000.0 - s.min_alt_m < 100.0,
+            "sun {sun}: undershoot {}",
+            s.min_alt_m
+        );
+        assert!(s.max_dp_cmd_pa <= 450.0 + 1e-9);
+        assert!(s.max_dp_pa < 500.0, "{}", s.max_dp_pa);
+    }
+}
+
+/// Corrected, 10 -> 15 km in sunlight: climbs and holds (overshoot ~25 m, under 1 % of
+/// the step; final error < 1 m), dp below the limit.
+#[test]
+fn corrected_law_climbs_to_15_km() {
     let s = fly(
         PaperConfig::corrected(),
         10_000.0,
@@ -343,10 +336,8 @@ fn corrected_law_cannot_climb_from_10_km_in_sunlight() {
         8_000.0,
     );
     assert!(!s.burst);
-    assert!(s.reached_s.is_none());
-    assert!(s.max_alt_m < 10_050.0, "{}", s.max_alt_m);
-    assert!(s.final_alt_m < 9_700.0, "{}", s.final_alt_m);
-    assert!(s.min_dp_cmd_pa > 400.0, "{}", s.min_dp_cmd_pa);
-    assert!(hold_fraction(&s) > 0.8, "{:?}", s.protection);
+    assert!(s.reached_s.is_some(), "{s:?}");
+    assert!(s.max_alt_m - 15_000.0 < 50.0, "{}", s.max_alt_m);
+    assert!((s.final_alt_m - 15_000.0).abs() < 5.0, "{}", s.final_alt_m);
     assert!(s.max_dp_pa < 500.0, "{}", s.max_dp_pa);
 }

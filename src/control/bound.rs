@@ -9,19 +9,41 @@
 //! `w_blower(h) = F_max / (k rho g)`. The time of a change from h0 to h1 is at least
 //! `T_min = integral dh / min(w_drag, w_blower)`; the acceleration and braking transients
 //! only add to it, so this is a lower bound. See `docs/control.md`.
+//!
+//! Two refinements make it a bound for the physics as simulated:
+//! - **Superheat.** Warm gases raise the equilibrium difference of a full envelope by
+//!   `(m_He R_He dT_He + m_air R_air dT_air) / V` (with `m_air` the neutral air at h), which
+//!   eats into the heaviness available below `dp_max`.
+//! - **Slack climbs.** A climb may let the envelope go slack; then the lightness is the free
+//!   lift of the helium, which is at least the taut-full lightness. The bound uses the larger.
 
 use balloon_sim::atmosphere::{Atmosphere, R_AIR_JKGK};
 
 use crate::vehicle::VehicleParams;
 
 /// Lower bound of the time (s) to go from `from_m` to `to_m` with the pressure difference
-/// kept in `[dp_min_pa, dp_max_pa]`.
+/// kept at or below `dp_max_pa` (and, for a full climb, at or above `dp_min_pa`), gases at
+/// ambient temperature.
 pub fn minimum_time_s(
     params: &VehicleParams,
     from_m: f64,
     to_m: f64,
     dp_min_pa: f64,
     dp_max_pa: f64,
+) -> f64 {
+    minimum_time_with_superheat_s(params, from_m, to_m, dp_min_pa, dp_max_pa, 0.0, 0.0)
+}
+
+/// As [`minimum_time_s`] with helium and ballonet air warmer than ambient by the given
+/// superheats (K). Infinite if the superheat leaves no heaviness below `dp_max_pa`.
+pub fn minimum_time_with_superheat_s(
+    params: &VehicleParams,
+    from_m: f64,
+    to_m: f64,
+    dp_min_pa: f64,
+    dp_max_pa: f64,
+    superheat_helium_k: f64,
+    superheat_air_k: f64,
 ) -> f64 {
     let atm = Atmosphere::standard();
     let m = params.masses();
@@ -34,18 +56,34 @@ pub fn minimum_time_s(
         let h = from_m + (i as f64 + 0.5) * dh;
         let a = atm.at(h);
         let k = params.volume_m3 / (R_AIR_JKGK * a.temperature_k);
-        let dp_eq = m.equilibrium_dp_pa(&atm, h);
-        let heaviness_kg = if descending {
-            (dp_max_pa - dp_eq) * k
-        } else {
-            (dp_eq - dp_min_pa) * k
+        let air_kg = m.neutral_air_kg(&atm, h).max(0.0);
+        let dp_eq = m.equilibrium_dp_pa(&atm, h)
+            + (params.helium_mass_kg * params.helium_gas_constant_jkgk * superheat_helium_k
+                + air_kg * R_AIR_JKGK * superheat_air_k)
+                / params.volume_m3;
+        let terminal = |heaviness_kg: f64, area_m2: f64| {
+            (2.0 * heaviness_kg.max(0.0) * a.gravity_mps2
+                / (a.density_kgm3 * params.drag_coefficient * area_m2))
+                .sqrt()
         };
-        if heaviness_kg <= 0.0 {
+        let w_drag = if descending {
+            terminal((dp_max_pa - dp_eq) * k, s)
+        } else {
+            // Full and taut: lightness (dp_eq - dp_min) k on the full sphere. Slack: the free
+            // lift of the (warm) helium on the smallest possible body, the helium bubble
+            // alone (an empty ballonet): the faster of the two bounds the climb.
+            let v_he = params.helium_mass_kg
+                * params.helium_gas_constant_jkgk
+                * (a.temperature_k + superheat_helium_k)
+                / a.pressure_pa;
+            let free_lift = a.density_kgm3 * v_he - params.helium_mass_kg - params.fixed_mass_kg();
+            let r = (3.0 * v_he.min(params.volume_m3) / (4.0 * std::f64::consts::PI)).cbrt();
+            let slack_area = std::f64::consts::PI * r * r;
+            terminal((dp_eq - dp_min_pa) * k, s).max(terminal(free_lift, slack_area))
+        };
+        if w_drag <= 0.0 {
             return f64::INFINITY;
         }
-        let w_drag = (2.0 * heaviness_kg * a.gravity_mps2
-            / (a.density_kgm3 * params.drag_coefficient * s))
-            .sqrt();
         let w_blower = params.blower_max_flow_kgs / (k * a.density_kgm3 * a.gravity_mps2);
         t += dh.abs() / w_drag.min(w_blower);
     }
@@ -66,5 +104,10 @@ mod tests {
         assert!(up > 1_500.0 && up < 6_000.0, "{up}");
         // A wider working range can only be faster.
         assert!(minimum_time_s(&p, 20_000.0, 10_000.0, 30.0, 500.0) < down);
+        // Superheat costs heaviness on the way down and adds free lift on the way up.
+        let hot_down = minimum_time_with_superheat_s(&p, 20_000.0, 11_000.0, 30.0, 450.0, 2.0, 2.0);
+        assert!(hot_down > minimum_time_s(&p, 20_000.0, 11_000.0, 30.0, 450.0));
+        let hot_up = minimum_time_with_superheat_s(&p, 10_000.0, 15_000.0, 30.0, 450.0, 2.0, 2.0);
+        assert!(hot_up < up);
     }
 }

@@ -88,8 +88,12 @@ pub struct PaperController {
 #[derive(Debug, Clone, Copy)]
 struct Air {
     p: f64,
+    /// Ambient (displaced) air density.
     rho: f64,
+    /// Helium density at ambient pressure and helium temperature.
     rho_he0: f64,
+    /// Ballonet air density at ambient pressure and ballonet temperature.
+    rho_air_in: f64,
 }
 
 impl PaperController {
@@ -101,19 +105,30 @@ impl PaperController {
         }
     }
 
-    fn air_at(&self, altitude_m: f64) -> Air {
+    /// Standard atmosphere at `altitude_m`, gases at ambient temperature plus the given
+    /// superheats (0 for the literal law).
+    fn air_at(&self, altitude_m: f64, superheat_he_k: f64, superheat_air_k: f64) -> Air {
         let a = self.atm.at(altitude_m);
         Air {
             p: a.pressure_pa,
             rho: a.density_kgm3,
-            rho_he0: a.pressure_pa / (self.params.helium_gas_constant_jkgk * a.temperature_k),
+            rho_he0: a.pressure_pa
+                / (self.params.helium_gas_constant_jkgk * (a.temperature_k + superheat_he_k)),
+            rho_air_in: a.pressure_pa / (R_AIR_JKGK * (a.temperature_k + superheat_air_k)),
         }
     }
 
     /// Eq 39/40: the model pressure difference at `air` with the current volumes.
+    /// With gases at ambient temperature (`rho_air_in = rho`) this is Eq 39 exactly; with
+    /// superheated gases it is the same neutrality condition (Eq 28) solved consistently:
+    /// `dP = P [rho V - m_fixed - rho_He V_He - rho_air V_air] / (rho_He V_He + rho_air V_air)`.
     fn model_dp(&self, air: Air, v_he: f64, v_air: f64) -> f64 {
-        ((air.rho - air.rho_he0) * v_he - self.params.fixed_mass_kg()) * air.p
-            / (air.rho_he0 * v_he + air.rho * v_air)
+        (air.rho * (v_he + v_air)
+            - self.params.fixed_mass_kg()
+            - air.rho_he0 * v_he
+            - air.rho_air_in * v_air)
+            * air.p
+            / (air.rho_he0 * v_he + air.rho_air_in * v_air)
     }
 
     /// The commanded pressure difference of Eq 42 for a current and target difference.
@@ -142,11 +157,20 @@ impl PaperController {
         }
         let v_he = est.helium_volume_m3;
         let v_air = (v.volume_m3 - v_he).max(0.0);
-        let dp_t = self.model_dp(self.air_at(target_altitude_m), v_he, v_air);
+        // The corrected law takes the measured superheats into its gas densities.
+        let (sh_he, sh_air) = if self.cfg.measured_ambient {
+            (
+                est.helium_temperature_k - est.ambient_temperature_k,
+                est.air_temperature_k - est.ambient_temperature_k,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let dp_t = self.model_dp(self.air_at(target_altitude_m, sh_he, sh_air), v_he, v_air);
         let dp_h = if self.cfg.measured_dp {
             est.dp_pa
         } else {
-            self.model_dp(self.air_at(est.altitude_m), v_he, v_air)
+            self.model_dp(self.air_at(est.altitude_m, 0.0, 0.0), v_he, v_air)
         };
         let mut dp_c = Self::threshold_switch(dp_h, dp_t, self.cfg.threshold_pa);
         if self.cfg.clamp {
@@ -158,22 +182,22 @@ impl PaperController {
                 p: est.ambient_pressure_pa,
                 rho: est.ambient_density_kgm3,
                 rho_he0: est.ambient_pressure_pa
-                    / (v.helium_gas_constant_jkgk * est.ambient_temperature_k),
+                    / (v.helium_gas_constant_jkgk * est.helium_temperature_k),
+                rho_air_in: est.ambient_pressure_pa / (R_AIR_JKGK * est.air_temperature_k),
             }
         } else {
             match self.cfg.reading {
-                Reading::Current => self.air_at(est.altitude_m),
-                Reading::Target => self.air_at(target_altitude_m),
+                Reading::Current => self.air_at(est.altitude_m, 0.0, 0.0),
+                Reading::Target => self.air_at(target_altitude_m, 0.0, 0.0),
             }
         };
         let v_he_c = v.helium_mass_kg / (air.rho_he0 * (1.0 + dp_c / air.p));
         let v_air_c = v.volume_m3 - v_he_c;
-        let m_air_c = (air.rho * v_air_c * (1.0 + dp_c / air.p)).max(0.0);
+        let m_air_c = (air.rho_air_in * v_air_c * (1.0 + dp_c / air.p)).max(0.0);
         // Eq 45 and the flow that achieves it within one period.
         let delta_m = est.ballonet_air_kg - m_air_c;
         let period = dt_s.max(1e-3);
         let flow = (-delta_m / period).clamp(-v.blower_max_flow_kgs, v.blower_max_flow_kgs);
-        let _ = R_AIR_JKGK;
         ControlOutput {
             blower_cmd_kgs: flow,
             commanded_dp_pa: dp_c,
@@ -207,7 +231,7 @@ mod tests {
         let a = atm.at(20_000.0);
         let v_he =
             p.helium_mass_kg * p.helium_gas_constant_jkgk * a.temperature_k / (a.pressure_pa + dp);
-        let got = c.model_dp(c.air_at(20_000.0), v_he, p.volume_m3 - v_he);
+        let got = c.model_dp(c.air_at(20_000.0, 0.0, 0.0), v_he, p.volume_m3 - v_he);
         assert!((got - dp).abs() < 1e-6 * dp, "{got} vs {dp}");
     }
 }
