@@ -376,9 +376,9 @@ fn climb_10_to_15_km_perfect_sensors() {
     );
     // The cascade vents the ballonet to the neutral air of 15 km and climbs slack (dp = 0),
     // faster than the full-regime-only estimate (the test's own superheat-aware helper).
-    // `bound::minimum_time_s` allows the slack climb on the smallest body (empty ballonet),
-    // so it is a true lower bound: the run is above it, but ~30 % above, because emptying
-    // ~280 kg of ballonet air at 0.5 kg/s takes ~560 s that the bound does not charge.
+    // `bound::minimum_time_s` allows the slack climb with the ballonet vented at the blower's
+    // rate, so it is a true lower bound: the run is above it, ~15 % above (the bound ignores
+    // the acceleration at the start and the braking at the end).
     assert!(seg.min_dp_pa < 1.0, "went slack: min dp {}", seg.min_dp_pa);
     assert!(
         seg.reach_s < 0.95 * b.hot_local,

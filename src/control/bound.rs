@@ -14,8 +14,13 @@
 //! - **Superheat.** Warm gases raise the equilibrium difference of a full envelope by
 //!   `(m_He R_He dT_He + m_air R_air dT_air) / V` (with `m_air` the neutral air at h), which
 //!   eats into the heaviness available below `dp_max`.
-//! - **Slack climbs.** A climb may let the envelope go slack; then the lightness is the free
-//!   lift of the helium, which is at least the taut-full lightness. The bound uses the larger.
+//! - **Climbs** may let the envelope go slack. The lightness of the gases at ambient
+//!   pressure, `rho (V_He + V_air) - m_He - m_air - m_fixed`, bounds the lightness in either
+//!   regime, and the drag area is that of the gas volume (at most V). The ballonet air can
+//!   only be vented at the blower's rate, from the neutral fill at the start altitude, so the
+//!   climb bound is a time-marching integration: at each instant the faster of "all air
+//!   still aboard" and "vented at full rate since the start" (the speed is monotonic in the
+//!   air mass, so the best feasible air mass is one of the two).
 
 use balloon_sim::atmosphere::{Atmosphere, R_AIR_JKGK};
 
@@ -47,10 +52,13 @@ pub fn minimum_time_with_superheat_s(
 ) -> f64 {
     let atm = Atmosphere::standard();
     let m = params.masses();
+    if to_m > from_m {
+        return climb_time_s(params, from_m, to_m, superheat_helium_k, superheat_air_k);
+    }
+    let _ = dp_min_pa; // a descent is bounded by dp_max only
     let s = params.full_drag_area_m2();
     let n = ((to_m - from_m).abs() / 5.0).ceil().max(1.0) as usize;
     let dh = (to_m - from_m) / n as f64;
-    let descending = to_m < from_m;
     let mut t = 0.0;
     for i in 0..n {
         let h = from_m + (i as f64 + 0.5) * dh;
@@ -61,31 +69,61 @@ pub fn minimum_time_with_superheat_s(
             + (params.helium_mass_kg * params.helium_gas_constant_jkgk * superheat_helium_k
                 + air_kg * R_AIR_JKGK * superheat_air_k)
                 / params.volume_m3;
-        let terminal = |heaviness_kg: f64, area_m2: f64| {
-            (2.0 * heaviness_kg.max(0.0) * a.gravity_mps2
-                / (a.density_kgm3 * params.drag_coefficient * area_m2))
-                .sqrt()
-        };
-        let w_drag = if descending {
-            terminal((dp_max_pa - dp_eq) * k, s)
-        } else {
-            // Full and taut: lightness (dp_eq - dp_min) k on the full sphere. Slack: the free
-            // lift of the (warm) helium on the smallest possible body, the helium bubble
-            // alone (an empty ballonet): the faster of the two bounds the climb.
-            let v_he = params.helium_mass_kg
-                * params.helium_gas_constant_jkgk
-                * (a.temperature_k + superheat_helium_k)
-                / a.pressure_pa;
-            let free_lift = a.density_kgm3 * v_he - params.helium_mass_kg - params.fixed_mass_kg();
-            let r = (3.0 * v_he.min(params.volume_m3) / (4.0 * std::f64::consts::PI)).cbrt();
-            let slack_area = std::f64::consts::PI * r * r;
-            terminal((dp_eq - dp_min_pa) * k, s).max(terminal(free_lift, slack_area))
-        };
-        if w_drag <= 0.0 {
+        let heaviness_kg = (dp_max_pa - dp_eq) * k;
+        if heaviness_kg <= 0.0 {
             return f64::INFINITY;
         }
+        let w_drag = (2.0 * heaviness_kg * a.gravity_mps2
+            / (a.density_kgm3 * params.drag_coefficient * s))
+            .sqrt();
         let w_blower = params.blower_max_flow_kgs / (k * a.density_kgm3 * a.gravity_mps2);
         t += dh.abs() / w_drag.min(w_blower);
+    }
+    t
+}
+
+/// Time-marching climb bound (module doc), 0.5 s steps of terminal speed.
+fn climb_time_s(
+    params: &VehicleParams,
+    from_m: f64,
+    to_m: f64,
+    superheat_helium_k: f64,
+    superheat_air_k: f64,
+) -> f64 {
+    let atm = Atmosphere::standard();
+    let m = params.masses();
+    let air0_kg = m.neutral_air_kg(&atm, from_m).max(0.0);
+    let speed = |h: f64, air_kg: f64| {
+        let a = atm.at(h);
+        let v_he = params.helium_mass_kg
+            * params.helium_gas_constant_jkgk
+            * (a.temperature_k + superheat_helium_k)
+            / a.pressure_pa;
+        let v_air = air_kg * R_AIR_JKGK * (a.temperature_k + superheat_air_k) / a.pressure_pa;
+        let v_gas = (v_he + v_air).min(params.volume_m3);
+        let lightness_kg = a.density_kgm3 * (v_he + v_air)
+            - params.helium_mass_kg
+            - air_kg
+            - params.fixed_mass_kg();
+        let r = (3.0 * v_gas / (4.0 * std::f64::consts::PI)).cbrt();
+        let area = std::f64::consts::PI * r * r;
+        (2.0 * lightness_kg.max(0.0) * a.gravity_mps2
+            / (a.density_kgm3 * params.drag_coefficient * area))
+            .sqrt()
+    };
+    let dt = 0.5;
+    let (mut h, mut t) = (from_m, 0.0);
+    while h < to_m {
+        let vented = (air0_kg - params.blower_max_flow_kgs * t).max(0.0);
+        let w = speed(h, air0_kg).max(speed(h, vented));
+        if w <= 1e-9 && t > 0.0 && vented == 0.0 {
+            return f64::INFINITY;
+        }
+        h += w * dt;
+        t += dt;
+        if t > 1.0e7 {
+            return f64::INFINITY;
+        }
     }
     t
 }
