@@ -18,6 +18,9 @@ use crate::estimator::{Estimate, Estimator, Measurements};
 use crate::mission::{Executor, ExecutorConfig, MissionItem, MissionLimits, Plan, validate};
 use crate::vehicle::VehicleParams;
 
+/// Shortest flight time between two envelope-protection events, s.
+const PROTECTION_EVENT_GAP_S: f64 = 30.0;
+
 /// Flight modes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -134,6 +137,7 @@ pub struct Autopilot {
     output: ControlOutput,
     command: ActuatorCommand,
     protection_action: ProtectionAction,
+    last_protection_event_s: f64,
     events: Vec<Event>,
     now_s: f64,
     link_lost: bool,
@@ -175,6 +179,7 @@ impl Autopilot {
                 release: false,
             },
             protection_action: ProtectionAction::None,
+            last_protection_event_s: f64::NEG_INFINITY,
             events: Vec::new(),
             now_s: 0.0,
             link_lost: false,
@@ -566,9 +571,13 @@ impl Autopilot {
             dp_per_kg_pa,
             dt_s,
         );
+        // Reported when protection starts acting, at most once per PROTECTION_EVENT_GAP_S of
+        // flight time: near the limit it can toggle every sample.
         if action != self.protection_action
             && matches!(action, ProtectionAction::Deflate | ProtectionAction::Hold)
+            && est.time_s - self.last_protection_event_s >= PROTECTION_EVENT_GAP_S
         {
+            self.last_protection_event_s = est.time_s;
             let sev = if action == ProtectionAction::Deflate {
                 3
             } else {

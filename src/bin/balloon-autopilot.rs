@@ -106,6 +106,12 @@ async fn run(cli: Cli) -> Result<()> {
         .map(|u| offset(u, cli.instance))
         .collect::<Result<Vec<_>>>()?;
     let sim = offset(&cli.sim, cli.instance)?;
+    let sim_url = sim.to_string();
+    let gcs_text = gcs
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(" ");
     let system_id = u8::try_from(1 + cli.instance)
         .ok()
         .filter(|id| *id < 255)
@@ -147,11 +153,7 @@ async fn run(cli: Cli) -> Result<()> {
     let v = Vehicle::open(cfg, ap, params)
         .await
         .context("starting the vehicle")?;
-    eprintln!(
-        "balloon-autopilot: system {system_id}, GCS {}, simulator {}",
-        gcs_urls.join(" "),
-        cli.sim
-    );
+    eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
     v.run(async {
         let _ = tokio::signal::ctrl_c().await;
     })

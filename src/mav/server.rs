@@ -409,6 +409,28 @@ impl Vehicle {
         }
     }
 
+    /// The fields both command messages share: (command, param1..7, frame for COMMAND_INT).
+    /// COMMAND_INT's x/y (degE7) become params 5/6; the balloon ignores them.
+    fn command_fields(m: &MavMessage) -> Option<(MavCmd, [f32; 7], Option<u8>)> {
+        match m {
+            MavMessage::COMMAND_LONG(d) => Some((
+                d.command,
+                [
+                    d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
+                ],
+                None,
+            )),
+            MavMessage::COMMAND_INT(d) => Some((
+                d.command,
+                [
+                    d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
+                ],
+                Some(d.frame as u32 as u8),
+            )),
+            _ => None,
+        }
+    }
+
     async fn handle_gcs(
         &mut self,
         link: usize,
@@ -416,6 +438,20 @@ impl Vehicle {
         header: &mavlink::MavHeader,
         m: MavMessage,
     ) {
+        if let Some((command, p, frame)) = Self::command_fields(&m) {
+            let result = self
+                .command(link, peer, command as u32 as u16, p, frame)
+                .await;
+            let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                target_system: header.system_id as u8,
+                target_component: header.component_id,
+                ..Default::default()
+            });
+            self.reply(link, peer, &ack).await;
+            return;
+        }
         match m {
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..self.params.len() {
@@ -470,44 +506,6 @@ impl Vehicle {
                         }
                     }
                 }
-            }
-            MavMessage::COMMAND_LONG(d) => {
-                let p = [
-                    d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
-                ];
-                let result = self
-                    .command(link, peer, d.command as u32 as u16, p, None)
-                    .await;
-                let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                    command: d.command,
-                    result,
-                    target_system: header.system_id as u8,
-                    target_component: header.component_id,
-                    ..Default::default()
-                });
-                self.reply(link, peer, &ack).await;
-            }
-            MavMessage::COMMAND_INT(d) => {
-                let p = [
-                    d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
-                ];
-                let result = self
-                    .command(
-                        link,
-                        peer,
-                        d.command as u32 as u16,
-                        p,
-                        Some(d.frame as u32 as u8),
-                    )
-                    .await;
-                let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                    command: d.command,
-                    result,
-                    target_system: header.system_id as u8,
-                    target_component: header.component_id,
-                    ..Default::default()
-                });
-                self.reply(link, peer, &ack).await;
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;

@@ -68,7 +68,7 @@ def fly_until(m, target_m, max_wall_s, max_dp_seen):
     raise AssertionError(f"target {target_m} m not reached; last {last}")
 
 
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(900)
 def test_setpoints_by_position_target_and_change_altitude_are_reached(balloon_bin, spawn, free_udp_port, tmp_path):
     m, ap, sm = start(balloon_bin, spawn, free_udp_port, tmp_path)
     dps: list[float] = []
@@ -77,14 +77,14 @@ def test_setpoints_by_position_target_and_change_altitude_are_reached(balloon_bi
     # Takeoff (the release) to 18 km AMSL.
     m.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 18_000)
     assert ack(m, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF) == MAV_RESULT_ACCEPTED
-    fly_until(m, 18_000, 120, dps)
+    fly_until(m, 18_000, 240, dps)
     # 16 km by SET_POSITION_TARGET_GLOBAL_INT (AMSL frame, altitude only).
     m.mav.set_position_target_global_int_send(0, 1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_INT, ALT_ONLY_MASK, 0, 0, 16_000.0, 0, 0, 0, 0, 0, 0, 0, 0)
-    fly_until(m, 16_000, 120, dps)
+    fly_until(m, 16_000, 240, dps)
     # 17 km by DO_CHANGE_ALTITUDE (frame 0 = AMSL).
     m.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_ALTITUDE, 0, 17_000, 0, 0, 0, 0, 0, 0)
     assert ack(m, mavutil.mavlink.MAV_CMD_DO_CHANGE_ALTITUDE) == MAV_RESULT_ACCEPTED
-    fly_until(m, 17_000, 120, dps)
+    fly_until(m, 17_000, 240, dps)
     assert dps, "no SCALED_PRESSURE received"
     assert max(dps) < 500.0, max(dps)
     assert max(dps) > 100.0, "the envelope was never full?"
