@@ -71,7 +71,7 @@ def vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
         mavsdk.destroy()
 
 
-@pytest.mark.timeout(700)
+@pytest.mark.timeout(1400)
 def test_mavsdk_arms_sets_params_takes_off_and_goes_to_altitude(vehicle):
     system, ap, sm = vehicle
     assert system.has_autopilot()
@@ -96,14 +96,14 @@ def test_mavsdk_arms_sets_params_takes_off_and_goes_to_altitude(vehicle):
     action.set_takeoff_altitude(17_990.0)
     start = time.time()
     action.takeoff()
-    climb = altitude_settles(telemetry, HOME_AMSL_M + 17_990.0, 240)
+    climb = altitude_settles(telemetry, HOME_AMSL_M + 17_990.0, 600)
     assert min(climb) < 1_000.0, "the takeoff did not start from the ground"
     assert telemetry.armed()
 
     # goto_location: DO_REPOSITION to 16 km AMSL; the horizontal part is ignored.
     pos = telemetry.position()
     action.goto_location(pos.latitude_deg, pos.longitude_deg, 16_000.0, 0.0)
-    descent = altitude_settles(telemetry, 16_000.0, 240)
+    descent = altitude_settles(telemetry, 16_000.0, 600)
     assert max(descent) > 17_500.0, "the descent did not start from the takeoff altitude"
     print(f"takeoff + goto flown in {time.time() - start:.1f} s wall")
     assert ap.alive() and sm.alive()

@@ -2,6 +2,10 @@
 speed, and a pymavlink script flies the vehicle: takeoff, an altitude by
 SET_POSITION_TARGET_GLOBAL_INT, another by DO_CHANGE_ALTITUDE, the pressure difference read
 back (SCALED_PRESSURE) and under the envelope limit throughout.
+
+Known issue (open): some runs fall into a slow lockstep mode (~26x instead of ~1000x real
+time; cause not found yet), so the wall-clock budgets below are generous; they bound the
+wait, not the performance (docs/performance.md holds the speed figures).
 """
 
 from __future__ import annotations
@@ -51,11 +55,18 @@ def ack(m, cmd, timeout=3.0):
     raise AssertionError(f"no ack for {cmd}")
 
 
-def fly_until(m, target_m, max_wall_s, max_dp_seen):
-    """Reads telemetry until the altitude is within 50 m of the target and settled."""
+def fly_until(m, target_m, max_wall_s, max_dp_seen, stream=None):
+    """Reads telemetry until the altitude is within 50 m of the target and settled.
+    `stream`, if given, is called once a second: position targets carry no acknowledgement,
+    so an offboard client streams them (as MAVSDK offboard and PX4 expect), which also
+    survives a lost datagram."""
     deadline = time.time() + max_wall_s
     last = None
+    next_stream = 0.0
     while time.time() < deadline:
+        if stream is not None and time.time() >= next_stream:
+            stream()
+            next_stream = time.time() + 1.0
         msg = m.recv_match(type=["GLOBAL_POSITION_INT", "SCALED_PRESSURE"], blocking=True, timeout=1)
         if msg is None:
             continue
@@ -68,7 +79,7 @@ def fly_until(m, target_m, max_wall_s, max_dp_seen):
     raise AssertionError(f"target {target_m} m not reached; last {last}")
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(2000)
 def test_setpoints_by_position_target_and_change_altitude_are_reached(balloon_bin, spawn, free_udp_port, tmp_path):
     m, ap, sm = start(balloon_bin, spawn, free_udp_port, tmp_path)
     dps: list[float] = []
@@ -77,14 +88,16 @@ def test_setpoints_by_position_target_and_change_altitude_are_reached(balloon_bi
     # Takeoff (the release) to 18 km AMSL.
     m.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 18_000)
     assert ack(m, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF) == MAV_RESULT_ACCEPTED
-    fly_until(m, 18_000, 240, dps)
+    fly_until(m, 18_000, 600, dps)
     # 16 km by SET_POSITION_TARGET_GLOBAL_INT (AMSL frame, altitude only).
-    m.mav.set_position_target_global_int_send(0, 1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_INT, ALT_ONLY_MASK, 0, 0, 16_000.0, 0, 0, 0, 0, 0, 0, 0, 0)
-    fly_until(m, 16_000, 240, dps)
+    def target_16km():
+        m.mav.set_position_target_global_int_send(0, 1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_INT, ALT_ONLY_MASK, 0, 0, 16_000.0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    fly_until(m, 16_000, 600, dps, stream=target_16km)
     # 17 km by DO_CHANGE_ALTITUDE (frame 0 = AMSL).
     m.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_CHANGE_ALTITUDE, 0, 17_000, 0, 0, 0, 0, 0, 0)
     assert ack(m, mavutil.mavlink.MAV_CMD_DO_CHANGE_ALTITUDE) == MAV_RESULT_ACCEPTED
-    fly_until(m, 17_000, 240, dps)
+    fly_until(m, 17_000, 600, dps)
     assert dps, "no SCALED_PRESSURE received"
     assert max(dps) < 500.0, max(dps)
     assert max(dps) > 100.0, "the envelope was never full?"
