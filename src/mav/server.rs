@@ -138,6 +138,16 @@ fn text<const N: usize>(s: &str) -> CharArray<N> {
     CharArray::from(s)
 }
 
+/// A MAVLink fixed-size name (param_id, NAMED_VALUE_FLOAT name) as text, NULs stripped;
+/// empty if it is not UTF-8.
+fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
+    chars
+        .to_str()
+        .unwrap_or("")
+        .trim_end_matches('\0')
+        .to_string()
+}
+
 fn severity(s: u8) -> MavSeverity {
     match s {
         0 => MavSeverity::MAV_SEVERITY_EMERGENCY,
@@ -342,12 +352,7 @@ impl Vehicle {
     async fn handle_sim(&mut self, link: usize, peer: SocketAddr, m: &MavMessage) {
         match m {
             MavMessage::NAMED_VALUE_FLOAT(d) => {
-                let name = d
-                    .name
-                    .to_str()
-                    .unwrap_or("")
-                    .trim_end_matches('\0')
-                    .to_string();
+                let name = name_of(&d.name);
                 let v = f64::from(d.value);
                 match name.as_str() {
                     "SIM_THE" => self.extras.helium_k = Some(v),
@@ -461,12 +466,7 @@ impl Vehicle {
                 }
             }
             MavMessage::PARAM_REQUEST_READ(d) => {
-                let name = d
-                    .param_id
-                    .to_str()
-                    .unwrap_or("")
-                    .trim_end_matches('\0')
-                    .to_string();
+                let name = name_of(&d.param_id);
                 let index = if d.param_index >= 0 {
                     Some(d.param_index as usize)
                 } else {
@@ -477,12 +477,7 @@ impl Vehicle {
                 }
             }
             MavMessage::PARAM_SET(d) => {
-                let name = d
-                    .param_id
-                    .to_str()
-                    .unwrap_or("")
-                    .trim_end_matches('\0')
-                    .to_string();
+                let name = name_of(&d.param_id);
                 match self.params.set(&name, f64::from(d.param_value)) {
                     Ok(i) => {
                         let (v, s) = self.params.apply(self.ap.params(), self.ap.settings());
