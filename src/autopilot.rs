@@ -9,13 +9,22 @@
 //! - Targets are metres AMSL; out-of-range or non-finite targets are refused and the
 //!   previous target stays.
 //! - Every blower command, manual ones included, passes the envelope protection.
+//! - MISSION mode flies the mission whenever the vehicle is armed: entering MISSION armed, or
+//!   arming in MISSION, begins a mission that has not started (at its current item, 0 unless
+//!   `MISSION_SET_CURRENT` or a restored store moved it; a held vehicle is released) or
+//!   resumes a paused one. Leaving MISSION for ALTHOLD or MANUAL pauses it; the paused time
+//!   does not count as mission time, so a timed schedule resumes where it stopped.
+//! - A new mission replaces the old one only once it is complete and valid
+//!   ([`Autopilot::replace_mission`]); in MISSION mode and armed it is flown from item 0 at once.
 
 use serde::Serialize;
 
 use crate::control::protection::{EnvelopeProtection, ProtectionAction};
 use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
-use crate::mission::{Executor, ExecutorConfig, MissionItem, MissionLimits, Plan, validate};
+use crate::mission::{
+    Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
+};
 use crate::vehicle::VehicleParams;
 
 /// Shortest flight time between two envelope-protection events, s.
@@ -128,7 +137,10 @@ pub struct Autopilot {
     mission_items: Vec<MissionItem>,
     mission: Option<Executor>,
     mission_state: MissionState,
+    /// Vehicle time at which mission time was 0, s; moved forward by every pause.
     mission_started_s: f64,
+    /// Vehicle time at which the mission was paused, s.
+    mission_paused_at_s: Option<f64>,
     mission_current: u16,
     reached: Vec<u16>,
     last_control_s: Option<f64>,
@@ -168,6 +180,7 @@ impl Autopilot {
             mission: None,
             mission_state: MissionState::NoMission,
             mission_started_s: 0.0,
+            mission_paused_at_s: None,
             mission_current: 0,
             reached: Vec::new(),
             last_control_s: None,
@@ -303,6 +316,9 @@ impl Autopilot {
         }
         self.armed = arm;
         self.event(6, if arm { "Armed" } else { "Disarmed" });
+        if arm && self.mode == FlightMode::Mission {
+            self.begin_or_resume_mission();
+        }
         Ok(())
     }
 
@@ -344,31 +360,72 @@ impl Autopilot {
         }
         match mode {
             FlightMode::Mission => {
-                if self.mission.is_none() {
+                if self.mission.is_none() || self.mission_items.is_empty() {
                     return Err(Refusal::NoMission);
-                }
-                if self.mission_state == MissionState::Paused {
-                    self.mission_state = MissionState::Active;
                 }
             }
             FlightMode::AltitudeHold => {
-                if self.mission_state == MissionState::Active {
-                    self.mission_state = MissionState::Paused;
-                }
+                self.pause_mission();
                 if self.target_altitude_m.is_none() {
                     self.target_altitude_m = self.estimate().map(|e| e.altitude_m);
                 }
             }
             FlightMode::Manual => {
-                if self.mission_state == MissionState::Active {
-                    self.mission_state = MissionState::Paused;
-                }
+                self.pause_mission();
                 self.manual_blower_kgs = 0.0;
             }
         }
         self.event(6, format!("Mode {} -> {}", self.mode.name(), mode.name()));
         self.mode = mode;
+        if mode == FlightMode::Mission && self.armed {
+            self.begin_or_resume_mission();
+        }
         Ok(())
+    }
+
+    fn pause_mission(&mut self) {
+        if self.mission_state == MissionState::Active {
+            self.mission_state = MissionState::Paused;
+            self.mission_paused_at_s = Some(self.now_s);
+            self.event(
+                6,
+                format!("Mission paused at item {}", self.mission_current),
+            );
+        }
+    }
+
+    /// In MISSION mode and armed: begin a mission not started yet at its current item, or
+    /// resume a paused one (mission time continues where it stopped).
+    fn begin_or_resume_mission(&mut self) {
+        match self.mission_state {
+            MissionState::NotStarted => {
+                self.mission_started_s = self.now_s;
+                self.mission_paused_at_s = None;
+                self.mission_state = MissionState::Active;
+                let from = self.mission_current;
+                self.release_for_mission();
+                self.event(6, format!("Mission started at item {from}"));
+            }
+            MissionState::Paused => {
+                if let Some(at) = self.mission_paused_at_s.take() {
+                    self.mission_started_s += (self.now_s - at).max(0.0);
+                }
+                self.mission_state = MissionState::Active;
+                self.release_for_mission();
+                self.event(
+                    6,
+                    format!("Mission resumed at item {}", self.mission_current),
+                );
+            }
+            MissionState::NoMission | MissionState::Active | MissionState::Complete => {}
+        }
+    }
+
+    fn release_for_mission(&mut self) {
+        if !self.released {
+            self.released = true;
+            self.event(6, "Mission start: released");
+        }
     }
 
     /// Manual blower flow (kg/s), only in MANUAL mode.
@@ -389,37 +446,72 @@ impl Autopilot {
 
     /// Validates and installs a mission. The previous mission stays on error.
     pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
-        let plan = validate(&items, &self.limits()).map_err(|e| Refusal::Mission(e.to_string()))?;
-        self.install_plan(items, plan)
+        self.replace_mission(items)
+            .map_err(|e| Refusal::Mission(e.to_string()))
     }
 
-    fn install_plan(&mut self, items: Vec<MissionItem>, plan: Plan) -> Result<(), Refusal> {
-        let exec = Executor::new(plan, self.settings.executor)
-            .map_err(|e| Refusal::Mission(e.to_string()))?;
-        let n = items.len();
-        self.mission_items = items;
-        self.mission = Some(exec);
-        self.mission_current = 0;
-        self.mission_state = if n == 0 {
-            MissionState::NoMission
-        } else {
-            MissionState::NotStarted
-        };
-        if self.mode == FlightMode::Mission {
-            self.mission_state = MissionState::Active;
-            self.mission_started_s = self.now_s;
+    /// Validates `items` against [`Self::limits`] and, only if they are valid, replaces the
+    /// mission (the error keeps its item number and `MAV_MISSION_RESULT`). The new mission
+    /// starts at item 0; in MISSION mode and armed it is flown at once. An empty list clears
+    /// the mission.
+    pub fn replace_mission(&mut self, items: Vec<MissionItem>) -> Result<(), MissionError> {
+        let plan = validate(&items, &self.limits())?;
+        if items.is_empty() {
+            self.clear_mission();
+            return Ok(());
         }
-        self.event(6, format!("Mission of {n} items accepted"));
+        self.install_plan(items, plan);
         Ok(())
     }
 
-    /// Clears the mission (MISSION_CLEAR_ALL).
+    /// The check [`Self::replace_mission`] makes, without installing anything.
+    pub fn check_mission(&self, items: &[MissionItem]) -> Result<Plan, MissionError> {
+        validate(items, &self.limits())
+    }
+
+    fn install_plan(&mut self, items: Vec<MissionItem>, plan: Plan) {
+        // `Settings::executor` was validated when the settings were made; should it ever be
+        // invalid, fall back to the defaults rather than lose the mission.
+        let exec = Executor::new(plan.clone(), self.settings.executor).unwrap_or_else(|e| {
+            self.event(3, format!("{e}: mission uses the default acceptance"));
+            Executor::new(plan, ExecutorConfig::default())
+                .expect("the default executor config is valid")
+        });
+        let n = items.len();
+        let replacing = self.mission_state != MissionState::NoMission;
+        self.mission_items = items;
+        self.mission = Some(exec);
+        self.mission_current = 0;
+        self.mission_state = MissionState::NotStarted;
+        self.mission_paused_at_s = None;
+        self.event(
+            6,
+            if replacing {
+                format!("Mission of {n} items accepted, replacing the previous one")
+            } else {
+                format!("Mission of {n} items accepted")
+            },
+        );
+        if self.mode == FlightMode::Mission && self.armed {
+            self.begin_or_resume_mission();
+        }
+    }
+
+    /// Clears the mission (MISSION_CLEAR_ALL). In MISSION mode the vehicle switches to
+    /// ALTHOLD and holds the target it had.
     pub fn clear_mission(&mut self) {
+        let had = !self.mission_items.is_empty();
         self.mission_items.clear();
         self.mission = None;
         self.mission_state = MissionState::NoMission;
+        self.mission_current = 0;
+        self.mission_paused_at_s = None;
         if self.mode == FlightMode::Mission {
+            self.event(6, "Mode MISSION -> ALTHOLD (mission cleared)");
             self.mode = FlightMode::AltitudeHold;
+        }
+        if had {
+            self.event(6, "Mission cleared");
         }
     }
 
@@ -439,6 +531,7 @@ impl Autopilot {
         }
         self.mission_current = 0;
         self.mission_started_s = self.now_s;
+        self.mission_paused_at_s = None;
         self.mission_state = MissionState::Active;
         if !self.released {
             self.released = true;
@@ -451,14 +544,21 @@ impl Autopilot {
         Ok(())
     }
 
-    /// MISSION_SET_CURRENT.
+    /// MISSION_SET_CURRENT: continue at item `seq` (it begins at the next control step;
+    /// jump counters restart). A complete mission becomes active again in MISSION mode,
+    /// paused otherwise.
     pub fn set_mission_current(&mut self, seq: u16) -> Result<(), Refusal> {
         let m = self.mission.as_mut().ok_or(Refusal::NoMission)?;
         m.set_current(seq)
             .map_err(|e| Refusal::Mission(e.to_string()))?;
         self.mission_current = seq;
         if self.mission_state == MissionState::Complete {
-            self.mission_state = MissionState::Active;
+            if self.mode == FlightMode::Mission {
+                self.mission_state = MissionState::Active;
+            } else {
+                self.mission_state = MissionState::Paused;
+                self.mission_paused_at_s = Some(self.now_s);
+            }
         }
         Ok(())
     }
@@ -597,5 +697,148 @@ impl Autopilot {
             release: self.released,
         };
         self.command
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::item::{cmd, frame};
+
+    /// Readings of a vehicle standing at `altitude_m` at time `time_s`.
+    fn readings(time_s: f64, altitude_m: f64) -> Measurements {
+        let atm = balloon_sim::atmosphere::Atmosphere::standard();
+        let state = atm.at(altitude_m);
+        Measurements {
+            time_s,
+            static_pressure_pa: state.pressure_pa,
+            dp_pa: 100.0,
+            helium_temperature_k: state.temperature_k,
+            air_temperature_k: state.temperature_k,
+            ambient_temperature_k: state.temperature_k,
+            gps_altitude_m: altitude_m,
+            gps_velocity_down_mps: 0.0,
+            blower_flow_kgs: 0.0,
+        }
+    }
+
+    fn item(seq: u16, command: u16, p1: f32, z: f32) -> MissionItem {
+        MissionItem {
+            seq,
+            frame: if command == cmd::DO_CHANGE_ALTITUDE || command == cmd::NAV_DELAY {
+                frame::MISSION
+            } else {
+                frame::GLOBAL
+            },
+            command,
+            autocontinue: true,
+            param1: p1,
+            z,
+            ..Default::default()
+        }
+    }
+
+    /// Change to 15 km, wait 100 s, change to 12 km.
+    fn timed() -> Vec<MissionItem> {
+        vec![
+            item(0, cmd::DO_CHANGE_ALTITUDE, 15_000.0, 0.0),
+            item(1, cmd::NAV_DELAY, 100.0, 0.0),
+            item(2, cmd::DO_CHANGE_ALTITUDE, 12_000.0, 0.0),
+        ]
+    }
+
+    fn autopilot() -> Autopilot {
+        Autopilot::new(VehicleParams::default(), Settings::default())
+    }
+
+    #[test]
+    fn mission_mode_then_arm_begins_the_mission_and_releases() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        ap.set_mode(FlightMode::Mission).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::NotStarted);
+        assert!(!ap.is_released(), "disarmed: nothing starts");
+        ap.arm(true).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        assert!(ap.is_released());
+    }
+
+    #[test]
+    fn arm_then_mission_mode_begins_at_the_current_item() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        ap.set_mission_current(2).unwrap();
+        ap.arm(true).unwrap();
+        assert!(!ap.is_released(), "arming alone does not release");
+        ap.set_mode(FlightMode::Mission).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        ap.on_measurements(&readings(0.0, 10.0));
+        ap.on_measurements(&readings(1.0, 10.0));
+        assert_eq!(ap.target_altitude_m(), Some(12_000.0), "item 2, not item 0");
+    }
+
+    #[test]
+    fn paused_time_does_not_count_as_mission_time() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        ap.arm(true).unwrap();
+        ap.set_mode(FlightMode::Mission).unwrap();
+        let mut t = 0.0;
+        let mut fly_until = |ap: &mut Autopilot, end: f64| {
+            while t <= end {
+                ap.on_measurements(&readings(t, 10.0));
+                t += 1.0;
+            }
+        };
+        fly_until(&mut ap, 50.0);
+        assert_eq!(ap.target_altitude_m(), Some(15_000.0));
+        ap.set_mode(FlightMode::AltitudeHold).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::Paused);
+        fly_until(&mut ap, 200.0);
+        assert_eq!(ap.target_altitude_m(), Some(15_000.0), "held while paused");
+        ap.set_mode(FlightMode::Mission).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        // 51 s of the 100 s delay were flown before the pause: 49 s remain after t = 201.
+        fly_until(&mut ap, 245.0);
+        assert_eq!(
+            ap.target_altitude_m(),
+            Some(15_000.0),
+            "the delay is not over"
+        );
+        fly_until(&mut ap, 255.0);
+        assert_eq!(ap.target_altitude_m(), Some(12_000.0));
+        assert_eq!(ap.mission_state(), MissionState::Complete);
+    }
+
+    #[test]
+    fn an_invalid_mission_leaves_the_old_one_in_force() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        let mut bad = timed();
+        bad[2].param1 = 90_000.0;
+        let err = ap.replace_mission(bad).unwrap_err();
+        assert_eq!(err.item(), Some(2));
+        assert_eq!(ap.mission_items(), &timed()[..]);
+        assert_eq!(ap.mission_state(), MissionState::NotStarted);
+    }
+
+    #[test]
+    fn a_new_mission_in_flight_is_flown_from_item_0_and_a_clear_holds_the_target() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        ap.arm(true).unwrap();
+        ap.set_mode(FlightMode::Mission).unwrap();
+        ap.on_measurements(&readings(0.0, 10.0));
+        ap.on_measurements(&readings(1.0, 10.0));
+        let new = vec![item(0, cmd::DO_CHANGE_ALTITUDE, 11_000.0, 0.0)];
+        ap.replace_mission(new).unwrap();
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        ap.on_measurements(&readings(2.0, 10.0));
+        assert_eq!(ap.target_altitude_m(), Some(11_000.0));
+        ap.clear_mission();
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+        assert_eq!(ap.mission_state(), MissionState::NoMission);
+        assert_eq!(ap.target_altitude_m(), Some(11_000.0));
+        assert_eq!(ap.set_mode(FlightMode::Mission), Err(Refusal::NoMission));
     }
 }

@@ -5,6 +5,14 @@
 //! (offboard API), simulator on `udpin:0.0.0.0:4560`. `--instance N` adds N to every port and
 //! to the system id. Exit codes: 0 clean shutdown (SIGINT/SIGTERM), 2 bad arguments or
 //! files, 1 other failures.
+//!
+//! `balloon-autopilot mission check FILE` validates a mission file offline and prints what
+//! the vehicle would fly (exit 0), or names the item and the reason (exit 2).
+//!
+//! Missions at start: `--mission FILE` loads FILE (and, with `--mission-store`, writes it to
+//! the store); otherwise the store's mission, if any, is restored with its current item. A
+//! damaged or invalid store is reported (stderr and STATUSTEXT) and ignored: the vehicle
+//! starts without a mission.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -13,17 +21,24 @@ use anyhow::{Context, Result};
 use balloon_autopilot::autopilot::{Autopilot, Settings};
 use balloon_autopilot::mav::Endpoint;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
+use balloon_autopilot::mission::files::{FileError, FileFormat, read_file};
+use balloon_autopilot::mission::store::{self, StoredMission};
+use balloon_autopilot::mission::validate;
 use balloon_autopilot::params::ParamStore;
 use balloon_autopilot::vehicle::VehicleParams;
-use clap::Parser;
+use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
     name = "balloon-autopilot",
     version,
-    about = "Balloon autopilot (MAVLink 2 over UDP)"
+    about = "Balloon autopilot (MAVLink 2 over UDP)",
+    args_conflicts_with_subcommands = true
 )]
 struct Cli {
+    /// Without a subcommand the autopilot runs.
+    #[command(subcommand)]
+    command: Option<Command>,
     /// Ground-station / API endpoint (repeatable): udpout:HOST:PORT or udpin:ADDR:PORT.
     /// Default: udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540.
     #[arg(long = "gcs")]
@@ -43,9 +58,35 @@ struct Cli {
     /// Telemetry log (.tlog) of the first ground-station link.
     #[arg(long)]
     tlog: Option<PathBuf>,
-    /// Mission file (.plan or .waypoints) to preload.
+    /// Mission file (.plan or .waypoints) to preload; takes precedence over the store.
     #[arg(long)]
     mission: Option<PathBuf>,
+    /// Mission store: the mission and its current item, restored at start and rewritten
+    /// atomically whenever an upload, a clear or the current item changes them.
+    #[arg(long)]
+    mission_store: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Mission files.
+    #[command(subcommand)]
+    Mission(MissionCommand),
+}
+
+#[derive(Subcommand)]
+enum MissionCommand {
+    /// Validate a .plan or QGC WPL 110 file offline and print what the vehicle would fly.
+    Check {
+        /// The mission file.
+        file: PathBuf,
+        /// Simulator configuration whose vehicle sets home, ground and ceiling (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Parameter file (NAME value lines), e.g. MIS_ACCEPT.
+        #[arg(long)]
+        params: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug)]
@@ -81,7 +122,16 @@ async fn main() {
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
         .init();
-    if let Err(e) = run(Cli::parse()).await {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Some(Command::Mission(MissionCommand::Check {
+            file,
+            config,
+            params,
+        })) => check(file, config.as_deref(), params.as_deref()),
+        None => run(cli).await,
+    };
+    if let Err(e) = result {
         eprintln!("balloon-autopilot: error: {e:#}");
         let code = if e.downcast_ref::<UsageError>().is_some() {
             2
@@ -117,12 +167,83 @@ async fn run(cli: Cli) -> Result<()> {
         .filter(|id| *id < 255)
         .ok_or_else(|| usage(format!("--instance {}: allowed [0, 253]", cli.instance)))?;
 
-    let sim_cfg = balloon_sim::config::Config::load_or_default(cli.config.as_deref())
-        .map_err(|e| usage(e.to_string()))?;
+    let (sim_cfg, params, mut ap) = autopilot(cli.config.as_deref(), cli.params.as_deref())?;
+    let mut warnings = Vec::new();
+    if let Some(m) = &cli.mission {
+        let items = balloon_autopilot::mission::load_file(m).map_err(|e| usage(e.to_string()))?;
+        ap.set_mission(items)
+            .map_err(|e| usage(format!("{}: {e}", m.display())))?;
+        if let Some(path) = &cli.mission_store {
+            let mission = StoredMission {
+                items: ap.mission_items().to_vec(),
+                current: 0,
+            };
+            if let Err(e) = store::save(path, &mission) {
+                warnings.push(format!("{e}: uploads will not survive a restart"));
+            }
+        }
+    } else if let Some(path) = &cli.mission_store {
+        match store::load(path) {
+            Ok(None) => {}
+            Ok(Some(stored)) => {
+                let n = stored.items.len();
+                match ap.set_mission(stored.items) {
+                    Ok(()) => {
+                        if stored.current > 0 {
+                            let _ = ap.set_mission_current(stored.current);
+                        }
+                        eprintln!(
+                            "balloon-autopilot: mission of {n} items restored from {}, current \
+                             item {}",
+                            path.display(),
+                            ap.mission_current()
+                        );
+                    }
+                    Err(e) => warnings.push(format!(
+                        "mission store {}: {e}: ignored, no mission",
+                        path.display()
+                    )),
+                }
+            }
+            Err(e) => warnings.push(format!("{e}: ignored, no mission")),
+        }
+    }
+    let cfg = ServerConfig {
+        system_id,
+        gcs,
+        sim: Some(sim),
+        param_file: cli.params.clone(),
+        tlog: cli.tlog.clone(),
+        sim_timeout: Duration::from_secs(2),
+        home_lat_deg: sim_cfg.launch.latitude_deg,
+        home_lon_deg: sim_cfg.launch.longitude_deg,
+        mission_store: cli.mission_store.clone(),
+    };
+    let mut v = Vehicle::open(cfg, ap, params)
+        .await
+        .context("starting the vehicle")?;
+    for w in warnings {
+        eprintln!("balloon-autopilot: warning: {w}");
+        v.notice(4, w);
+    }
+    eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
+    v.run(async {
+        let _ = tokio::signal::ctrl_c().await;
+    })
+    .await
+}
+
+/// The simulator configuration, the parameters and the autopilot they make.
+fn autopilot(
+    config: Option<&std::path::Path>,
+    params_file: Option<&std::path::Path>,
+) -> Result<(balloon_sim::config::Config, ParamStore, Autopilot)> {
+    let sim_cfg =
+        balloon_sim::config::Config::load_or_default(config).map_err(|e| usage(e.to_string()))?;
     let vehicle = VehicleParams::from_sim_config(&sim_cfg);
     let settings = Settings::default();
     let mut params = ParamStore::from_settings(&vehicle, &settings);
-    if let Some(path) = &cli.params {
+    if let Some(path) = params_file {
         match std::fs::read_to_string(path) {
             Ok(text) => {
                 for p in params.load_text(&text) {
@@ -134,28 +255,87 @@ async fn run(cli: Cli) -> Result<()> {
         }
     }
     let (vehicle, settings) = params.apply(&vehicle, &settings);
-    let mut ap = Autopilot::new(vehicle, settings);
-    if let Some(m) = &cli.mission {
-        let items = balloon_autopilot::mission::load_file(m).map_err(|e| usage(e.to_string()))?;
-        ap.set_mission(items)
-            .map_err(|e| usage(format!("{}: {e}", m.display())))?;
-    }
-    let cfg = ServerConfig {
-        system_id,
-        gcs,
-        sim: Some(sim),
-        param_file: cli.params.clone(),
-        tlog: cli.tlog.clone(),
-        sim_timeout: Duration::from_secs(2),
-        home_lat_deg: sim_cfg.launch.latitude_deg,
-        home_lon_deg: sim_cfg.launch.longitude_deg,
+    Ok((sim_cfg, params, Autopilot::new(vehicle, settings)))
+}
+
+/// `mission check FILE`: what the vehicle would fly, item by item, or the first error.
+fn check(
+    path: &std::path::Path,
+    config: Option<&std::path::Path>,
+    params: Option<&std::path::Path>,
+) -> Result<()> {
+    let (_, _, ap) = autopilot(config, params)?;
+    let file = read_file(path).map_err(|e| usage(with_sources(&e)))?;
+    let limits = ap.limits();
+    let plan = validate(&file.items, &limits).map_err(|error| {
+        let location = error
+            .item()
+            .and_then(|item| file.sources.get(item).copied());
+        usage(
+            FileError::Invalid {
+                path: path.to_owned(),
+                location,
+                error,
+            }
+            .to_string(),
+        )
+    })?;
+    let format = match file.format {
+        FileFormat::QgcPlan => "QGroundControl .plan",
+        FileFormat::QgcWpl => "QGC WPL 110",
     };
-    let v = Vehicle::open(cfg, ap, params)
-        .await
-        .context("starting the vehicle")?;
-    eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
-    v.run(async {
-        let _ = tokio::signal::ctrl_c().await;
-    })
-    .await
+    println!(
+        "{}: {format}, {} mission items",
+        path.display(),
+        file.items.len()
+    );
+    let exec = ap.settings().executor;
+    println!(
+        "vehicle: home {:.1} m AMSL, ground {:.1} m AMSL, ceiling {:.1} m AMSL; an altitude is \
+         reached within {} m at under {} m/s vertical speed",
+        limits.home_altitude_m,
+        limits.min_altitude_m,
+        limits.max_altitude_m,
+        exec.acceptance_m,
+        exec.settled_speed_mps
+    );
+    if let Some(home) = file.home
+        && (home.altitude_m - limits.home_altitude_m).abs() > 0.5
+    {
+        println!(
+            "note: the file's home is at {:.1} m AMSL, the vehicle's at {:.1} m AMSL: relative \
+             altitudes are flown above the vehicle's home",
+            home.altitude_m, limits.home_altitude_m
+        );
+    }
+    if file.format == FileFormat::QgcWpl {
+        println!(
+            "note: row 0 (home) is not a mission item; MAVProxy `wp load` uploads it as item 0, \
+             a NAV_WAYPOINT to the home altitude (docs/missions.md)"
+        );
+    }
+    for (seq, (step, source)) in plan.steps().iter().zip(&file.sources).enumerate() {
+        println!("{seq:>4}  {:<18} {}", source.to_string(), step.describe());
+    }
+    if plan.is_empty() {
+        println!("(empty: uploading it clears the vehicle's mission)");
+    }
+    println!(
+        "OK: {} items, valid for this vehicle; latitude/longitude are not flown (the balloon \
+         drifts with the wind)",
+        plan.len()
+    );
+    Ok(())
+}
+
+/// An error and its sources, `: `-separated (the file errors keep the OS reason as source).
+fn with_sources(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
 }

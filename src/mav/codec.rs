@@ -27,16 +27,28 @@
 //! [`Inbound::Command`]. `COMMAND_ACK.command` is a `MavCmd` too, so the answer cannot be
 //! built as a `MavMessage` either: [`encode_command_ack`] writes it from a [`RawCommandAck`].
 //!
+//! Mission items have the same problem: `MISSION_ITEM_INT.command` is a `MavCmd` and its
+//! `frame` and `mission_type` are enums too, so an upload carrying a command the dialect lacks
+//! would be dropped and the upload would stall on re-requests instead of being refused with
+//! `MAV_MISSION_UNSUPPORTED`. `MISSION_ITEM_INT` (73) and `MISSION_ITEM` (39) that fail with
+//! `InvalidEnum` are decoded by hand into a [`RawMissionItem`] ([`Inbound::MissionItem`]).
+//!
 //! # Out: MAVLink 2 only
 //! [`encode`] writes MAVLink 2 frames with the vehicle's [`Identity`] (1/1 by default, never
 //! the crate's `MavHeader::default()` 255/0, which is a ground station) and the sequence
 //! number the caller passes (the link keeps one counter per peer).
 
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavMessage, MavResult,
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_ITEM_INT_DATA, MavMessage,
+    MavResult,
 };
 use mavlink::error::ParserError;
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, MessageData};
+
+/// `MISSION_ITEM` (39), deprecated for `MISSION_ITEM_INT` but still to be accepted (mission
+/// protocol spec); named by number because the dialect's struct is marked deprecated.
+const MISSION_ITEM_ID: u32 = 39;
+const MISSION_ITEM_NAME: &str = "MISSION_ITEM";
 
 /// Start-of-frame marker of MAVLink 1.
 pub const STX_V1: u8 = 0xFE;
@@ -133,6 +145,9 @@ pub enum Inbound {
     /// unknown `COMMAND_INT.frame`), decoded field by field. Answer it, e.g. with
     /// `MAV_RESULT_UNSUPPORTED` via [`RawCommand::ack`].
     Command(RawCommand),
+    /// A `MISSION_ITEM_INT` / `MISSION_ITEM` the dialect could not parse (a command, frame or
+    /// mission type it does not know), decoded field by field.
+    MissionItem(RawMissionItem),
 }
 
 impl Inbound {
@@ -141,6 +156,7 @@ impl Inbound {
         match self {
             Inbound::Message(m) => m.message_id(),
             Inbound::Command(c) => c.message_id(),
+            Inbound::MissionItem(i) => i.message_id(),
         }
     }
 
@@ -152,6 +168,53 @@ impl Inbound {
                 RawCommandKind::Long { .. } => COMMAND_LONG_DATA::NAME,
                 RawCommandKind::Int { .. } => COMMAND_INT_DATA::NAME,
             },
+            Inbound::MissionItem(i) => match i.position {
+                RawPosition::Int { .. } => MISSION_ITEM_INT_DATA::NAME,
+                RawPosition::Float { .. } => MISSION_ITEM_NAME,
+            },
+        }
+    }
+}
+
+/// A mission item the dialect could not represent, with its fields as raw numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawMissionItem {
+    pub target_system: u8,
+    pub target_component: u8,
+    pub seq: u16,
+    /// `MAV_FRAME` as a raw number.
+    pub frame: u8,
+    /// `MAV_CMD` id.
+    pub command: u16,
+    pub current: u8,
+    pub autocontinue: u8,
+    /// param1..param4.
+    pub params: [f32; 4],
+    /// param5/param6, in the encoding of the message they came in.
+    pub position: RawPosition,
+    /// param7.
+    pub z: f32,
+    /// `MAV_MISSION_TYPE` as a raw number (0 when a MAVLink 1 frame lacks the extension).
+    pub mission_type: u8,
+    /// Why the dialect refused it.
+    pub rejected: RejectedEnum,
+}
+
+/// param5/param6 of a [`RawMissionItem`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RawPosition {
+    /// `MISSION_ITEM_INT`: latitude/longitude in degE7 (or raw integers).
+    Int { x: i32, y: i32 },
+    /// `MISSION_ITEM` (deprecated): floats, degrees for global frames.
+    Float { x: f32, y: f32 },
+}
+
+impl RawMissionItem {
+    /// 73 for `MISSION_ITEM_INT`, 39 for `MISSION_ITEM`.
+    pub fn message_id(&self) -> u32 {
+        match self.position {
+            RawPosition::Int { .. } => MISSION_ITEM_INT_DATA::ID,
+            RawPosition::Float { .. } => MISSION_ITEM_ID,
         }
     }
 }
@@ -457,6 +520,15 @@ fn parse_frame(buf: &[u8]) -> Result<Frame, CodecError> {
         {
             Inbound::Command(raw_command(id, payload, RejectedEnum { enum_type, value }))
         }
+        Err(ParserError::InvalidEnum { enum_type, value })
+            if id == MISSION_ITEM_INT_DATA::ID || id == MISSION_ITEM_ID =>
+        {
+            Inbound::MissionItem(raw_mission_item(
+                id,
+                payload,
+                RejectedEnum { enum_type, value },
+            ))
+        }
         Err(ParserError::UnknownMessage { id }) => return Err(CodecError::UnknownMessage { id }),
         Err(e) => {
             return Err(CodecError::Malformed {
@@ -514,6 +586,41 @@ impl<const N: usize> Payload<N> {
 
     fn u8(&mut self) -> u8 {
         self.take::<1>()[0]
+    }
+}
+
+/// Decodes a `MISSION_ITEM_INT` (73) or `MISSION_ITEM` (39) payload in wire order: param1..4,
+/// x, y, z, seq, command, target system and component, frame, current, autocontinue, and the
+/// mission_type extension. Both messages have the same layout; x/y are i32 in the first and
+/// f32 in the second.
+fn raw_mission_item(id: u32, payload: &[u8], rejected: RejectedEnum) -> RawMissionItem {
+    // Both are 38 bytes with the extension.
+    let mut p = Payload::<{ MISSION_ITEM_INT_DATA::ENCODED_LEN }>::new(payload);
+    let params = [p.f32(), p.f32(), p.f32(), p.f32()];
+    let position = if id == MISSION_ITEM_INT_DATA::ID {
+        RawPosition::Int {
+            x: p.i32(),
+            y: p.i32(),
+        }
+    } else {
+        RawPosition::Float {
+            x: p.f32(),
+            y: p.f32(),
+        }
+    };
+    RawMissionItem {
+        params,
+        position,
+        z: p.f32(),
+        seq: p.u16(),
+        command: p.u16(),
+        target_system: p.u8(),
+        target_component: p.u8(),
+        frame: p.u8(),
+        current: p.u8(),
+        autocontinue: p.u8(),
+        mission_type: p.u8(),
+        rejected,
     }
 }
 

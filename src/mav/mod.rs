@@ -12,8 +12,11 @@
 //!   `COMMAND_ACK` for command ids the dialect lacks. Pure.
 //! - [`tlog`]: the `.tlog` format (big-endian µs timestamp + raw frame) that pymavlink's
 //!   `mavlogdump.py`, MAVExplorer and QGroundControl read.
+//! - [`mission_protocol`]: the mission protocol (upload, download, clear, set current; fence
+//!   and rally refused) as a pure state machine with time passed in. Pure.
 //! - [`server`]: the vehicle process: the autopilot core behind ground-station links and the
-//!   simulator (HIL) link; heartbeat, telemetry, commands, parameters.
+//!   simulator (HIL) link; heartbeat, telemetry, commands, parameters, and the routing of the
+//!   mission protocol and the mission store.
 //! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
 //!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
 //!
@@ -28,6 +31,9 @@
 //! decodes them by hand into [`codec::RawCommand`] ([`codec::Inbound::Command`]); the vehicle
 //! answers with [`codec::RawCommand::ack`] and [`link::MavLink::send_command_ack`], which
 //! writes the `COMMAND_ACK` by hand too (its `command` field is a `MavCmd` as well).
+//! `MISSION_ITEM_INT` / `MISSION_ITEM` with an unknown command, frame or mission type are
+//! decoded by hand the same way ([`codec::Inbound::MissionItem`]), so an upload carrying one is
+//! refused with `MAV_MISSION_UNSUPPORTED` instead of stalling.
 //!
 //! # Known limitations
 //! - **No MAVLink 2 signing.** Signed frames are accepted without checking the signature
@@ -50,6 +56,7 @@
 pub mod codec;
 pub mod endpoint;
 pub mod link;
+pub mod mission_protocol;
 pub mod server;
 pub mod tlog;
 
@@ -58,6 +65,6 @@ pub mod tlog;
 pub use mavlink::dialects::ardupilotmega as dialect;
 pub use mavlink::{MavHeader, MavlinkVersion};
 
-pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, Severity};
+pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 pub use endpoint::Endpoint;
 pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received};

@@ -12,6 +12,11 @@
 //! temperature in degC); the autopilot answers each `HIL_SENSOR` with
 //! `HIL_ACTUATOR_CONTROLS` echoing its `time_usec`, `controls[0]` = blower command in kg/s,
 //! `controls[1]` = 1 to release the launch hold.
+//!
+//! Missions: the mission protocol is [`super::mission_protocol`] (pure); this file only routes
+//! its requests and outputs, ticks its timeouts on the telemetry timer, broadcasts
+//! `MISSION_CURRENT` when the current item or the mission state changes, and keeps the mission
+//! store (`ServerConfig::mission_store`) in step with the mission and its current item.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -23,9 +28,11 @@ use mavlink::types::CharArray;
 use tokio::sync::mpsc;
 
 use super::dialect::*;
+use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Peer, Target};
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received};
 use crate::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState, Refusal};
 use crate::estimator::Measurements;
+use crate::mission::store::{self, StoredMission};
 use crate::params::{PARAMS, ParamStore};
 
 /// PX4 custom-mode encoding (main mode bits 16-23, sub mode bits 24-31).
@@ -53,6 +60,7 @@ pub mod px4 {
 pub mod cmd {
     pub const NAV_TAKEOFF: u16 = 22;
     pub const DO_SET_MODE: u16 = 176;
+    pub const DO_SET_MISSION_CURRENT: u16 = 224;
     pub const DO_CHANGE_ALTITUDE: u16 = 186;
     pub const DO_REPOSITION: u16 = 192;
     pub const MISSION_START: u16 = 300;
@@ -79,7 +87,14 @@ pub struct ServerConfig {
     pub sim_timeout: Duration,
     pub home_lat_deg: f64,
     pub home_lon_deg: f64,
+    /// Where the mission and its current item are kept across restarts (rewritten
+    /// atomically whenever either changes); `None`: not kept.
+    pub mission_store: Option<PathBuf>,
 }
+
+/// How often a MISSION_ITEM_REACHED is repeated with the 1 Hz MISSION_CURRENT, after the
+/// first send (as PX4 does): MAVSDK decides "mission finished" from it, and UDP loses packets.
+const REACHED_REPEATS: u8 = 5;
 
 /// A message with the link it came in on.
 struct Incoming {
@@ -132,6 +147,16 @@ pub struct Vehicle {
     boot: Instant,
     last_readings: Option<Measurements>,
     statustext_id: u16,
+    /// The mission protocol; a partner's route is (link index, peer address).
+    missions: MissionProtocol<(usize, SocketAddr)>,
+    /// (current item, state, item count) last announced in MISSION_CURRENT.
+    mission_announced: Option<(u16, CoreMissionState, usize)>,
+    /// The current item in the mission store.
+    stored_current: u16,
+    /// The last item reached and how many repeats of its MISSION_ITEM_REACHED are left.
+    reached_repeat: Option<(u16, u8)>,
+    /// Operator notices waiting for a ground station to hear them (startup problems).
+    pending_notices: Vec<(u8, String)>,
 }
 
 fn text<const N: usize>(s: &str) -> CharArray<N> {
@@ -200,7 +225,13 @@ impl Vehicle {
             .iter()
             .map(|(id, hz)| (*id, Some(1.0 / hz)))
             .collect();
+        let stored_current = ap.mission_current();
         Ok(Self {
+            missions: MissionProtocol::new(cfg.system_id, 1),
+            mission_announced: None,
+            stored_current,
+            reached_repeat: None,
+            pending_notices: Vec::new(),
             cfg,
             ap,
             params,
@@ -223,6 +254,12 @@ impl Vehicle {
 
     pub fn autopilot(&self) -> &Autopilot {
         &self.ap
+    }
+
+    /// Queues a STATUSTEXT for the operator, sent once a ground station can hear it (startup
+    /// problems such as a damaged mission store).
+    pub fn notice(&mut self, severity: u8, text: impl Into<String>) {
+        self.pending_notices.push((severity, text.into()));
     }
 
     /// Runs until `shutdown` resolves.
@@ -299,6 +336,91 @@ impl Vehicle {
         for seq in self.ap.take_reached() {
             let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });
             self.broadcast(&msg).await;
+            self.reached_repeat = Some((seq, REACHED_REPEATS));
+        }
+        self.mission_progress().await;
+        if !self.pending_notices.is_empty() && self.gcs_listening() {
+            for (severity, text) in std::mem::take(&mut self.pending_notices) {
+                self.statustext(severity, &text).await;
+            }
+        }
+    }
+
+    fn gcs_listening(&self) -> bool {
+        self.links
+            .iter()
+            .enumerate()
+            .any(|(i, l)| Some(i) != self.sim_link && !l.broadcast_targets().is_empty())
+    }
+
+    /// MISSION_CURRENT at once when the current item, the state or the mission changes (the
+    /// protocol asks for it; the 1 Hz stream alone would lag), and the store kept in step.
+    async fn mission_progress(&mut self) {
+        let now = (
+            self.ap.mission_current(),
+            self.ap.mission_state(),
+            self.ap.mission_items().len(),
+        );
+        if self.mission_announced == Some(now) {
+            return;
+        }
+        self.mission_announced = Some(now);
+        if let Some(m) = self.message(42) {
+            self.broadcast(&m).await;
+        }
+        if now.0 != self.stored_current {
+            self.persist_mission().await;
+        }
+    }
+
+    /// Writes the mission and its current item to the store, if there is one.
+    async fn persist_mission(&mut self) {
+        self.stored_current = self.ap.mission_current();
+        let Some(path) = self.cfg.mission_store.clone() else {
+            return;
+        };
+        let mission = StoredMission {
+            items: self.ap.mission_items().to_vec(),
+            current: self.stored_current,
+        };
+        if let Err(e) = store::save(&path, &mission) {
+            tracing::error!("{e}");
+            self.statustext(3, &format!("mission not saved: {e}")).await;
+        }
+    }
+
+    /// Routes one mission-protocol request and carries out what the protocol says.
+    async fn mission_request(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        header: &mavlink::MavHeader,
+        to: Target,
+        request: mission_protocol::Request,
+    ) {
+        let from = Peer {
+            system_id: header.system_id as u8,
+            component_id: header.component_id,
+            route: (link, peer),
+        };
+        let now_s = self.boot.elapsed().as_secs_f64();
+        let outputs = self.missions.handle(now_s, from, to, request, &mut self.ap);
+        self.mission_outputs(outputs).await;
+    }
+
+    async fn mission_outputs(&mut self, outputs: Vec<MissionOutput<(usize, SocketAddr)>>) {
+        for o in outputs {
+            match o {
+                MissionOutput::Reply { to, message } => {
+                    self.reply(to.route.0, to.route.1, &message).await;
+                }
+                MissionOutput::MissionCurrent => {
+                    self.mission_announced = None; // announce now, even if unchanged
+                    self.mission_progress().await;
+                }
+                MissionOutput::MissionChanged => self.persist_mission().await,
+                MissionOutput::Notice { severity, text } => self.statustext(severity, &text).await,
+            }
         }
     }
 
@@ -345,6 +467,10 @@ impl Vehicle {
                 let _ = self.links[link].send_command_ack(peer, &ack).await;
             }
             Inbound::Message(m) => self.handle_gcs(link, peer, &header, m).await,
+            Inbound::MissionItem(raw) => {
+                let (to, request) = mission_protocol::Request::from_raw_item(&raw);
+                self.mission_request(link, peer, &header, to, request).await;
+            }
         }
         self.flush_events().await;
     }
@@ -510,16 +636,11 @@ impl Vehicle {
                         .await;
                 }
             }
-            MavMessage::MISSION_REQUEST_LIST(_) => {
-                let msg = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                    count: self.ap.mission_items().len() as u16,
-                    target_system: header.system_id as u8,
-                    target_component: header.component_id,
-                    ..Default::default()
-                });
-                self.reply(link, peer, &msg).await;
+            other => {
+                if let Some((to, request)) = mission_protocol::Request::from_message(&other) {
+                    self.mission_request(link, peer, header, to, request).await;
+                }
             }
-            _ => {}
         }
     }
 
@@ -587,6 +708,11 @@ impl Vehicle {
                 ))),
             },
             cmd::MISSION_START => refused(self.ap.start_mission()),
+            cmd::DO_SET_MISSION_CURRENT => {
+                let (result, outputs) = self.missions.set_current_command(p[0], p[1], &mut self.ap);
+                self.mission_outputs(outputs).await;
+                return result;
+            }
             cmd::USER_1_BLOWER => refused(self.ap.manual_blower(f64::from(p[0]))),
             cmd::REQUEST_MESSAGE => {
                 let id = p[0] as u32;
@@ -833,6 +959,7 @@ impl Vehicle {
                     CoreMissionState::Paused => MissionState::MISSION_STATE_PAUSED,
                     CoreMissionState::Complete => MissionState::MISSION_STATE_COMPLETE,
                 },
+                mission_id: mission_protocol::mission_id(self.ap.mission_items()),
                 ..Default::default()
             }),
             242 => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
@@ -902,9 +1029,17 @@ impl Vehicle {
             } else if let Some(m) = self.message(id) {
                 self.broadcast(&m).await;
             }
+            if id == 42
+                && let Some((seq, left @ 1..)) = self.reached_repeat
+            {
+                let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });
+                self.broadcast(&msg).await;
+                self.reached_repeat = Some((seq, left - 1));
+            }
         }
+        let outputs = self.missions.tick(self.boot.elapsed().as_secs_f64());
+        self.mission_outputs(outputs).await;
         self.flush_events().await;
-        let _ = self.boot;
     }
 }
 

@@ -9,6 +9,8 @@
 //! - [`executor`]: the pure [`Executor`]: `step(time_s, altitude_m, vertical_speed_mps)`
 //!   gives the target altitude, the current item and the items reached. No clock, no I/O.
 //! - [`files`]: QGroundControl `.plan` and `QGC WPL 110` readers and writers.
+//! - [`store`]: the vehicle's own mission on disk (exact, atomic), so that it survives a
+//!   restart.
 //!
 //! Data flow: file or MAVLink upload -> `Vec<MissionItem>` -> [`validate`] -> [`Plan`] ->
 //! [`Executor`] -> target altitude for the altitude controller.
@@ -21,6 +23,7 @@ pub mod executor;
 pub mod files;
 pub mod item;
 pub mod plan;
+pub mod store;
 
 pub use executor::{ConfigError, Executor, ExecutorConfig, ExecutorOutput, SetCurrentError};
 pub use files::{
@@ -29,4 +32,6 @@ pub use files::{
     to_wpl,
 };
 pub use item::MissionItem;
-pub use plan::{Field, ItemError, MissionError, MissionLimits, Plan, Repeat, Step, validate};
+pub use plan::{
+    Field, ItemError, MissionError, MissionLimits, Plan, Repeat, Step, validate, validate_item,
+};

@@ -21,6 +21,13 @@
 //!   MAVProxy's `wp add` writes `autocontinue = 0`, so honouring it would stall such
 //!   missions.
 //! - An empty mission is valid: a [`Plan`] with no steps.
+//! - Every item's `frame` must be a defined `MAV_FRAME` number (0 to [`MAX_MAV_FRAME`]), even
+//!   where it is ignored: an undefined number is a corrupt item, and it could not be sent back
+//!   in a mission download either.
+//!
+//! [`validate_item`] checks one item on its own, as it arrives in a MAVLink upload (the
+//! protocol refuses a bad item at once instead of after the last one); [`validate`] checks
+//! the whole list.
 //!
 //! Known limitations: `NAV_DELAY`'s time-of-day form (param1 = -1) is rejected, because
 //! the executor has mission time, not a UTC clock.
@@ -120,6 +127,50 @@ pub enum Step {
     Land { ground_altitude_m: f64 },
 }
 
+impl Step {
+    /// What the vehicle does for this step, in words, SI units, altitudes AMSL.
+    pub fn describe(&self) -> String {
+        let hold = |a: &Option<f64>| match a {
+            Some(a) => format!("reach {a:.1} m AMSL, then"),
+            None => "keep the current target and".to_string(),
+        };
+        match self {
+            Step::Takeoff { altitude_m } => {
+                format!("NAV_TAKEOFF: release, climb to {altitude_m:.1} m AMSL; done when reached")
+            }
+            Step::Waypoint { altitude_m, hold_s } => format!(
+                "NAV_WAYPOINT: go to {altitude_m:.1} m AMSL, hold {hold_s:.1} s once reached"
+            ),
+            Step::ChangeAltitude { altitude_m } => {
+                format!("DO_CHANGE_ALTITUDE: target {altitude_m:.1} m AMSL, continue at once")
+            }
+            Step::LoiterTime { altitude_m, time_s } => {
+                format!("NAV_LOITER_TIME: {} hold {time_s:.1} s", hold(altitude_m))
+            }
+            Step::LoiterUnlimited { altitude_m } => {
+                format!(
+                    "NAV_LOITER_UNLIM: {} hold until told otherwise",
+                    hold(altitude_m)
+                )
+            }
+            Step::Delay { time_s } => format!("NAV_DELAY: wait {time_s:.1} s, keeping the target"),
+            Step::ConditionDelay { time_s } => {
+                format!("CONDITION_DELAY: wait {time_s:.1} s, keeping the target")
+            }
+            Step::Jump { target_seq, repeat } => match repeat {
+                Repeat::Times(n) => {
+                    format!("DO_JUMP: continue at item {target_seq}, {n} times, then fall through")
+                }
+                Repeat::Forever => format!("DO_JUMP: continue at item {target_seq}, for ever"),
+            },
+            Step::Land { ground_altitude_m } => format!(
+                "NAV_LAND: controlled descent to the ground at {ground_altitude_m:.1} m AMSL, \
+                 then hold there"
+            ),
+        }
+    }
+}
+
 /// A validated mission: step `i` is mission item `seq == i`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Plan {
@@ -182,14 +233,14 @@ pub enum ItemError {
     #[error("{field}: altitude {value} is not a finite number")]
     NonFiniteAltitude { field: Field, value: f32 },
     #[error(
-        "{field}: altitude {altitude_m} m AMSL is above the vehicle ceiling of {limit_m} m AMSL"
+        "{field}: altitude {altitude_m} m AMSL is above the vehicle ceiling of {limit_m:.0} m AMSL"
     )]
     AboveCeiling {
         field: Field,
         altitude_m: f64,
         limit_m: f64,
     },
-    #[error("{field}: altitude {altitude_m} m AMSL is below the ground at {limit_m} m AMSL")]
+    #[error("{field}: altitude {altitude_m} m AMSL is below the ground at {limit_m:.0} m AMSL")]
     BelowGround {
         field: Field,
         altitude_m: f64,
@@ -237,6 +288,9 @@ pub enum MissionError {
 
 /// `MISSION_COUNT.count` is a u16.
 pub const MAX_ITEMS: usize = u16::MAX as usize;
+
+/// The highest `MAV_FRAME` number `common.xml` defines (`MAV_FRAME_LOCAL_FLU`).
+pub const MAX_MAV_FRAME: u8 = 21;
 
 /// `MAV_MISSION_RESULT` codes (MAVLink `common.xml`), the `type` of a `MISSION_ACK`.
 pub mod mav_mission_result {
@@ -314,6 +368,19 @@ pub fn validate(items: &[MissionItem], limits: &MissionLimits) -> Result<Plan, M
     Ok(Plan { steps })
 }
 
+/// Check item `index` of a mission of `count` items on its own: everything [`validate`]
+/// checks except what needs the other items (nothing, today: DO_JUMP targets are checked
+/// against `count`). The error names the item.
+pub fn validate_item(
+    index: usize,
+    item: &MissionItem,
+    count: usize,
+    limits: &MissionLimits,
+) -> Result<Step, MissionError> {
+    limits.check()?;
+    to_step(index, item, count, limits).map_err(|kind| MissionError::Item { item: index, kind })
+}
+
 fn to_step(
     index: usize,
     item: &MissionItem,
@@ -324,6 +391,12 @@ fn to_step(
         return Err(ItemError::BadSequence {
             expected: index,
             found: item.seq,
+        });
+    }
+    if item.frame > MAX_MAV_FRAME {
+        return Err(ItemError::UnsupportedFrame {
+            field: Field::Frame,
+            frame: item.frame,
         });
     }
     let z_altitude = || amsl(item.z, item.frame, Field::Z, limits);
@@ -642,6 +715,40 @@ mod tests {
             error_of(&[mission_frame]).1,
             ItemError::UnsupportedFrame { .. }
         ));
+    }
+
+    #[test]
+    fn undefined_frame_numbers_are_refused_even_where_the_frame_is_ignored() {
+        let items = [with_params(item(0, cmd::NAV_DELAY, 22, 0.0), 5.0, -1.0)];
+        let (index, kind) = error_of(&items);
+        assert_eq!(index, 0);
+        assert_eq!(
+            kind,
+            ItemError::UnsupportedFrame {
+                field: Field::Frame,
+                frame: 22
+            }
+        );
+        let ok = [with_params(item(0, cmd::NAV_DELAY, 21, 0.0), 5.0, -1.0)];
+        assert!(validate(&ok, &limits()).is_ok());
+    }
+
+    #[test]
+    fn validate_item_checks_one_item_against_the_announced_count() {
+        let jump = with_params(item(1, cmd::DO_JUMP, MISSION, 0.0), 4.0, 1.0);
+        assert!(validate_item(1, &jump, 5, &limits()).is_ok());
+        let err = validate_item(1, &jump, 4, &limits()).unwrap_err();
+        assert_eq!(err.item(), Some(1));
+        assert_eq!(
+            err.to_mav_mission_result(),
+            mav_mission_result::INVALID_PARAM1
+        );
+        let high = item(2, cmd::NAV_TAKEOFF, GLOBAL, 30_000.0);
+        let err = validate_item(2, &high, 3, &limits()).unwrap_err();
+        assert_eq!(
+            err.to_mav_mission_result(),
+            mav_mission_result::INVALID_PARAM7
+        );
     }
 
     #[test]
