@@ -1258,4 +1258,70 @@ mod tests {
             assert!(found, "round {round}: frame lost in {buf:02x?}");
         }
     }
+
+    /// A mission item payload in wire order, built by hand as a client would send it.
+    fn mission_item_raw(
+        id: u32,
+        extra_crc: u8,
+        xy: [[u8; 4]; 2],
+        command: u16,
+        frame: u8,
+    ) -> Vec<u8> {
+        let mut payload = Vec::new();
+        for p in [1.5f32, 2.0, 3.0, 4.0] {
+            payload.extend_from_slice(&p.to_le_bytes());
+        }
+        payload.extend_from_slice(&xy[0]);
+        payload.extend_from_slice(&xy[1]);
+        payload.extend_from_slice(&123.5f32.to_le_bytes());
+        payload.extend_from_slice(&7u16.to_le_bytes()); // seq
+        payload.extend_from_slice(&command.to_le_bytes());
+        payload.extend_from_slice(&[1, 1, frame, 0, 1, 0]); // target, frame, current, auto, type
+        encode_raw_v2(Identity::new(255, 190).unwrap(), 0, id, extra_crc, &payload)
+    }
+
+    #[test]
+    fn mission_items_with_unknown_enums_are_decoded_by_hand() {
+        let int = mission_item_raw(
+            MISSION_ITEM_INT_DATA::ID,
+            MISSION_ITEM_INT_DATA::EXTRA_CRC,
+            [(-5i32).to_le_bytes(), 9i32.to_le_bytes()],
+            60_000,
+            0,
+        );
+        let (frames, errors) = collect(&int);
+        assert!(errors.is_empty(), "{errors:?}");
+        let Inbound::MissionItem(item) = &frames[0].message else {
+            panic!("{:?}", frames[0].message)
+        };
+        assert_eq!(frames[0].message.message_name(), "MISSION_ITEM_INT");
+        assert_eq!(
+            (item.seq, item.command, item.frame, item.z, item.params[0]),
+            (7, 60_000, 0, 123.5, 1.5)
+        );
+        assert_eq!(item.position, RawPosition::Int { x: -5, y: 9 });
+        assert_eq!(
+            (item.target_system, item.autocontinue, item.mission_type),
+            (1, 1, 0)
+        );
+        assert_eq!(item.rejected.enum_type, "MavCmd");
+        // Legacy MISSION_ITEM with an unknown frame: x/y are floats.
+        #[allow(deprecated)]
+        let legacy_crc = mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA::EXTRA_CRC;
+        let legacy = mission_item_raw(
+            MISSION_ITEM_ID,
+            legacy_crc,
+            [47.5f32.to_le_bytes(), 8.25f32.to_le_bytes()],
+            16,
+            200,
+        );
+        let (frames, _) = collect(&legacy);
+        let Inbound::MissionItem(item) = &frames[0].message else {
+            panic!("{:?}", frames[0].message)
+        };
+        assert_eq!(frames[0].message.message_id(), 39);
+        assert_eq!(item.position, RawPosition::Float { x: 47.5, y: 8.25 });
+        assert_eq!((item.command, item.frame), (16, 200));
+        assert_eq!(item.rejected.enum_type, "MavFrame");
+    }
 }
