@@ -1,0 +1,164 @@
+"""MAVProxy 1.8.75, headless (commands piped into its stdin), flying balloon-autopilot with
+balloon-sim in lockstep: parameters (`param show CTRL_*`), `arm throttle` / `disarm`, mode
+changes by name, then the shipped profile: `wp load mission/profile_event.waypoints`, `wp list`
+and `wp save` round-trip it, `mode MISSION`, `arm throttle`, and the vehicle reaches the first
+target (20 km).
+
+Mode names for a non-PX4, non-ArduPilot vehicle come from pymavlink's per-MAV_TYPE table; the
+test gives MAVProxy a `~/.pymavlink/custom_mode_map.json` (HOME points at the test's directory)
+naming the three PX4-encoded custom modes of MAV_TYPE_FREE_BALLOON (8), as docs/mavlink.md
+tells users to do.
+
+A pymavlink observer on the same udpin port checks what the vehicle really does (heartbeat
+mode and armed bit, mission items, altitude); MAVProxy's own output is checked too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mission_client import MAV, connect, download, read_wpl, start_autopilot, start_sim
+
+MODES = {"MANUAL": 1 << 16, "ALTHOLD": (4 << 16) | (3 << 24), "MISSION": (4 << 16) | (4 << 24)}
+
+
+class MavProxy:
+    """A MAVProxy process fed through a pipe; its output is read back from the spawn log."""
+
+    def __init__(self, spawn, gcs_port: int, tmp_path: Path, repo_root: Path):
+        home = tmp_path / "home"
+        (home / ".pymavlink").mkdir(parents=True)
+        (home / ".pymavlink" / "custom_mode_map.json").write_text(
+            json.dumps({str(MAV.MAV_TYPE_FREE_BALLOON): {str(v): k for k, v in MODES.items()}})
+        )
+        mavproxy = Path(sys.executable).parent / "mavproxy.py"
+        self.proc = spawn(
+            [
+                sys.executable,
+                mavproxy,
+                f"--master=udpout:127.0.0.1:{gcs_port}",
+                # No ftp module: parameters are fetched at once instead of after FTP attempts.
+                "--default-modules=log,wp,param,arm,mode,cmdlong,misc",
+                f"--state-basedir={tmp_path / 'mavproxy'}",
+                "--source-system=255",
+            ],
+            name="mavproxy",
+            env={"HOME": str(home), "PYTHONUNBUFFERED": "1"},
+            cwd=repo_root,
+            stdin=subprocess.PIPE,
+        )
+        self.read_to = 0
+
+    def send(self, line: str):
+        self.proc.popen.stdin.write((line + "\n").encode())
+        self.proc.popen.stdin.flush()
+
+    def wait_for(self, pattern: str, timeout_s: float = 30.0) -> str:
+        """Waits until the output after the last match contains `pattern` (a regex); returns
+        the output up to the end of the match."""
+        deadline = time.time() + timeout_s
+        while time.time() < deadline:
+            text = self.proc.log()
+            m = re.search(pattern, text[self.read_to :])
+            if m:
+                chunk = text[self.read_to : self.read_to + m.end()]
+                self.read_to += m.end()
+                return chunk
+            assert self.proc.alive(), f"MAVProxy exited:\n{text[-3000:]}"
+            time.sleep(0.1)
+        raise AssertionError(f"MAVProxy never printed {pattern!r}; output since:\n{self.proc.log()[self.read_to:][-3000:]}")
+
+
+def heartbeat_where(m, predicate, timeout_s=10.0):
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        if hb is not None and hb.get_srcSystem() == 1 and predicate(hb):
+            return hb
+    raise AssertionError("no heartbeat matching")
+
+
+@pytest.mark.timeout(1800)
+def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(balloon_bin, spawn, free_udp_port, tmp_path, repo_root):
+    gcs, sim = free_udp_port(), free_udp_port()
+    ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path, "--mission-store", tmp_path / "mission.store")
+    sm = start_sim(spawn, balloon_bin, sim, tmp_path)
+    mp = MavProxy(spawn, gcs, tmp_path, repo_root)
+    observer = connect(gcs, source_system=254)
+
+    mp.wait_for(r"Received \d+ parameters", 60)
+    mp.send("param show CTRL_*")
+    shown = mp.wait_for(r"CTRL_PERIOD\s+[\d.]+")
+    assert re.search(r"CTRL_DELTA\s+20\.0", shown) and re.search(r"CTRL_KIND\s+2\.0", shown), shown
+
+    # Modes by name, confirmed by the vehicle's heartbeat.
+    for name in ("MANUAL", "ALTHOLD"):
+        mp.send(f"mode {name}")
+        mp.wait_for(rf"AP: Mode \w+ -> {name}")
+        heartbeat_where(observer, lambda hb, name=name: hb.custom_mode == MODES[name])
+
+    # Arm and disarm on the ground (held: arming does not release).
+    mp.send("arm throttle")
+    mp.wait_for(r"COMPONENT_ARM_DISARM: ACCEPTED")
+    heartbeat_where(observer, lambda hb: hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+    mp.send("disarm")
+    mp.wait_for(r"AP: Disarmed")
+    heartbeat_where(observer, lambda hb: not hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    # The shipped profile as MAVProxy uploads it: every row, home (row 0) included.
+    profile = repo_root / "mission" / "profile_event.waypoints"
+    rows = read_wpl(profile)
+    mp.send(f"wp load {profile}")
+    mp.wait_for(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+    on_vehicle = download(observer)
+    assert len(on_vehicle) == len(rows) == 5
+    for it, row in zip(on_vehicle, rows):
+        assert (it.seq, it.frame, it.command) == (row[0], row[2], row[3]), (it, row)
+        assert (it.p1, it.p2, it.p3, it.p4, it.z, it.autocontinue) == pytest.approx(row[4:8] + [row[10], row[11]]), (it, row)
+        assert (it.x, it.y) == (round(row[8] * 1e7), round(row[9] * 1e7))
+
+    # wp list prints what it downloaded; wp save writes it back as a file.
+    mp.send("wp list")
+    listed = mp.wait_for(r"(?s)Requesting 5 waypoints.*?(\n\d+ \d+ [-\d.]+ [-\d.]+ [-\d.]+ p1=[^\n]*){5}")
+    lines = re.findall(r"^(\d+) (\d+) ([-\d.]+) ([-\d.]+) ([-\d.]+) p1=([-\d.]+)", listed, re.M)
+    assert [(int(c), int(f), float(z), float(p1)) for c, f, _, _, z, p1 in lines] == [(int(r[3]), int(r[2]), r[10], r[4]) for r in rows]
+    saved = tmp_path / "saved.waypoints"
+    mp.send(f"wp save {saved}")
+    mp.wait_for(r"Saved 5 waypoints to .*saved\.waypoints")
+    back = read_wpl(saved)
+    # Column 1 ("current") marks the vehicle's current item on download; the rest must match.
+    assert [r[:1] + r[2:] for r in back] == [r[:1] + r[2:] for r in rows]
+    assert [r[1] for r in back] == [1, 0, 0, 0, 0]
+
+    # Mission mode, then arm: the mission starts (the vehicle is released).
+    mp.send("mode MISSION")
+    mp.wait_for(r"AP: Mode ALTHOLD -> MISSION")
+    mp.send("arm throttle")
+    mp.wait_for(r"AP: Mission started at item 0", 30)
+    start = time.time()
+    # Item 0 is MAVProxy's home row: a waypoint to the home altitude, reached at once on the
+    # ground. Item 1 is the takeoff to 20 km: the first target.
+    reached = []
+    deadline = time.time() + 1500
+    while 1 not in reached and time.time() < deadline:
+        msg = observer.recv_match(type=["MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT"], blocking=True, timeout=1.0)
+        if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq not in reached:
+            reached.append(msg.seq)
+        assert ap.alive() and sm.alive()
+    assert reached[:2] == [0, 1], f"items reached: {reached}"
+    pos = observer.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=5)
+    assert abs(pos.alt / 1000.0 - 20_000.0) < 60.0, pos
+    cur = observer.recv_match(type="MISSION_CURRENT", blocking=True, timeout=5)
+    # At several hundred times real time the 600 s loiter at 20 km may be over already.
+    assert cur.seq >= 2 and cur.total == 5 and cur.mission_state == MAV.MISSION_STATE_ACTIVE, (cur.seq, cur.total, cur.mission_state)
+    mp.wait_for(r"AP: Mission item 1 reached")
+    print(f"MAVProxy profile: 20 km reached {time.time() - start:.1f} s wall after arming")
+    assert os.path.getsize(tmp_path / "mission.store") > 0
