@@ -25,6 +25,24 @@ HOME_AMSL_M = 10.0  # the simulator's launch point
 STEP_S = 1.0
 
 
+_last_heartbeat: dict[int, float] = {}
+
+
+def keepalive(m):
+    """A GCS heartbeat at most once a second: the vehicle forgets a udpin peer silent for 10 s
+    (and stops sending it telemetry), so every long wait must call this."""
+    now = time.time()
+    if now - _last_heartbeat.get(id(m), 0.0) >= 1.0:
+        m.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        _last_heartbeat[id(m)] = now
+
+
+def recv(m, types, timeout: float = 1.0):
+    """recv_match that keeps the link alive."""
+    keepalive(m)
+    return m.recv_match(type=types, blocking=True, timeout=timeout)
+
+
 def connect(port: int, source_system: int = 255, source_component: int = 190):
     """A pymavlink link to the autopilot's udpin port, after its first heartbeat."""
     os.environ.setdefault("MAVLINK20", "1")
@@ -153,7 +171,7 @@ def mission_current(m, timeout_s: float = 5.0, where=lambda msg: True):
     """The next MISSION_CURRENT satisfying `where`."""
     deadline = time.time() + timeout_s
     while time.time() < deadline:
-        msg = m.recv_match(type="MISSION_CURRENT", blocking=True, timeout=0.5)
+        msg = recv(m, "MISSION_CURRENT", 0.5)
         if msg is not None and where(msg):
             return msg
     raise AssertionError("no matching MISSION_CURRENT")
@@ -201,7 +219,7 @@ def altitude_settles(m, target_m: float, timeout_s: float, band_m: float = 50.0)
     seen = []
     deadline = time.time() + timeout_s
     while time.time() < deadline:
-        msg = m.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=1.0)
+        msg = recv(m, "GLOBAL_POSITION_INT")
         if msg is None:
             continue
         alt = msg.alt / 1000.0

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from mission_client import MAV, connect, download, read_wpl, start_autopilot, start_sim
+from mission_client import MAV, connect, download, read_wpl, recv, start_autopilot, start_sim
 
 MODES = {"MANUAL": 1 << 16, "ALTHOLD": (4 << 16) | (3 << 24), "MISSION": (4 << 16) | (4 << 24)}
 
@@ -80,7 +80,7 @@ class MavProxy:
 def heartbeat_where(m, predicate, timeout_s=10.0):
     deadline = time.time() + timeout_s
     while time.time() < deadline:
-        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        hb = recv(m, "HEARTBEAT")
         if hb is not None and hb.get_srcSystem() == 1 and predicate(hb):
             return hb
     raise AssertionError("no heartbeat matching")
@@ -149,14 +149,14 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     reached = []
     deadline = time.time() + 1500
     while 1 not in reached and time.time() < deadline:
-        msg = observer.recv_match(type=["MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT"], blocking=True, timeout=1.0)
+        msg = recv(observer, ["MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT"])
         if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq not in reached:
             reached.append(msg.seq)
         assert ap.alive() and sm.alive()
     assert reached[:2] == [0, 1], f"items reached: {reached}"
-    pos = observer.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=5)
+    pos = recv(observer, "GLOBAL_POSITION_INT", 5)
     assert abs(pos.alt / 1000.0 - 20_000.0) < 60.0, pos
-    cur = observer.recv_match(type="MISSION_CURRENT", blocking=True, timeout=5)
+    cur = recv(observer, "MISSION_CURRENT", 5)
     # At several hundred times real time the 600 s loiter at 20 km may be over already.
     assert cur.seq >= 2 and cur.total == 5 and cur.mission_state == MAV.MISSION_STATE_ACTIVE, (cur.seq, cur.total, cur.mission_state)
     mp.wait_for(r"AP: Mission item 1 reached")
