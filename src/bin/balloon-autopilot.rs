@@ -185,6 +185,7 @@ async fn run(cli: Cli) -> Result<()> {
     } else if let Some(path) = &cli.mission_store {
         match store::load(path) {
             Ok(None) => {}
+            Ok(Some(stored)) if stored.items.is_empty() => {}
             Ok(Some(stored)) => {
                 let n = stored.items.len();
                 match ap.set_mission(stored.items) {
