@@ -1,8 +1,8 @@
 """MAVProxy 1.8.75, headless (commands piped into its stdin), flying balloon-autopilot with
 balloon-sim in lockstep: parameters (`param show CTRL_*`), `arm throttle` / `disarm`, mode
 changes by name, then the shipped profile: `wp load mission/profile_event.waypoints`, `wp list`
-and `wp save` round-trip it, `mode MISSION`, `arm throttle`, and the vehicle reaches the first
-target (20 km).
+and `wp save` round-trip it, `wp set 1` skips the home row, `mode MISSION`, `arm throttle`, and
+the vehicle reaches the first target (20 km); `wp clear` clears the mission.
 
 Mode names for a non-PX4, non-ArduPilot vehicle come from pymavlink's per-MAV_TYPE table; the
 test gives MAVProxy a `~/.pymavlink/custom_mode_map.json` (HOME points at the test's directory)
@@ -77,6 +77,15 @@ class MavProxy:
         raise AssertionError(f"MAVProxy never printed {pattern!r}; output since:\n{self.proc.log()[self.read_to:][-3000:]}")
 
 
+def observer_current(m, predicate, timeout_s=10.0):
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        c = recv(m, "MISSION_CURRENT")
+        if c is not None and predicate(c):
+            return c
+    raise AssertionError("no MISSION_CURRENT matching")
+
+
 def heartbeat_where(m, predicate, timeout_s=10.0):
     deadline = time.time() + timeout_s
     while time.time() < deadline:
@@ -138,14 +147,18 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     assert [r[:1] + r[2:] for r in back] == [r[:1] + r[2:] for r in rows]
     assert [r[1] for r in back] == [1, 0, 0, 0, 0]
 
-    # Mission mode, then arm: the mission starts (the vehicle is released).
+    # Skip the home row (item 0), as docs/missions.md advises: `wp set 1`.
+    mp.send("wp set 1")
+    cur = observer_current(observer, lambda c: c.seq == 1)
+    assert cur.total == 5 and cur.mission_state == MAV.MISSION_STATE_NOT_STARTED
+
+    # Mission mode, then arm: the mission starts at item 1 (the vehicle is released).
     mp.send("mode MISSION")
     mp.wait_for(r"AP: Mode ALTHOLD -> MISSION")
     mp.send("arm throttle")
-    mp.wait_for(r"AP: Mission started at item 0", 30)
+    mp.wait_for(r"AP: Mission started at item 1", 30)
     start = time.time()
-    # Item 0 is MAVProxy's home row: a waypoint to the home altitude, reached at once on the
-    # ground. Item 1 is the takeoff to 20 km: the first target.
+    # Item 1 is the takeoff to 20 km: the first target.
     reached = []
     deadline = time.time() + 1500
     while 1 not in reached and time.time() < deadline:
@@ -153,12 +166,17 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
         if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq not in reached:
             reached.append(msg.seq)
         assert ap.alive() and sm.alive()
-    assert reached[:2] == [0, 1], f"items reached: {reached}"
+    assert reached[:1] == [1], f"items reached: {reached}"
     pos = recv(observer, "GLOBAL_POSITION_INT", 5)
     assert abs(pos.alt / 1000.0 - 20_000.0) < 60.0, pos
-    cur = recv(observer, "MISSION_CURRENT", 5)
     # At several hundred times real time the 600 s loiter at 20 km may be over already.
+    cur = observer_current(observer, lambda c: True)
     assert cur.seq >= 2 and cur.total == 5 and cur.mission_state == MAV.MISSION_STATE_ACTIVE, (cur.seq, cur.total, cur.mission_state)
     mp.wait_for(r"AP: Mission item 1 reached")
     print(f"MAVProxy profile: 20 km reached {time.time() - start:.1f} s wall after arming")
+
+    # wp clear: the mission is gone, the vehicle holds its altitude in ALTHOLD.
+    mp.send("wp clear")
+    observer_current(observer, lambda c: c.total == 0 and c.mission_state == MAV.MISSION_STATE_NO_MISSION)
+    heartbeat_where(observer, lambda hb: hb.custom_mode == MODES["ALTHOLD"])
     assert os.path.getsize(tmp_path / "mission.store") > 0
