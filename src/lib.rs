@@ -13,6 +13,10 @@
 //! - [`autopilot`]: the flight core: modes, arming, release, targets, the control
 //!   pipeline. Pure; the processes wrap it.
 //! - [`params`]: the parameter table (REAL32 on the wire), ranges, atomic persistence.
+//! - [`flight_log`]: the autopilot's columns of a flight record (estimates, commands), and
+//!   the `--flight-log` CSV the autopilot process writes.
+//! - [`orchestrate`]: the two-process SITL run (processes, the control link, the join of
+//!   their records) behind `balloon-sitl` without `--in-process`.
 //! - [`sitl`]: the in-process closed loop (model + sensors + core) behind `balloon-sitl`.
 //! - [`report`]: what a closed-loop run writes: time-series CSV, `summary.json`, PNG plots.
 //! - [`mav`]: the only module that touches the `mavlink` crate: framing, UDP endpoints,
@@ -24,8 +28,10 @@
 pub mod autopilot;
 pub mod control;
 pub mod estimator;
+pub mod flight_log;
 pub mod mav;
 pub mod mission;
+pub mod orchestrate;
 pub mod params;
 pub mod report;
 pub mod sitl;

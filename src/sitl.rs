@@ -5,22 +5,29 @@
 //! the autopilot core at every step; the core runs its controller every control period
 //! (1 s) and the blower command is held in between. One row per `sample_period_s` goes
 //! into the time series.
+//!
+//! The time series has the same columns in both closed loops ([`columns`]): the
+//! simulator's truth ([`TRUTH_COLUMNS`]) and the autopilot's estimates and commands
+//! ([`crate::flight_log::AUTOPILOT_COLUMNS`]). A two-process run records them in two
+//! files, which [`join_records`] puts together; [`summarise`] measures either.
 
 use std::path::Path;
 use std::time::Instant;
 
 use balloon_sim::config::Config;
-use balloon_sim::model::{Actuators, Phase, Regime};
+use balloon_sim::model::{Actuators, Outputs, Phase, Regime};
 use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 use serde::Serialize;
 
 use crate::autopilot::{Autopilot, MissionState, Settings};
 use crate::control::ControllerKind;
-use crate::control::protection::ProtectionAction;
 use crate::estimator::Measurements;
+use crate::flight_log::{AUTOPILOT_COLUMNS, autopilot_values};
 use crate::mission::MissionItem;
-use crate::report::{ReportError, Summary, TargetCriteria, TimeSeries, target_summaries_of};
+use crate::report::{
+    CsvTable, ReportError, Summary, TargetCriteria, TimeSeries, target_summaries_of,
+};
 use crate::vehicle::VehicleParams;
 
 /// Options of one in-process run.
@@ -53,27 +60,20 @@ pub struct Run {
     pub summary: Summary,
 }
 
-/// Column (name, unit) pairs of the time series, in order.
-const COLUMNS: &[(&str, &str)] = &[
-    ("time", "s"),
-    ("target_altitude", "m"),
+/// The simulator's truth columns (name, unit), in order, after `time`.
+pub const TRUTH_COLUMNS: &[(&str, &str)] = &[
     ("altitude", "m"),
-    ("est_altitude", "m"),
     ("north", "m"),
     ("east", "m"),
     ("vn", "mps"),
     ("ve", "mps"),
     ("vd", "mps"),
-    ("est_vertical_speed", "mps"),
-    ("cmd_vertical_speed", "mps"),
     ("accel_down", "mps2"),
     ("buoyancy", "n"),
     ("weight", "n"),
     ("drag", "n"),
     ("net_lift", "n"),
     ("heaviness", "kg"),
-    ("est_heaviness", "kg"),
-    ("cmd_heaviness", "kg"),
     ("pod_theta", "deg"),
     ("pod_phi", "deg"),
     ("pod_x", "m"),
@@ -83,31 +83,191 @@ const COLUMNS: &[(&str, &str)] = &[
     ("helium_volume", "m3"),
     ("ballonet_volume", "m3"),
     ("ballonet_air", "kg"),
-    ("est_ballonet_air", "kg"),
-    ("cmd_ballonet_air", "kg"),
     ("dp", "pa"),
-    ("dp_estimate", "pa"),
-    ("dp_cmd", "pa"),
-    ("dp_limit", "pa"),
     ("regime_full", "bool"),
     ("helium_superheat", "k"),
     ("air_superheat", "k"),
     ("ambient_temp", "k"),
-    ("blower_cmd", "kgs"),
     ("blower_flow", "kgs"),
-    ("protection", "code"),
-    ("mission_seq", "n"),
 ];
 
-fn protection_code(a: ProtectionAction) -> f64 {
-    match a {
-        ProtectionAction::None => 0.0,
-        ProtectionAction::Clamped => 1.0,
-        ProtectionAction::Hold => 2.0,
-        ProtectionAction::Deflate => 3.0,
-        ProtectionAction::Empty => 4.0,
-        ProtectionAction::Invalid => 5.0,
+const TRUTH_COLUMN_COUNT: usize = 27;
+const _: () = assert!(TRUTH_COLUMNS.len() == TRUTH_COLUMN_COUNT);
+
+/// Where each of [`TRUTH_COLUMNS`] is in `balloon-sim`'s CSV (`run` and `link`), in the
+/// same order; `heaviness` is not there and is derived from `net_lift_n` and gravity.
+const SIM_CSV_TRUTH: [&str; TRUTH_COLUMN_COUNT] = [
+    "altitude_m",
+    "north_m",
+    "east_m",
+    "vn_mps",
+    "ve_mps",
+    "vd_mps",
+    "accel_down_mps2",
+    "buoyancy_n",
+    "weight_n",
+    "drag_up_n",
+    "net_lift_n",
+    "",
+    "pod_theta_deg",
+    "pod_phi_deg",
+    "pod_x_m",
+    "pod_y_m",
+    "pod_z_m",
+    "cable_tension_n",
+    "helium_volume_m3",
+    "ballonet_volume_m3",
+    "ballonet_air_kg",
+    "dp_pa",
+    "regime",
+    "helium_superheat_k",
+    "air_superheat_k",
+    "ambient_temp_k",
+    "blower_flow_kgs",
+];
+
+/// All columns of a run's time series: `time`, the truth, then the autopilot's.
+pub fn columns() -> Vec<(&'static str, &'static str)> {
+    let mut c = vec![("time", "s")];
+    c.extend_from_slice(TRUTH_COLUMNS);
+    c.extend_from_slice(AUTOPILOT_COLUMNS);
+    c
+}
+
+fn new_series() -> TimeSeries {
+    let mut series = TimeSeries::new();
+    for (name, unit) in columns() {
+        // Column names are static and unique: this cannot fail.
+        let _ = series.add_column(name, unit);
     }
+    series
+}
+
+/// The truth row of [`TRUTH_COLUMNS`] from the simulator's outputs.
+pub fn truth_values(out: &Outputs) -> [f64; TRUTH_COLUMN_COUNT] {
+    let t_amb = out.ambient.temperature_k;
+    [
+        out.altitude_m,
+        out.position_ned_m[0],
+        out.position_ned_m[1],
+        out.velocity_ned_mps[0],
+        out.velocity_ned_mps[1],
+        out.velocity_ned_mps[2],
+        out.acceleration_ned_mps2[2],
+        out.buoyancy_n,
+        out.weight_n,
+        out.drag_up_n,
+        out.net_lift_n,
+        -out.net_lift_n / out.ambient.gravity_mps2,
+        out.pod_theta_rad.to_degrees(),
+        out.pod_phi_rad.to_degrees(),
+        out.pod_body_m[0],
+        out.pod_body_m[1],
+        out.pod_body_m[2],
+        out.cable_tension_n,
+        out.helium_volume_m3,
+        out.ballonet_volume_m3,
+        out.ballonet_air_kg,
+        out.dp_pa,
+        if out.regime == Regime::Full { 1.0 } else { 0.0 },
+        out.helium_temperature_k - t_amb,
+        out.air_temperature_k - t_amb,
+        t_amb,
+        out.blower_flow_kgs,
+    ]
+}
+
+/// Joins a two-process run's records into the in-process time series: the simulator's
+/// truth CSV (`balloon-sim link --out`) and the autopilot's flight log
+/// (`balloon-autopilot --flight-log`), row by row on the whole second of flight time. A
+/// simulator row without an autopilot row of the same second keeps NaN in the autopilot's
+/// columns. Rows after `until_s` are left out. Errors name a missing column.
+pub fn join_records(
+    sim: &CsvTable,
+    autopilot: &CsvTable,
+    until_s: f64,
+) -> Result<TimeSeries, ReportError> {
+    let sim_time = sim.require("time_s")?;
+    let truth: Vec<Option<&[f64]>> = SIM_CSV_TRUTH
+        .iter()
+        .map(|h| {
+            if h.is_empty() {
+                Ok(None)
+            } else {
+                sim.require(h).map(Some)
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    let ap_time = autopilot.require("time_s")?;
+    let ap_columns: Vec<&[f64]> = AUTOPILOT_COLUMNS
+        .iter()
+        .map(|(n, u)| autopilot.require(&format!("{n}_{u}")))
+        .collect::<Result<_, _>>()?;
+    let by_second: std::collections::HashMap<i64, usize> = ap_time
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.is_finite())
+        .map(|(i, t)| (t.round() as i64, i))
+        .collect();
+    let heaviness = TRUTH_COLUMNS
+        .iter()
+        .position(|(n, _)| *n == "heaviness")
+        .unwrap_or(usize::MAX);
+    let (altitude, net_lift) = (sim.require("altitude_m")?, sim.require("net_lift_n")?);
+
+    let mut series = new_series();
+    series.reserve(sim.len());
+    let mut row = Vec::with_capacity(series.column_count());
+    for (i, &t) in sim_time.iter().enumerate() {
+        if t > until_s {
+            break;
+        }
+        row.clear();
+        row.push(t);
+        for (k, col) in truth.iter().enumerate() {
+            row.push(match col {
+                Some(c) => c[i],
+                None if k == heaviness => {
+                    -net_lift[i] / balloon_sim::atmosphere::Atmosphere::gravity_mps2(altitude[i])
+                }
+                None => f64::NAN,
+            });
+        }
+        let ap_row = by_second.get(&(t.round() as i64));
+        for c in &ap_columns {
+            row.push(ap_row.map_or(f64::NAN, |&j| c[j]));
+        }
+        series.push_row(&row)?;
+    }
+    Ok(series)
+}
+
+/// Flight time of the first flight-log row in which the mission is complete.
+pub fn completion_time_s(autopilot: &CsvTable) -> Option<f64> {
+    let time = autopilot.column("time_s")?;
+    let state = autopilot.column("mission_state_code")?;
+    let complete = crate::flight_log::mission_state_code(MissionState::Complete);
+    time.iter()
+        .zip(state)
+        .find(|(_, s)| **s == complete)
+        .map(|(t, _)| *t)
+}
+
+/// The summary of a recorded run: maxima and per-target figures from the series; the
+/// caller fills in what only it knows (completion, burst, wall time, events).
+pub fn summarise(series: &TimeSeries, controller: ControllerKind, mission_name: &str) -> Summary {
+    let mut summary = Summary {
+        sim_time_s: series
+            .column("time_s")
+            .and_then(|t| t.last().copied())
+            .unwrap_or(0.0),
+        controller: controller.name().to_string(),
+        mission: mission_name.to_string(),
+        ..Summary::default()
+    };
+    summary.record_maxima(series);
+    summary.targets = target_summaries_of(series, &TargetCriteria::default()).unwrap_or_default();
+    summary
 }
 
 /// Flies `items` on a simulator built from `cfg` with the autopilot core in the loop.
@@ -130,16 +290,12 @@ pub fn run_in_process(
     ap.arm(true)?;
     ap.start_mission()?;
 
-    let mut series = TimeSeries::new();
-    for (name, unit) in COLUMNS {
-        // Column names are static and unique: this cannot fail.
-        let _ = series.add_column(name, unit);
-    }
+    let mut series = new_series();
     let sample_every = (opts.sample_period_s / sim.step_s()).round().max(1.0) as u64;
     let mut events = Vec::new();
     let mut step: u64 = 0;
     let mut completed_at: Option<f64> = None;
-    let mut row = vec![0.0; COLUMNS.len()];
+    let mut row = Vec::with_capacity(series.column_count());
     loop {
         let out = sim.outputs();
         let readings = sensors.measure(&out);
@@ -154,56 +310,10 @@ pub fn run_in_process(
             events.push(format!("t={:.0} s: {}", e.time_s, e.text));
         }
         if step.is_multiple_of(sample_every) {
-            let est = ap.estimate().copied();
-            let c = ap.control_output();
-            let e = |f: fn(&crate::estimator::Estimate) -> f64| est.as_ref().map_or(f64::NAN, f);
-            let g = out.ambient.gravity_mps2;
-            let t_amb = out.ambient.temperature_k;
-            let values = [
-                out.time_s,
-                ap.target_altitude_m().unwrap_or(f64::NAN),
-                out.altitude_m,
-                e(|x| x.altitude_m),
-                out.position_ned_m[0],
-                out.position_ned_m[1],
-                out.velocity_ned_mps[0],
-                out.velocity_ned_mps[1],
-                out.velocity_ned_mps[2],
-                e(|x| x.vertical_speed_mps),
-                c.commanded_vertical_speed_mps,
-                out.acceleration_ned_mps2[2],
-                out.buoyancy_n,
-                out.weight_n,
-                out.drag_up_n,
-                out.net_lift_n,
-                -out.net_lift_n / g,
-                e(|x| x.heaviness_kg),
-                c.commanded_heaviness_kg,
-                out.pod_theta_rad.to_degrees(),
-                out.pod_phi_rad.to_degrees(),
-                out.pod_body_m[0],
-                out.pod_body_m[1],
-                out.pod_body_m[2],
-                out.cable_tension_n,
-                out.helium_volume_m3,
-                out.ballonet_volume_m3,
-                out.ballonet_air_kg,
-                e(|x| x.ballonet_air_kg),
-                c.commanded_air_kg,
-                out.dp_pa,
-                readings.dp_pa,
-                c.commanded_dp_pa,
-                params.dp_limit_pa,
-                if out.regime == Regime::Full { 1.0 } else { 0.0 },
-                out.helium_temperature_k - t_amb,
-                out.air_temperature_k - t_amb,
-                t_amb,
-                cmd.blower_cmd_kgs,
-                out.blower_flow_kgs,
-                protection_code(ap.protection_action()),
-                f64::from(ap.mission_current()),
-            ];
-            row.copy_from_slice(&values);
+            row.clear();
+            row.push(out.time_s);
+            row.extend_from_slice(&truth_values(&out));
+            row.extend_from_slice(&autopilot_values(&ap, readings.dp_pa));
             let _ = series.push_row(&row);
         }
         if ap.mission_state() == MissionState::Complete && completed_at.is_none() {
@@ -224,17 +334,11 @@ pub fn run_in_process(
         step += 1;
     }
 
-    let mut summary = Summary {
-        completed: completed_at.is_some(),
-        burst: sim.state.phase == Phase::Burst,
-        sim_time_s: sim.time_s(),
-        controller: opts.controller.name().to_string(),
-        mission: mission_name.to_string(),
-        events,
-        ..Summary::default()
-    };
-    summary.record_maxima(&series);
-    summary.targets = target_summaries_of(&series, &TargetCriteria::default()).unwrap_or_default();
+    let mut summary = summarise(&series, opts.controller, mission_name);
+    summary.completed = completed_at.is_some();
+    summary.burst = sim.state.phase == Phase::Burst;
+    summary.sim_time_s = sim.time_s();
+    summary.events = events;
     summary.wall_time_s = started.elapsed().as_secs_f64();
     summary.extra.insert(
         "speedup".into(),

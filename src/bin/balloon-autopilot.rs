@@ -46,6 +46,10 @@ struct Cli {
     /// Mission file (.plan or .waypoints) to preload.
     #[arg(long)]
     mission: Option<PathBuf>,
+    /// Flight log: CSV of the autopilot's estimates and commands, one row per second of
+    /// flight time (the simulator's clock in lockstep).
+    #[arg(long)]
+    flight_log: Option<PathBuf>,
 }
 
 #[derive(Debug)]
@@ -149,13 +153,27 @@ async fn run(cli: Cli) -> Result<()> {
         sim_timeout: Duration::from_secs(2),
         home_lat_deg: sim_cfg.launch.latitude_deg,
         home_lon_deg: sim_cfg.launch.longitude_deg,
+        flight_log: cli.flight_log.clone(),
     };
     let v = Vehicle::open(cfg, ap, params)
         .await
         .context("starting the vehicle")?;
     eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
-    v.run(async {
-        let _ = tokio::signal::ctrl_c().await;
-    })
-    .await
+    v.run(shutdown_signal()).await
+}
+
+/// Resolves on SIGINT or SIGTERM, so that logs are flushed either way.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
 }

@@ -1,6 +1,15 @@
-//! `balloon-sitl MISSION --in-process --out DIR`: flies a mission file in one process
-//! (model, sensors, estimator, controller, protection, executor) as fast as the machine
-//! allows, and writes `DIR/timeseries.csv`, `DIR/summary.json` and PNG plots.
+//! `balloon-sitl MISSION --out DIR`: flies a mission file with the simulator
+//! (`balloon-sim link`) and the autopilot (`balloon-autopilot`) as two processes over
+//! MAVLink in lockstep, this process arming the vehicle and starting the mission as a
+//! ground station would (see `balloon_autopilot::orchestrate`); `--speed 1` runs in real
+//! time and stays up for a ground station on UDP 14550 until Ctrl-C.
+//!
+//! `--in-process` flies the same mission in one process (model, sensors, estimator,
+//! controller, protection, executor) as fast as the machine allows.
+//!
+//! Both write `DIR/timeseries.csv` (truth, estimate, commands), `DIR/summary.json` and PNG
+//! plots; the two-process run adds `DIR/autopilot.tlog`, the two processes' records
+//! (`sim.csv`, `autopilot.csv`) and logs.
 //!
 //! `--batch N` runs N seeded variations (wind, thermal, sensors, atmosphere) in parallel
 //! and writes one summary row per run to `DIR/batch.csv`.
@@ -13,7 +22,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use balloon_autopilot::control::ControllerKind;
 use balloon_autopilot::mission::load_file;
-use balloon_autopilot::sitl::{RunOptions, run_in_process, write_outputs};
+use balloon_autopilot::orchestrate::{Speed, TwoProcessOptions, run_two_process};
+use balloon_autopilot::sitl::{Run, RunOptions, run_in_process, write_outputs};
 use balloon_sim::config::Config;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -29,9 +39,27 @@ use rayon::prelude::*;
 struct Cli {
     /// Mission file (.plan or QGC WPL 110 .waypoints).
     mission: PathBuf,
-    /// Run model and autopilot in one process (the two-process mode is not available yet).
+    /// Run model and autopilot in one process instead of two.
     #[arg(long)]
     in_process: bool,
+    /// Two-process speed: a factor of real time (1 = wall clock) or `max` (lockstep as fast
+    /// as the autopilot answers).
+    #[arg(long, default_value = "max")]
+    speed: String,
+    /// Two-process: keep running after the mission until Ctrl-C or --max-time (the default
+    /// at --speed 1, for a ground station).
+    #[arg(long)]
+    stay: bool,
+    /// Two-process: do not arm and start the mission; a ground station does (implies --stay).
+    #[arg(long)]
+    no_start: bool,
+    /// Two-process: the autopilot's ground-station endpoints (repeatable).
+    /// Default: udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540.
+    #[arg(long = "gcs")]
+    gcs: Vec<String>,
+    /// Two-process: UDP port of the simulator link on 127.0.0.1.
+    #[arg(long, default_value_t = 4560)]
+    sim_port: u16,
     /// Controller: cascade (default), paper, paper-corrected.
     #[arg(long, default_value = "cascade")]
     controller: String,
@@ -85,11 +113,6 @@ fn main() {
 }
 
 fn run(cli: &Cli) -> Result<()> {
-    if !cli.in_process {
-        return Err(usage(
-            "only --in-process is implemented so far; the two-process mode is planned".into(),
-        ));
-    }
     let controller = ControllerKind::parse(&cli.controller).ok_or_else(|| {
         usage(format!(
             "--controller {}: allowed cascade, paper, paper-corrected",
@@ -104,6 +127,12 @@ fn run(cli: &Cli) -> Result<()> {
     }
     let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage(e.to_string()))?;
     let items = load_file(&cli.mission).map_err(|e| usage(e.to_string()))?;
+    if !cli.in_process {
+        if cli.batch.is_some() {
+            return Err(usage("--batch runs in-process: add --in-process".into()));
+        }
+        return two_process(cli, controller);
+    }
     let name = cli
         .mission
         .file_stem()
@@ -119,7 +148,12 @@ fn run(cli: &Cli) -> Result<()> {
         return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
     }
     let run = run_in_process(&cfg, items, &name, &opts).map_err(|e| usage(e.to_string()))?;
-    let files = write_outputs(&cli.out, &run, !cli.no_plots)?;
+    report(&name, &run, &cli.out, !cli.no_plots)
+}
+
+/// Prints the run's figures and writes its files.
+fn report(name: &str, run: &Run, out: &Path, plots: bool) -> Result<()> {
+    let files = write_outputs(out, run, plots)?;
     let s = &run.summary;
     println!(
         "{}: completed={} burst={} sim {:.0} s in {:.2} s wall ({:.0}x), max dp {:.1} Pa",
@@ -145,6 +179,60 @@ fn run(cli: &Cli) -> Result<()> {
     for f in files {
         println!("  wrote {f}");
     }
+    Ok(())
+}
+
+fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
+    let speed = Speed::parse(&cli.speed).ok_or_else(|| {
+        usage(format!(
+            "--speed {}: allowed `max` or a factor in (0, 1e6]",
+            cli.speed
+        ))
+    })?;
+    let bin_dir = std::env::current_exe()
+        .context("locating balloon-sitl")?
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let gcs = if cli.gcs.is_empty() {
+        vec![
+            "udpout:127.0.0.1:14550".to_string(),
+            "udpout:127.0.0.1:14540".to_string(),
+        ]
+    } else {
+        cli.gcs.clone()
+    };
+    let opts = TwoProcessOptions {
+        bin_dir,
+        mission: cli.mission.clone(),
+        config: cli.config.clone(),
+        controller,
+        out: cli.out.clone(),
+        speed,
+        max_time_s: cli.max_time,
+        tail_s: cli.tail.max(0.0),
+        start: !cli.no_start,
+        stay: cli.stay || cli.no_start || speed == Speed::Factor(1.0),
+        gcs,
+        sim_port: cli.sim_port,
+    };
+    if opts.stay {
+        eprintln!(
+            "balloon-sitl: running until Ctrl-C (or --max-time {} s of flight); ground stations: {}",
+            opts.max_time_s,
+            opts.gcs.join(" ")
+        );
+    }
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    let result = runtime.block_on(run_two_process(&opts))?;
+    let name = cli
+        .mission
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    println!("{name}: two processes, ended: {:?}", result.end);
+    report(&name, &result.run, &cli.out, !cli.no_plots)?;
+    println!("  wrote {}", cli.out.join("autopilot.tlog").display());
     Ok(())
 }
 

@@ -14,6 +14,8 @@
 //!   `mavlogdump.py`, MAVExplorer and QGroundControl read.
 //! - [`server`]: the vehicle process: the autopilot core behind ground-station links and the
 //!   simulator (HIL) link; heartbeat, telemetry, commands, parameters.
+//! - [`client`]: [`GroundClient`](client::GroundClient), the ground-station side that
+//!   `balloon-sitl` drives an autopilot process with (find it, command it, watch progress).
 //! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
 //!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
 //!
@@ -47,6 +49,7 @@
 //!   answered on the same socket (they still get replies through `send_to`).
 //! - A `udpin` socket tracks at most [`endpoint::MAX_PEERS`] peers.
 
+pub mod client;
 pub mod codec;
 pub mod endpoint;
 pub mod link;

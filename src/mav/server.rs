@@ -26,6 +26,7 @@ use super::dialect::*;
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received};
 use crate::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState, Refusal};
 use crate::estimator::Measurements;
+use crate::flight_log::FlightLog;
 use crate::params::{PARAMS, ParamStore};
 
 /// PX4 custom-mode encoding (main mode bits 16-23, sub mode bits 24-31).
@@ -79,6 +80,8 @@ pub struct ServerConfig {
     pub sim_timeout: Duration,
     pub home_lat_deg: f64,
     pub home_lon_deg: f64,
+    /// The flight log CSV ([`crate::flight_log`]), one row per second of flight time.
+    pub flight_log: Option<PathBuf>,
 }
 
 /// A message with the link it came in on.
@@ -132,6 +135,7 @@ pub struct Vehicle {
     boot: Instant,
     last_readings: Option<Measurements>,
     statustext_id: u16,
+    flight_log: Option<FlightLog>,
 }
 
 fn text<const N: usize>(s: &str) -> CharArray<N> {
@@ -140,7 +144,7 @@ fn text<const N: usize>(s: &str) -> CharArray<N> {
 
 /// A MAVLink fixed-size name (param_id, NAMED_VALUE_FLOAT name) as text, NULs stripped;
 /// empty if it is not UTF-8.
-fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
+pub(super) fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
     chars
         .to_str()
         .unwrap_or("")
@@ -196,6 +200,10 @@ impl Vehicle {
             }
             None => None,
         };
+        let flight_log = match &cfg.flight_log {
+            Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
+            None => None,
+        };
         let intervals = STREAMS
             .iter()
             .map(|(id, hz)| (*id, Some(1.0 / hz)))
@@ -213,6 +221,7 @@ impl Vehicle {
             boot: Instant::now(),
             last_readings: None,
             statustext_id: 0,
+            flight_log,
         })
     }
 
@@ -230,6 +239,7 @@ impl Vehicle {
         mut self,
         shutdown: impl std::future::Future<Output = ()>,
     ) -> anyhow::Result<()> {
+        use anyhow::Context;
         let (tx, mut rx) = mpsc::channel::<Incoming>(1024);
         for (i, link) in self.links.iter().enumerate() {
             let link = link.clone();
@@ -268,7 +278,23 @@ impl Vehicle {
         for l in &self.links {
             let _ = l.flush_tlog();
         }
+        if let Some(log) = &mut self.flight_log {
+            log.flush().context("flushing the flight log")?;
+        }
         Ok(())
+    }
+
+    /// A flight-log row if this sample starts a new second; a write error is reported once
+    /// and ends the log (the vehicle flies on).
+    async fn record_flight_log(&mut self, time_us: u64, dp_pa: f64) {
+        let Some(log) = &mut self.flight_log else {
+            return;
+        };
+        if let Err(e) = log.record(time_us, &self.ap, dp_pa) {
+            self.flight_log = None;
+            self.statustext(3, &format!("flight log stopped: {e}"))
+                .await;
+        }
     }
 
     async fn broadcast(&self, msg: &MavMessage) {
@@ -408,6 +434,7 @@ impl Vehicle {
                     ..Default::default()
                 });
                 self.reply(link, peer, &reply).await;
+                self.record_flight_log(d.time_usec, m.dp_pa).await;
                 self.flush_events().await;
             }
             _ => {}

@@ -35,5 +35,5 @@ pub use error::ReportError;
 pub use plot::{
     DEFAULT_MAX_POINTS_PER_LINE, Panel, downsample_min_max, plot_panels, standard_plots,
 };
-pub use series::{ColumnId, CsvStream, RowMut, TimeSeries};
+pub use series::{ColumnId, CsvStream, CsvTable, RowMut, TimeSeries};
 pub use summary::{Summary, TargetCriteria, TargetSummary, target_summaries, target_summaries_of};

@@ -267,6 +267,77 @@ fn write_header<'a, W: Write>(
     out.write_all(b"\n")
 }
 
+/// A numeric CSV read back: headers as written and column-major values (an empty or
+/// unparsable field is NaN). Reads this module's format and any other comma-separated
+/// numeric file with a header line, such as `balloon-sim`'s.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CsvTable {
+    pub headers: Vec<String>,
+    pub columns: Vec<Vec<f64>>,
+}
+
+impl CsvTable {
+    /// Parses CSV text. A row with the wrong number of fields (a line cut short by an
+    /// interrupted writer, say) ends the table there: what came before is kept.
+    pub fn parse(text: &str) -> Self {
+        let mut lines = text.lines();
+        let headers: Vec<String> = lines
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(|h| h.trim().to_string())
+            .filter(|h| !h.is_empty())
+            .collect();
+        let mut columns = vec![Vec::new(); headers.len()];
+        for line in lines {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != headers.len() {
+                break;
+            }
+            for (column, field) in columns.iter_mut().zip(fields) {
+                column.push(field.trim().parse().unwrap_or(f64::NAN));
+            }
+        }
+        Self { headers, columns }
+    }
+
+    /// Reads and parses `path`.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, ReportError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self::parse(&text))
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, Vec::len)
+    }
+
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The column with this header.
+    pub fn column(&self, header: &str) -> Option<&[f64]> {
+        self.headers
+            .iter()
+            .position(|h| h == header)
+            .map(|i| self.columns[i].as_slice())
+    }
+
+    /// The column with this header, or [`ReportError::MissingColumn`].
+    pub fn require(&self, header: &str) -> Result<&[f64], ReportError> {
+        self.column(header)
+            .ok_or_else(|| ReportError::MissingColumn {
+                header: header.to_string(),
+            })
+    }
+}
+
 /// One CSV field: empty for NaN, else the shortest round-trip text.
 fn write_value<W: Write>(out: &mut W, value: f64) -> io::Result<()> {
     if value.is_nan() {
@@ -333,6 +404,12 @@ impl CsvStream {
         }
         written = written.and_then(|()| self.out.write_all(b"\n"));
         self.io(written)
+    }
+
+    /// Flushes the rows written so far to the file; the stream stays open.
+    pub fn flush(&mut self) -> Result<(), ReportError> {
+        let flushed = self.out.flush();
+        self.io(flushed)
     }
 
     /// Flushes and closes the file; dropping the stream flushes too, but loses the error.
@@ -447,5 +524,27 @@ mod tests {
         assert!(stream.write_row(&[1.0]).is_err());
         stream.finish().unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), csv_of(&ts));
+    }
+
+    #[test]
+    fn a_table_reads_back_what_the_series_wrote_and_stops_at_a_cut_line() {
+        let mut ts = TimeSeries::new();
+        ts.add_column("time", "s").unwrap();
+        ts.add_column("dp", "pa").unwrap();
+        ts.push_row(&[0.0, 1.5]).unwrap();
+        ts.push_row(&[1.0, f64::NAN]).unwrap();
+        ts.push_row(&[2.0, f64::INFINITY]).unwrap();
+        let table = CsvTable::parse(&(csv_of(&ts) + "3.0"));
+        assert_eq!(table.headers, ["time_s", "dp_pa"]);
+        assert_eq!(table.len(), 3);
+        assert_eq!(table.require("time_s").unwrap(), [0.0, 1.0, 2.0]);
+        let dp = table.column("dp_pa").unwrap();
+        assert_eq!((dp[0], dp[1].is_nan(), dp[2]), (1.5, true, f64::INFINITY));
+        assert!(table.column("altitude_m").is_none());
+        assert!(matches!(
+            table.require("x"),
+            Err(ReportError::MissingColumn { .. })
+        ));
+        assert!(CsvTable::parse("").is_empty());
     }
 }
