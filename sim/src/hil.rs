@@ -6,11 +6,12 @@
 //! HOST:PORT`, default `127.0.0.1:4560`) sends from an ephemeral port and receives the
 //! answers there. Every frame the simulator sends is MAVLink 2, ardupilotmega dialect,
 //! system id [`SYSTEM_ID`] = 1, component id [`COMPONENT_ID`] = 51 (`MAV_COMP_ID_USER27`,
-//! one of the user range: the common dialect has no simulator component id), one frame per
-//! datagram, sequence numbers counting up across all frames.
+//! one of the user range: the common dialect has no simulator component id), sequence
+//! numbers counting up across all frames.
 //!
 //! Every simulation step (one model step at the configured rate, 10 Hz by default) the
-//! simulator sends one *set*, in this order:
+//! simulator sends one *set*, all its frames back to back in ONE datagram (a receiver must
+//! parse every frame of a datagram, as MAVLink over UDP allows), in this order:
 //! 1. `NAMED_VALUE_FLOAT` (id 251) x3, `time_boot_ms` = sim time in ms (wrapping at 2^32):
 //!    `SIM_THE` = helium temperature, K; `SIM_TAIR` = ballonet air temperature, K;
 //!    `SIM_FLOW` = blower flow meter, kg/s, positive into the ballonet. (What `HIL_SENSOR`
@@ -325,24 +326,23 @@ struct Sender<'a> {
 }
 
 impl Sender<'_> {
+    /// Sends the set's frames back to back in one datagram (one system call each way).
     fn send_set(&mut self, set: &[MavMessage]) -> Result<(), LinkError> {
+        let mut datagram = Vec::with_capacity(512);
         for msg in set {
-            let bytes = encode(msg, self.sequence);
+            datagram.extend_from_slice(&encode(msg, self.sequence));
             self.sequence = self.sequence.wrapping_add(1);
-            match self.socket.send_to(&bytes, self.peer) {
-                Ok(_) => {}
-                // An ICMP "port unreachable" from an earlier datagram (the autopilot is
-                // not up yet) may surface here: not fatal, the set is resent.
-                Err(e) if is_transient(&e) => {}
-                Err(source) => {
-                    return Err(LinkError::Send {
-                        peer: self.peer,
-                        source,
-                    });
-                }
-            }
         }
-        Ok(())
+        match self.socket.send_to(&datagram, self.peer) {
+            Ok(_) => Ok(()),
+            // An ICMP "port unreachable" from an earlier datagram (the autopilot is not up
+            // yet) may surface here: not fatal, the set is resent.
+            Err(e) if is_transient(&e) => Ok(()),
+            Err(source) => Err(LinkError::Send {
+                peer: self.peer,
+                source,
+            }),
+        }
     }
 }
 
@@ -391,6 +391,11 @@ pub fn run_link(
         summary.released_at_s = Some(sim.time_s());
     }
     let mut buf = [0u8; 2048];
+    // One read timeout for the whole run (a system call per step otherwise): a wait
+    // notices its resend deadline within this much.
+    socket
+        .set_read_timeout(Some((opts.resend_after / 5).max(Duration::from_millis(1))))
+        .map_err(LinkError::Receive)?;
     let mut start: Option<Instant> = None;
     let mut waiting = false;
     loop {
@@ -429,9 +434,6 @@ pub fn run_link(
                 deadline = Instant::now() + opts.resend_after;
                 continue;
             }
-            socket
-                .set_read_timeout(Some((deadline - now).max(Duration::from_millis(1))))
-                .map_err(LinkError::Receive)?;
             let n = match socket.recv_from(&mut buf) {
                 Ok((n, _from)) => n,
                 Err(e) if is_transient(&e) => continue,
