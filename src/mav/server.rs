@@ -62,6 +62,7 @@ pub mod cmd {
     pub const SET_MESSAGE_INTERVAL: u16 = 511;
     pub const REQUEST_MESSAGE: u16 = 512;
     pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+    pub const DO_SET_STANDARD_MODE: u16 = 262;
     /// Manual blower flow, param1 kg/s (MAV_CMD_USER_1).
     pub const USER_1_BLOWER: u16 = 31010;
 }
@@ -118,6 +119,30 @@ const STREAMS: &[(u32, f64)] = &[
     (42, 1.0),  // MISSION_CURRENT
     (251, 1.0), // NAMED_VALUE_FLOAT (the balloon's own quantities)
     (242, 0.2), // HOME_POSITION
+    (436, 0.5), // CURRENT_MODE
+];
+
+/// The modes the vehicle offers (AVAILABLE_MODES, index = position + 1): flight mode, the
+/// MAVLink standard mode it is, MAV_MODE_PROPERTY bits, name.
+const MODES: [(FlightMode, MavStandardMode, u32, &str); 3] = [
+    (
+        FlightMode::Manual,
+        MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+        1, // ADVANCED: the operator drives the blower
+        "MANUAL",
+    ),
+    (
+        FlightMode::AltitudeHold,
+        MavStandardMode::MAV_STANDARD_MODE_ALTITUDE_HOLD,
+        0,
+        "ALTHOLD",
+    ),
+    (
+        FlightMode::Mission,
+        MavStandardMode::MAV_STANDARD_MODE_MISSION,
+        4, // AUTO_MODE
+        "MISSION",
+    ),
 ];
 
 /// The vehicle process state.
@@ -136,6 +161,8 @@ pub struct Vehicle {
     last_readings: Option<Measurements>,
     statustext_id: u16,
     flight_log: Option<FlightLog>,
+    /// The mode CURRENT_MODE last announced (it is sent again on every change).
+    announced_mode: FlightMode,
 }
 
 fn text<const N: usize>(s: &str) -> CharArray<N> {
@@ -200,6 +227,7 @@ impl Vehicle {
             }
             None => None,
         };
+        let ap_mode = ap.mode();
         let flight_log = match &cfg.flight_log {
             Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
             None => None,
@@ -222,6 +250,7 @@ impl Vehicle {
             last_readings: None,
             statustext_id: 0,
             flight_log,
+            announced_mode: ap_mode,
         })
     }
 
@@ -615,6 +644,33 @@ impl Vehicle {
             },
             cmd::MISSION_START => refused(self.ap.start_mission()),
             cmd::USER_1_BLOWER => refused(self.ap.manual_blower(f64::from(p[0]))),
+            cmd::REQUEST_MESSAGE if p[0] as u32 == 435 => {
+                // param2: 0 = every mode, else the 1-based index of one.
+                let index = p[1];
+                let wanted: Vec<usize> = if index == 0.0 {
+                    (0..MODES.len()).collect()
+                } else if index >= 1.0 && index <= MODES.len() as f32 && index.fract() == 0.0 {
+                    vec![index as usize - 1]
+                } else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                for i in wanted {
+                    let msg = Self::available_mode(i);
+                    self.reply(link, peer, &msg).await;
+                }
+                None
+            }
+            cmd::DO_SET_STANDARD_MODE => {
+                let wanted = p[0];
+                match MODES.iter().find(|(_, standard, _, _)| {
+                    *standard != MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD
+                        && *standard as u32 as f32 == wanted
+                }) {
+                    Some((mode, _, _, _)) => refused(self.ap.set_mode(*mode)),
+                    // The spec's answer for a standard mode the vehicle does not have.
+                    None => return MavResult::MAV_RESULT_FAILED,
+                }
+            }
             cmd::REQUEST_MESSAGE => {
                 let id = p[0] as u32;
                 match self.message(id) {
@@ -688,8 +744,32 @@ impl Vehicle {
         }
     }
 
+    /// AVAILABLE_MODES for `MODES[i]`.
+    fn available_mode(i: usize) -> MavMessage {
+        let (mode, standard, properties, name) = MODES[i];
+        MavMessage::AVAILABLE_MODES(AVAILABLE_MODES_DATA {
+            number_modes: MODES.len() as u8,
+            mode_index: i as u8 + 1,
+            standard_mode: standard,
+            custom_mode: Self::custom_mode_of(mode),
+            properties: MavModeProperty::from_bits_truncate(properties),
+            mode_name: text(name),
+        })
+    }
+
+    fn standard_mode_of(mode: FlightMode) -> MavStandardMode {
+        MODES.iter().find(|(m, _, _, _)| *m == mode).map_or(
+            MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+            |(_, s, _, _)| *s,
+        )
+    }
+
     fn custom_mode(&self) -> u32 {
-        match self.ap.mode() {
+        Self::custom_mode_of(self.ap.mode())
+    }
+
+    fn custom_mode_of(mode: FlightMode) -> u32 {
+        match mode {
             FlightMode::Manual => px4::encode(px4::MAIN_MANUAL, 0),
             FlightMode::AltitudeHold => px4::encode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER),
             FlightMode::Mission => px4::encode(px4::MAIN_AUTO, px4::SUB_AUTO_MISSION),
@@ -850,6 +930,11 @@ impl Vehicle {
                     MavLandedState::MAV_LANDED_STATE_ON_GROUND
                 },
             }),
+            436 => MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
+                standard_mode: Self::standard_mode_of(self.ap.mode()),
+                custom_mode: self.custom_mode(),
+                intended_custom_mode: self.custom_mode(),
+            }),
             42 => MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                 seq: self.ap.mission_current(),
                 total: self.ap.mission_items().len() as u16,
@@ -920,6 +1005,12 @@ impl Vehicle {
                     .then_some(*id)
             })
             .collect();
+        if self.ap.mode() != self.announced_mode {
+            self.announced_mode = self.ap.mode();
+            if let Some(m) = self.message(436) {
+                self.broadcast(&m).await;
+            }
+        }
         for id in due {
             self.last_sent.insert(id, now);
             if id == 251 {
