@@ -324,6 +324,10 @@ pub struct SensorConfig {
     pub gps_altitude_noise_m: f64,
     pub gps_velocity_noise_mps: f64,
     pub flow_noise_kgs: f64,
+    /// Load cell between cable and balloon (cable tension), N.
+    pub load_cell_noise_n: f64,
+    /// Pod inclinometer (the cable angles theta and phi), deg.
+    pub pod_angle_noise_deg: f64,
 }
 
 impl Default for SensorConfig {
@@ -339,6 +343,8 @@ impl Default for SensorConfig {
             gps_altitude_noise_m: 3.0,
             gps_velocity_noise_mps: 0.1,
             flow_noise_kgs: 0.003,
+            load_cell_noise_n: 1.0,
+            pod_angle_noise_deg: 0.1,
         }
     }
 }
@@ -607,6 +613,8 @@ impl Config {
                 100.0,
             ),
             ("sensors.flow_noise_kgs", s.flow_noise_kgs, 10.0),
+            ("sensors.load_cell_noise_n", s.load_cell_noise_n, 1.0e3),
+            ("sensors.pod_angle_noise_deg", s.pod_angle_noise_deg, 90.0),
         ] {
             check(name, v, 0.0, hi)?;
         }

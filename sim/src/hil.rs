@@ -12,9 +12,11 @@
 //! Every simulation step (one model step at the configured rate, 10 Hz by default) the
 //! simulator sends one *set*, all its frames back to back in ONE datagram (a receiver must
 //! parse every frame of a datagram, as MAVLink over UDP allows), in this order:
-//! 1. `NAMED_VALUE_FLOAT` (id 251) x3, `time_boot_ms` = sim time in ms (wrapping at 2^32):
+//! 1. `NAMED_VALUE_FLOAT` (id 251) x6, `time_boot_ms` = sim time in ms (wrapping at 2^32):
 //!    `SIM_THE` = helium temperature, K; `SIM_TAIR` = ballonet air temperature, K;
-//!    `SIM_FLOW` = blower flow meter, kg/s, positive into the ballonet. (What `HIL_SENSOR`
+//!    `SIM_FLOW` = blower flow meter, kg/s, positive into the ballonet; `SIM_TENS` = load
+//!    cell, cable tension, N; `SIM_PODT` / `SIM_PODP` = pod inclinometer, the cable angles
+//!    theta / phi, rad. (What `HIL_SENSOR`
 //!    has no field for.)
 //! 2. `HIL_GPS` (id 113): `time_usec`, `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
 //!    `vel` = ground speed cm/s, `vn`/`ve`/`vd` cm/s, `eph`/`epv` 100, `cog` cdeg in
@@ -94,6 +96,9 @@ pub const SENSOR_FIELDS: u32 = 0x200 | 0x400 | 0x800 | 0x1000;
 pub const NAME_HELIUM_TEMPERATURE: &str = "SIM_THE";
 pub const NAME_AIR_TEMPERATURE: &str = "SIM_TAIR";
 pub const NAME_BLOWER_FLOW: &str = "SIM_FLOW";
+pub const NAME_CABLE_TENSION: &str = "SIM_TENS";
+pub const NAME_POD_THETA: &str = "SIM_PODT";
+pub const NAME_POD_PHI: &str = "SIM_PODP";
 
 /// Sim time in microseconds, as `HIL_SENSOR.time_usec` carries it.
 pub fn time_usec(time_s: f64) -> u64 {
@@ -127,7 +132,7 @@ fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
 }
 
 /// One set of messages for the instant of `out` and `readings`, in the order they are
-/// sent: `NAMED_VALUE_FLOAT` x3, `HIL_GPS`, `HIL_STATE_QUATERNION`, `HIL_SENSOR` (last).
+/// sent: `NAMED_VALUE_FLOAT` x6, `HIL_GPS`, `HIL_STATE_QUATERNION`, `HIL_SENSOR` (last).
 pub fn sensor_messages(out: &Outputs, readings: &SensorReadings) -> Vec<MavMessage> {
     let t_us = time_usec(out.time_s);
     let t_ms = (t_us / 1000) as u32; // wraps after 49.7 days, as time_boot_ms does
@@ -205,6 +210,9 @@ pub fn sensor_messages(out: &Outputs, readings: &SensorReadings) -> Vec<MavMessa
         named(t_ms, NAME_HELIUM_TEMPERATURE, r.helium_temperature_k),
         named(t_ms, NAME_AIR_TEMPERATURE, r.air_temperature_k),
         named(t_ms, NAME_BLOWER_FLOW, r.blower_flow_kgs),
+        named(t_ms, NAME_CABLE_TENSION, r.cable_tension_n),
+        named(t_ms, NAME_POD_THETA, r.pod_theta_rad),
+        named(t_ms, NAME_POD_PHI, r.pod_phi_rad),
         MavMessage::HIL_GPS(gps),
         MavMessage::HIL_STATE_QUATERNION(state),
         MavMessage::HIL_SENSOR(sensor),
@@ -503,11 +511,11 @@ mod tests {
         let (out, r) = instant();
         let set = sensor_messages(&out, &r);
         let ids: Vec<u32> = set.iter().map(mavlink::Message::message_id).collect();
-        assert_eq!(ids, [251, 251, 251, 113, 115, 107]);
+        assert_eq!(ids, [251, 251, 251, 251, 251, 251, 113, 115, 107]);
         let t_us = time_usec(out.time_s);
         assert_eq!(t_us, 12_300_000);
 
-        let names: Vec<(String, f32, u32)> = set[..3]
+        let names: Vec<(String, f32, u32)> = set[..6]
             .iter()
             .map(|m| match m {
                 MavMessage::NAMED_VALUE_FLOAT(n) => (
@@ -531,8 +539,21 @@ mod tests {
             ("SIM_FLOW".into(), r.blower_flow_kgs as f32, 12_300)
         );
         assert!(r.blower_flow_kgs > 0.15, "{}", r.blower_flow_kgs);
+        assert_eq!(
+            names[3],
+            ("SIM_TENS".into(), r.cable_tension_n as f32, 12_300)
+        );
+        assert_eq!(names[4].0, "SIM_PODT");
+        assert_eq!(names[5], ("SIM_PODP".into(), r.pod_phi_rad as f32, 12_300));
+        // A load cell reads roughly the pod's weight (30 kg) with noise, not the truth.
+        assert!(
+            (250.0..350.0).contains(&r.cable_tension_n),
+            "{}",
+            r.cable_tension_n
+        );
+        assert_ne!(r.cable_tension_n, out.cable_tension_n);
 
-        let MavMessage::HIL_SENSOR(s) = &set[5] else {
+        let MavMessage::HIL_SENSOR(s) = &set[8] else {
             panic!()
         };
         assert_eq!(s.time_usec, t_us);
@@ -550,7 +571,7 @@ mod tests {
             out.altitude_m
         );
 
-        let MavMessage::HIL_GPS(g) = &set[3] else {
+        let MavMessage::HIL_GPS(g) = &set[6] else {
             panic!()
         };
         assert_eq!(
@@ -563,7 +584,7 @@ mod tests {
         assert_eq!(g.lat, (r.latitude_deg * 1e7).round() as i32);
         assert!(g.vd < -100, "rising: {}", g.vd);
 
-        let MavMessage::HIL_STATE_QUATERNION(q) = &set[4] else {
+        let MavMessage::HIL_STATE_QUATERNION(q) = &set[7] else {
             panic!()
         };
         assert_eq!(q.alt, (out.altitude_m * 1000.0).round() as i32);

@@ -34,6 +34,11 @@ pub struct SensorReadings {
     pub body_rates_rps: [f64; 3],
     /// Blower flow meter, kg/s (positive into the ballonet).
     pub blower_flow_kgs: f64,
+    /// Load cell: cable tension, N.
+    pub cable_tension_n: f64,
+    /// Pod inclinometer: the cable angles theta and phi (see the model), rad.
+    pub pod_theta_rad: f64,
+    pub pod_phi_rad: f64,
 }
 
 /// Turns truth outputs into readings.
@@ -43,6 +48,9 @@ pub struct SensorModel {
     origin_lat_deg: f64,
     origin_lon_deg: f64,
     rng: ChaCha8Rng,
+    /// The pod sensors' own stream, so that adding them left the other readings' noise
+    /// sequence (and every seeded flight) unchanged.
+    pod_rng: ChaCha8Rng,
 }
 
 impl SensorModel {
@@ -52,12 +60,22 @@ impl SensorModel {
             origin_lat_deg: launch.latitude_deg,
             origin_lon_deg: launch.longitude_deg,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            pod_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15),
         }
     }
 
     fn noise(&mut self, sigma: f64) -> f64 {
         if self.cfg.enabled && sigma > 0.0 {
             let n: f64 = StandardNormal.sample(&mut self.rng);
+            sigma * n
+        } else {
+            0.0
+        }
+    }
+
+    fn pod_noise(&mut self, sigma: f64) -> f64 {
+        if self.cfg.enabled && sigma > 0.0 {
+            let n: f64 = StandardNormal.sample(&mut self.pod_rng);
             sigma * n
         } else {
             0.0
@@ -96,6 +114,9 @@ impl SensorModel {
             attitude_rpy_rad: out.attitude_rpy_rad,
             body_rates_rps: out.body_rates_rps,
             blower_flow_kgs: out.blower_flow_kgs + self.noise(c.flow_noise_kgs),
+            cable_tension_n: out.cable_tension_n + self.pod_noise(c.load_cell_noise_n),
+            pod_theta_rad: out.pod_theta_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
+            pod_phi_rad: out.pod_phi_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
         }
     }
 }

@@ -7,8 +7,8 @@
 //! (`HIL_SENSOR.time_usec`), so a lockstep run is deterministic.
 //!
 //! Simulator link contract (see `docs/mavlink.md`): per step the simulator sends
-//! `NAMED_VALUE_FLOAT` SIM_THE / SIM_TAIR / SIM_FLOW (helium K, air K, blower flow kg/s),
-//! `HIL_GPS`, `HIL_STATE_QUATERNION`, and last `HIL_SENSOR` (pressures in hPa, ambient
+//! `NAMED_VALUE_FLOAT` SIM_THE / SIM_TAIR / SIM_FLOW (helium K, air K, blower flow kg/s) and
+//! SIM_TENS / SIM_PODT / SIM_PODP (load cell N, pod inclinometer rad), `HIL_GPS`, `HIL_STATE_QUATERNION`, and last `HIL_SENSOR` (pressures in hPa, ambient
 //! temperature in degC); the autopilot answers each `HIL_SENSOR` with
 //! `HIL_ACTUATOR_CONTROLS` echoing its `time_usec`, `controls[0]` = blower command in kg/s,
 //! `controls[1]` = 1 to release the launch hold.
@@ -97,6 +97,10 @@ struct HilExtras {
     helium_k: Option<f64>,
     air_k: Option<f64>,
     flow_kgs: Option<f64>,
+    /// Load cell (N) and pod inclinometer (rad); display only.
+    cable_tension_n: Option<f64>,
+    pod_theta_rad: Option<f64>,
+    pod_phi_rad: Option<f64>,
     gps_alt_m: Option<f64>,
     gps_vd_mps: Option<f64>,
     lat_e7: i32,
@@ -413,6 +417,9 @@ impl Vehicle {
                     "SIM_THE" => self.extras.helium_k = Some(v),
                     "SIM_TAIR" => self.extras.air_k = Some(v),
                     "SIM_FLOW" => self.extras.flow_kgs = Some(v),
+                    "SIM_TENS" => self.extras.cable_tension_n = Some(v),
+                    "SIM_PODT" => self.extras.pod_theta_rad = Some(v),
+                    "SIM_PODP" => self.extras.pod_phi_rad = Some(v),
                     _ => {}
                 }
             }
@@ -981,6 +988,15 @@ impl Vehicle {
             ("DP_PA", e.dp_pa),
             ("DP_CMD", c.commanded_dp_pa),
             ("TGT_ALT", self.ap.target_altitude_m().unwrap_or(f64::NAN)),
+            ("CABLE_N", self.extras.cable_tension_n.unwrap_or(f64::NAN)),
+            (
+                "POD_TH_DEG",
+                self.extras.pod_theta_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
+            (
+                "POD_PH_DEG",
+                self.extras.pod_phi_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
         ]
         .iter()
         .map(|(n, v)| {

@@ -94,16 +94,26 @@ def test_the_profile_flies_through_two_processes_like_in_process(
     # The autopilot's telemetry log reads back with pymavlink.
     tlog = mavutil.mavlink_connection(str(two / "autopilot.tlog"))
     seen = {}
+    named = {}
     while True:
         m = tlog.recv_match()
         if m is None:
             break
         seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+        if m.get_type() == "NAMED_VALUE_FLOAT":
+            named.setdefault(m.name, []).append(m.value)
         if m.get_type() == "HEARTBEAT":
             assert m.get_srcSystem() == 1
     for kind in ("HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_CURRENT", "STATUSTEXT", "COMMAND_ACK"):
         assert seen.get(kind, 0) > 0, (kind, seen)
     assert any("Mission complete" in e for e in s["events"]), s["events"]
+    # The balloon's own quantities for stock tools, including the pod sensors: the load
+    # cell reads about the pod's weight (30 kg), the inclinometer a few degrees.
+    for name in ("AIR_KG", "HEAVY_KG", "DP_PA", "CABLE_N", "POD_TH_DEG", "POD_PH_DEG"):
+        assert named.get(name), (name, sorted(named))
+    tension = [v for v in named["CABLE_N"] if v == v]
+    assert tension and all(200.0 < v < 400.0 for v in tension), tension[:10]
+    assert all(abs(v) < 30.0 for v in named["POD_TH_DEG"] if v == v)
 
 
 def test_real_time_run_stays_up_for_a_ground_station_until_ctrl_c(
