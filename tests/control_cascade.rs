@@ -5,10 +5,9 @@
 
 use balloon_autopilot::autopilot::{Autopilot, Settings};
 use balloon_autopilot::control::ControllerKind;
-use balloon_autopilot::control::bound::minimum_time_s;
+use balloon_autopilot::control::bound::{self, Step, Superheat};
 use balloon_autopilot::estimator::Measurements;
 use balloon_autopilot::vehicle::VehicleParams;
-use balloon_sim::atmosphere::{Atmosphere, R_AIR_JKGK};
 use balloon_sim::config::Config;
 use balloon_sim::model::{Actuators, Phase};
 use balloon_sim::sensors::SensorModel;
@@ -16,9 +15,8 @@ use balloon_sim::sim::Simulator;
 use balloon_sim::statics::VehicleMasses;
 use proptest::prelude::*;
 
-/// The working range the cascade commands (`CascadeConfig::default`): dp_min and
-/// limit - margin.
-const DP_MIN_PA: f64 = 30.0;
+/// The highest pressure difference the cascade commands (`CascadeConfig::default`: limit
+/// minus margin).
 const DP_MAX_PA: f64 = 450.0;
 
 /// One sample (every 0.1 s step) of a run.
@@ -124,10 +122,9 @@ struct Segment {
     /// Lowest truth dp (0 = slack envelope), Pa.
     min_dp_pa: f64,
     max_abs_cmd_kgs: f64,
-    /// Mean superheats and ballonet air while travelling (before reach).
-    mean_he_superheat_k: f64,
-    mean_air_superheat_k: f64,
-    mean_air_kg: f64,
+    /// Least ballonet air and lowest altitude over the segment.
+    min_air_kg: f64,
+    min_alt_m: f64,
 }
 
 fn segment(samples: &[Sample], from_m: f64, hold_window_s: f64) -> Segment {
@@ -140,8 +137,6 @@ fn segment(samples: &[Sample], from_m: f64, hold_window_s: f64) -> Segment {
         .iter()
         .position(|s| (s.alt - to_m).abs() < tol)
         .unwrap_or(samples.len() - 1);
-    let travel = &samples[..=reach_idx];
-    let n = travel.len() as f64;
     let t_last = samples[samples.len() - 1].t;
     let overshoot_m = samples
         .iter()
@@ -160,88 +155,66 @@ fn segment(samples: &[Sample], from_m: f64, hold_window_s: f64) -> Segment {
         max_dp_pa: samples.iter().map(|s| s.dp).fold(f64::MIN, f64::max),
         min_dp_pa: samples.iter().map(|s| s.dp).fold(f64::MAX, f64::min),
         max_abs_cmd_kgs: samples.iter().map(|s| s.cmd.abs()).fold(0.0, f64::max),
-        mean_he_superheat_k: travel.iter().map(|s| s.he_superheat).sum::<f64>() / n,
-        mean_air_superheat_k: travel.iter().map(|s| s.air_superheat).sum::<f64>() / n,
-        mean_air_kg: travel.iter().map(|s| s.air_kg).sum::<f64>() / n,
+        min_air_kg: samples.iter().map(|s| s.air_kg).fold(f64::MAX, f64::min),
+        min_alt_m: samples.iter().map(|s| s.alt).fold(f64::MAX, f64::min),
     }
 }
 
-/// `bound::minimum_time_s` with the gas superheats: the equilibrium pressure difference of
-/// a full neutral envelope rises by `(m_He R_He dT_He + m_air R_air dT_air) / V`, where
-/// the air mass is the neutral one at each altitude. Same integration as bound.rs.
-fn minimum_time_superheat_s(
-    p: &VehicleParams,
-    from_m: f64,
-    to_m: f64,
-    dp_min_pa: f64,
-    dp_max_pa: f64,
-    superheat_k: impl Fn(f64) -> (f64, f64),
-) -> f64 {
-    let atm = Atmosphere::standard();
-    let m = p.masses();
-    let s = p.full_drag_area_m2();
-    let n = ((to_m - from_m).abs() / 5.0).ceil().max(1.0) as usize;
-    let dh = (to_m - from_m) / n as f64;
-    let descending = to_m < from_m;
-    let mut t = 0.0;
-    for i in 0..n {
-        let h = from_m + (i as f64 + 0.5) * dh;
-        let a = atm.at(h);
-        let k = p.volume_m3 / (R_AIR_JKGK * a.temperature_k);
-        let air_kg = m.neutral_air_kg(&atm, h).max(0.0);
-        let (he_superheat_k, air_superheat_k) = superheat_k(h);
-        let dp_eq = m.equilibrium_dp_pa(&atm, h)
-            + (p.helium_mass_kg * p.helium_gas_constant_jkgk * he_superheat_k
-                + air_kg * R_AIR_JKGK * air_superheat_k)
-                / p.volume_m3;
-        let heaviness_kg = if descending {
-            (dp_max_pa - dp_eq) * k
-        } else {
-            (dp_eq - dp_min_pa) * k
-        };
-        if heaviness_kg <= 0.0 {
-            return f64::INFINITY;
-        }
-        let w_drag = (2.0 * heaviness_kg * a.gravity_mps2
-            / (a.density_kgm3 * p.drag_coefficient * s))
-            .sqrt();
-        let w_blower = p.blower_max_flow_kgs / (k * a.density_kgm3 * a.gravity_mps2);
-        t += dh.abs() / w_drag.min(w_blower);
-    }
-    t
-}
-
-/// The bounds of a run, s.
-#[derive(Debug, Clone, Copy)]
-struct Bounds {
-    plain: f64,
-    hot_mean: f64,
-    hot_local: f64,
-    /// Time the run took to cover 90 % of the step, and the bounds for that part.
-    t90: f64,
-    plain90: f64,
-    hot90: f64,
-}
-
-/// Superheats (helium, air) by altitude as measured while travelling, 250 m bins.
-fn local_superheat(samples: &[Sample], until_s: f64) -> impl Fn(f64) -> (f64, f64) + use<> {
+/// Superheats by time since the first sample (climb bounds), from the samples of a run.
+fn superheat_by_time(samples: &[Sample]) -> impl Fn(f64) -> Superheat + use<> {
     let t0 = samples[0].t;
+    let table: Vec<(f64, Superheat)> = samples
+        .iter()
+        .map(|s| (s.t - t0, Superheat::new(s.he_superheat, s.air_superheat)))
+        .collect();
+    move |t: f64| {
+        let i = table.partition_point(|(ts, _)| *ts < t);
+        table[i.min(table.len() - 1)].1
+    }
+}
+
+/// Superheats by altitude (descent bounds): the mean over the samples in each 10 m bin,
+/// nearest bin elsewhere.
+fn superheat_by_altitude(samples: &[Sample]) -> impl Fn(f64) -> Superheat + use<> {
     let mut bins: std::collections::BTreeMap<i64, (f64, f64, f64)> = Default::default();
-    for s in samples.iter().filter(|s| s.t - t0 <= until_s) {
-        let b = bins.entry((s.alt / 250.0).floor() as i64).or_default();
+    for s in samples {
+        let b = bins.entry((s.alt / 10.0).floor() as i64).or_default();
         b.0 += s.he_superheat;
         b.1 += s.air_superheat;
         b.2 += 1.0;
     }
     move |h: f64| {
-        let k = (h / 250.0).floor() as i64;
-        let nearest = bins
-            .iter()
-            .min_by_key(|(b, _)| (*b - k).abs())
-            .map(|(_, v)| *v)
-            .unwrap_or((0.0, 0.0, 1.0));
-        (nearest.0 / nearest.2, nearest.1 / nearest.2)
+        let k = (h / 10.0).floor() as i64;
+        let below = bins.range(..=k).next_back();
+        let above = bins.range(k..).next();
+        let (_, v) = match (below, above) {
+            (Some(b), Some(a)) => {
+                if k - b.0 <= a.0 - k {
+                    b
+                } else {
+                    a
+                }
+            }
+            (Some(b), None) => b,
+            (None, Some(a)) => a,
+            (None, None) => return Superheat::default(),
+        };
+        Superheat::new(v.0 / v.2, v.1 / v.2)
     }
+}
+
+/// The bounds of a run, s.
+#[derive(Debug, Clone, Copy)]
+struct Bounds {
+    /// Gases at ambient temperature, whole step (reached within 1 %).
+    ambient: f64,
+    /// With the superheats measured in the run, whole step; the limit is the working
+    /// ceiling or, if the run went above it, the highest dp the run used.
+    measured: f64,
+    /// Time the run took to cover 90 % of the step, and the bounds for that part.
+    t90: f64,
+    ambient90: f64,
+    measured90: f64,
 }
 
 fn time_to_fraction(samples: &[Sample], from_m: f64, frac: f64) -> f64 {
@@ -252,6 +225,58 @@ fn time_to_fraction(samples: &[Sample], from_m: f64, frac: f64) -> f64 {
         .iter()
         .find(|s| if up { s.alt >= goal } else { s.alt <= goal })
         .map_or(f64::INFINITY, |s| s.t - samples[0].t)
+}
+
+/// The bounds of a step flown in `samples` (the superheats measured there).
+fn bounds(p: &VehicleParams, samples: &[Sample], from_m: f64, seg: &Segment) -> Bounds {
+    let to_m = seg.to_m;
+    // The limit of each bound: the working ceiling or, if the run went above it while
+    // travelling, the highest dp it used (so that the run is one of the trajectories the
+    // bound covers).
+    let t90 = time_to_fraction(samples, from_m, 0.9);
+    let dp_used = |until_s: f64| {
+        samples
+            .iter()
+            .take_while(|s| s.t - samples[0].t <= until_s)
+            .map(|s| s.dp)
+            .fold(DP_MAX_PA, f64::max)
+    };
+    let step = Step::one_percent(from_m, to_m, DP_MAX_PA);
+    let h90 = from_m + 0.9 * (to_m - from_m);
+    // The 90 % part: reached at h90 exactly, the same overshoot allowance as the step.
+    let step90 = Step {
+        to_m: h90,
+        tolerance_m: 0.0,
+        ..step
+    };
+    let used = Step {
+        dp_max_pa: dp_used(seg.reach_s),
+        ..step
+    };
+    let used90 = Step {
+        dp_max_pa: dp_used(t90),
+        ..step90
+    };
+    let (measured, measured90) = if to_m < from_m {
+        let s = superheat_by_altitude(samples);
+        (
+            bound::descent_time_s(p, &used, &s),
+            bound::descent_time_s(p, &used90, &s),
+        )
+    } else {
+        let s = superheat_by_time(samples);
+        (
+            bound::climb_time_s(p, &used, &s),
+            bound::climb_time_s(p, &used90, &s),
+        )
+    };
+    Bounds {
+        ambient: bound::minimum_time_s(p, &step),
+        measured,
+        t90,
+        ambient90: bound::minimum_time_s(p, &step90),
+        measured90,
+    }
 }
 
 /// Settle at `start_m` for `settle_s`, step to `to_m` and fly `duration_s`.
@@ -267,37 +292,17 @@ fn step_run(
     let settle = segment(&f.samples[r0], start_m, 1_000.0);
     let r1 = f.fly(to_m, duration_s);
     let seg = segment(&f.samples[r1.clone()], start_m, 1_000.0);
-    let plain = minimum_time_s(&f.params, start_m, to_m, DP_MIN_PA, DP_MAX_PA);
-    let hot = minimum_time_superheat_s(&f.params, start_m, to_m, DP_MIN_PA, DP_MAX_PA, |_| {
-        (seg.mean_he_superheat_k, seg.mean_air_superheat_k)
-    });
-    let local = local_superheat(&f.samples[r1.clone()], seg.reach_s);
-    let hot_local =
-        minimum_time_superheat_s(&f.params, start_m, to_m, DP_MIN_PA, DP_MAX_PA, &local);
-    let h90 = start_m + 0.9 * (to_m - start_m);
-    let plain90 = minimum_time_s(&f.params, start_m, h90, DP_MIN_PA, DP_MAX_PA);
-    let hot90 = minimum_time_superheat_s(&f.params, start_m, h90, DP_MIN_PA, DP_MAX_PA, &local);
+    let b = bounds(&f.params, &f.samples[r1.clone()], start_m, &seg);
     let max_w = f.samples[r1.clone()]
         .iter()
         .map(|s| s.w.abs())
         .fold(0.0, f64::max);
-    let t90 = time_to_fraction(&f.samples[r1.clone()], start_m, 0.9);
     println!(
-        "{start_m:.0}->{to_m:.0}: settle {settle:#?}\nstep {seg:#?}\nbound {plain:.0} s, superheat-aware (segment mean) {hot:.0} s, (local) {hot_local:.0} s, 90 % of the step at {t90:.0} s (bound {plain90:.0} s, superheat-aware {hot90:.0} s), max |w| {max_w:.2} m/s",
+        "{start_m:.0}->{to_m:.0}: settle {settle:#?}\nstep {seg:#?}\nbounds {b:#?}\nrun / bound {:.3} (90 %: {:.3}), max |w| {max_w:.2} m/s",
+        seg.reach_s / b.measured,
+        b.t90 / b.measured90,
     );
-    (
-        f,
-        settle,
-        seg,
-        Bounds {
-            plain,
-            hot_mean: hot,
-            hot_local,
-            t90,
-            plain90,
-            hot90,
-        },
-    )
+    (f, settle, seg, b)
 }
 
 /// Checks shared by every step run: no burst, overshoot < 1 % of the step, truth dp
@@ -322,11 +327,7 @@ fn common_checks(f: &Flight, seg: &Segment) {
     );
 }
 
-/// 20 -> 10 km, perfect sensors. Measured: 100 m of the target at 10 919 s, 90 % of the
-/// step (11 km) at 7 878 s; bound.rs gives 3 762 s (2 890 s for 90 %); with the measured
-/// superheats (~2.6 K on the way down) the equilibrium dp near 10 km (~440 Pa) is within
-/// ~10 Pa of the 450 Pa ceiling, so the superheat-aware bound is infinite for the full
-/// step (the last kilometre is crept at a few dm/s) and finite for the first 90 %.
+/// 20 -> 10 km, perfect sensors (figures in docs/control.md).
 #[test]
 fn descent_20_to_10_km_perfect_sensors() {
     let mut cfg = Config::default();
@@ -335,32 +336,22 @@ fn descent_20_to_10_km_perfect_sensors() {
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 1.0, "20 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 1.0, "10 km hold {}", seg.hold_err_m);
-    // The bound without superheat is far from attainable.
-    assert!(b.plain > 3_000.0 && b.plain < 4_500.0, "{}", b.plain);
+    // In sunlight the bound with the gases at ambient temperature is far from attainable:
+    // ~2.6 K of superheat on ~300-420 kg of ballonet air costs most of the heaviness.
+    assert!(seg.reach_s > 2.5 * b.ambient, "{seg:?} {b:?}");
+    assert!(b.t90 > 2.0 * b.ambient90, "{b:?}");
+    // The bound with the measured superheats is a lower bound for the run and the run is
+    // within 10 % of it, over the whole step and over its first 90 %.
+    assert!(b.measured.is_finite() && b.measured90.is_finite(), "{b:?}");
+    assert!(seg.reach_s >= b.measured, "{seg:?} {b:?}");
+    assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
     assert!(
-        seg.reach_s > 2.5 * b.plain,
-        "{} vs {}",
-        seg.reach_s,
-        b.plain
+        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
+        "{b:?}"
     );
-    assert!(
-        seg.reach_s > 9_500.0 && seg.reach_s < 12_500.0,
-        "{}",
-        seg.reach_s
-    );
-    // With the superheats measured in the run the last metres cannot be bounded.
-    assert!(b.hot_mean.is_infinite() && b.hot_local.is_infinite());
-    // The ballonet air carried down (mean ~265 kg) is what makes the superheat costly.
-    assert!(seg.mean_air_kg > 150.0, "{}", seg.mean_air_kg);
-    assert!(b.hot90.is_finite() && b.hot90 > b.plain90, "{b:?}");
-    // ... and the first 90 % rides the superheat-aware bound (measured 7 878 vs 7 880 s).
-    assert!((b.t90 / b.hot90 - 1.0).abs() < 0.10, "{b:?}");
-    assert!(b.t90 > 2.0 * b.plain90, "{b:?}");
 }
 
-/// 10 -> 15 km, perfect sensors. Measured: within 50 m at 2 247 s, overshoot 0.7 m,
-/// bound.rs 2 814 s, superheat-aware 2 588 s: the run is 13 % *faster* than the bound,
-/// because it climbs slack.
+/// 10 -> 15 km, perfect sensors (figures in docs/control.md).
 #[test]
 fn climb_10_to_15_km_perfect_sensors() {
     let mut cfg = Config::default();
@@ -369,49 +360,48 @@ fn climb_10_to_15_km_perfect_sensors() {
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 1.0, "10 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 1.0, "15 km hold {}", seg.hold_err_m);
-    assert!(
-        seg.reach_s > 1_800.0 && seg.reach_s < 2_700.0,
-        "{}",
-        seg.reach_s
-    );
-    // The cascade vents the ballonet to the neutral air of 15 km and climbs slack (dp = 0),
-    // faster than the full-regime-only estimate (the test's own superheat-aware helper).
-    // `bound::minimum_time_s` allows the slack climb with the ballonet vented at the blower's
-    // rate, so it is a true lower bound: the run is above it, ~15 % above (the bound ignores
-    // the acceleration at the start and the braking at the end).
+    // The cascade climbs slack (dp = 0) with the ballonet emptied, then refilled.
     assert!(seg.min_dp_pa < 1.0, "went slack: min dp {}", seg.min_dp_pa);
+    assert!(seg.min_air_kg < 1.0, "emptied: min air {}", seg.min_air_kg);
+    // The bound's surrogates hold for trajectories that stay above the start minus this.
+    assert!(seg.min_alt_m > 10_000.0 - bound::CLIMB_DIP_ALLOWANCE_M);
+    assert!(seg.reach_s >= b.measured, "{seg:?} {b:?}");
+    assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
     assert!(
-        seg.reach_s < 0.95 * b.hot_local,
-        "{} vs {}",
-        seg.reach_s,
-        b.hot_local
-    );
-    assert!(
-        seg.reach_s > b.plain,
-        "{} vs lower bound {}",
-        seg.reach_s,
-        b.plain
-    );
-    assert!(
-        seg.reach_s < 1.4 * b.plain,
-        "{} vs lower bound {}",
-        seg.reach_s,
-        b.plain
+        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
+        "{b:?}"
     );
 }
 
+/// The same steps with the default sensor noise: holds within 10 m. The climb and the
+/// descent's first 90 % stay within 10 % of the bound. The whole descent is within 15 %
+/// only: the noise lets the truth dp peak at ~455 Pa, the bound is computed at that peak
+/// (so that it still covers the run), and in the sunlit tail, where the heaviness margin
+/// is a few pascals, 5 Pa more ceiling is a much faster bound (measured: 10 925 s vs
+/// 9 920 s, +10.1 %).
 #[test]
 fn descent_and_climb_with_default_noise() {
-    let (f, settle, seg, _b) = step_run(Config::default(), 20_000.0, 10_000.0, 3_000.0, 16_000.0);
+    let (f, settle, seg, b) = step_run(Config::default(), 20_000.0, 10_000.0, 3_000.0, 16_000.0);
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "20 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "10 km hold {}", seg.hold_err_m);
-    assert!(seg.reach_s < 12_500.0, "{}", seg.reach_s);
-    let (f, settle, seg, _b) = step_run(Config::default(), 10_000.0, 15_000.0, 3_000.0, 12_000.0);
+    assert!(
+        seg.reach_s >= b.measured && seg.reach_s <= 1.15 * b.measured,
+        "{seg:?} {b:?}"
+    );
+    assert!(
+        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
+        "{b:?}"
+    );
+    let (f, settle, seg, b) = step_run(Config::default(), 10_000.0, 15_000.0, 3_000.0, 12_000.0);
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "10 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "15 km hold {}", seg.hold_err_m);
-    assert!(seg.reach_s < 2_700.0, "{}", seg.reach_s);
+    assert!(seg.min_alt_m > 10_000.0 - bound::CLIMB_DIP_ALLOWANCE_M);
+    assert!(
+        seg.reach_s >= b.measured && seg.reach_s <= 1.10 * b.measured,
+        "{seg:?} {b:?}"
+    );
 }
 
 proptest! {

@@ -16,7 +16,10 @@
 //! - **Slack regime.** Ballonet air at ambient temperature adds no lift, so the law
 //!   pre-fills the ballonet to the air mass that makes the envelope full and neutral *at
 //!   the target altitude*: it becomes full just below the target instead of climbing to
-//!   the ceiling of the launch fill.
+//!   the ceiling of the launch fill. On the way up, the air is first vented at the
+//!   blower's full rate (a smaller gas volume has less drag, so the slack balloon climbs
+//!   faster with the same free lift), and the refill starts when the time left to the
+//!   target is the refill's time at full rate plus a margin ([`CascadeConfig::refill_margin_s`]).
 //! - **Flow.** Air error over a time constant, plus the feed-forward that keeps the
 //!   pressure difference constant while the ambient pressure changes with altitude;
 //!   within the blower limit.
@@ -50,6 +53,12 @@ pub struct CascadeConfig {
     pub air_time_constant_s: f64,
     /// Time constant of the pre-fill while slack, s.
     pub prefill_time_constant_s: f64,
+    /// Slack climb: the refill of the ballonet (to the target's neutral air) starts when
+    /// the time to the target at the current speed is the refill's time at the blower's
+    /// full rate plus this, s.
+    pub refill_margin_s: f64,
+    /// Slowest climb speed assumed when estimating the time to the target, m/s.
+    pub refill_min_speed_mps: f64,
 }
 
 impl Default for CascadeConfig {
@@ -65,6 +74,8 @@ impl Default for CascadeConfig {
             integral_limit_kg: 0.5,
             air_time_constant_s: 4.0,
             prefill_time_constant_s: 20.0,
+            refill_margin_s: 30.0,
+            refill_min_speed_mps: 0.2,
         }
     }
 }
@@ -75,6 +86,9 @@ pub struct CascadeController {
     pub cfg: CascadeConfig,
     atm: Atmosphere,
     integral_kg: f64,
+    /// Target of the slack-climb refill decision, and whether the refill has started.
+    refill_target_m: f64,
+    refilling: bool,
 }
 
 impl CascadeController {
@@ -84,6 +98,8 @@ impl CascadeController {
             cfg,
             atm: Atmosphere::standard(),
             integral_kg: 0.0,
+            refill_target_m: f64::NAN,
+            refilling: false,
         }
     }
 
@@ -143,9 +159,24 @@ impl CascadeController {
             let dp_cmd = est.dp_pa + (h - est.heaviness_kg) / k_h;
             (flow, air_cmd, h, dp_cmd)
         } else {
-            let air_cmd = self.neutral_air_kg(target_altitude_m);
-            let flow = (air_cmd - est.ballonet_air_kg) / c.prefill_time_constant_s;
-            (flow, air_cmd, est.heaviness_kg, 0.0)
+            let neutral_kg = self.neutral_air_kg(target_altitude_m);
+            if self.refill_target_m != target_altitude_m {
+                self.refill_target_m = target_altitude_m;
+                self.refilling = false;
+            }
+            let refill_s = (neutral_kg - est.ballonet_air_kg).max(0.0) / v.blower_max_flow_kgs
+                + c.refill_margin_s;
+            let to_go_s = err_m / est.vertical_speed_mps.max(c.refill_min_speed_mps);
+            if err_m <= 0.0 || to_go_s <= refill_s {
+                self.refilling = true;
+            }
+            if self.refilling {
+                let flow = (neutral_kg - est.ballonet_air_kg) / c.prefill_time_constant_s;
+                (flow, neutral_kg, est.heaviness_kg, 0.0)
+            } else {
+                // Climbing slack, far from the target: empty the ballonet.
+                (-v.blower_max_flow_kgs, 0.0, est.heaviness_kg, 0.0)
+            }
         };
         ControlOutput {
             blower_cmd_kgs: flow.clamp(-v.blower_max_flow_kgs, v.blower_max_flow_kgs),
