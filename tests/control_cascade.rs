@@ -373,6 +373,30 @@ fn climb_10_to_15_km_perfect_sensors() {
     );
 }
 
+/// Without sun the gases are at most ~1 K from ambient (they cool on the way up and warm
+/// on the way down by compression) and the heaviness margin at 10 km is ample: both steps
+/// within 10 % of the bound (measured: climb 2 292 s vs 2 194 s, descent 4 760 s vs
+/// 4 671 s).
+#[test]
+fn steps_without_sun_within_10_percent_of_the_bound() {
+    let mut cfg = Config::default();
+    cfg.sensors.enabled = false;
+    cfg.thermal.solar_flux_wm2 = 0.0;
+    for (from, to) in [(10_000.0, 15_000.0), (20_000.0, 10_000.0)] {
+        let (f, settle, seg, b) = step_run(cfg.clone(), from, to, 3_000.0, 12_000.0);
+        common_checks(&f, &seg);
+        assert!(
+            settle.hold_err_m < 1.0 && seg.hold_err_m < 1.0,
+            "{settle:?} {seg:?}"
+        );
+        assert!(seg.min_alt_m > from.min(to) - bound::CLIMB_DIP_ALLOWANCE_M);
+        assert!(
+            seg.reach_s >= b.measured && seg.reach_s <= 1.10 * b.measured,
+            "{seg:?} {b:?}"
+        );
+    }
+}
+
 /// The same steps with the default sensor noise: holds within 10 m. The climb and the
 /// descent's first 90 % stay within 10 % of the bound. The whole descent is within 15 %
 /// only: the noise lets the truth dp peak at ~455 Pa, the bound is computed at that peak
