@@ -48,7 +48,7 @@ const DESCENT_STEP_M: f64 = 2.0;
 const CLIMB_STEP_S: f64 = 0.5;
 
 /// Air masses tried when maximising over the air the budget allows.
-const AIR_SAMPLES: usize = 24;
+const AIR_SAMPLES: usize = 48;
 
 /// A climb's trajectory is assumed to stay above its start minus this, m (the bound's
 /// surrogates are built on that range).
@@ -57,6 +57,13 @@ pub const CLIMB_DIP_ALLOWANCE_M: f64 = 100.0;
 /// Superheat used for the braking cap of a climb, K: colder gases hold more air at
 /// `dp_max`, so this gives more heaviness (a stronger brake) than any run sees.
 const BRAKING_SUPERHEAT_K: f64 = -10.0;
+
+/// Drag multiplier of the braking caps. Braking is the one place where the model's
+/// relaxations would not favour the vehicle: the pod's drag (~1 % of the balloon's) and a
+/// horizontal wind relative to the balloon (which raises `|v_rel|` above `|w|`) both help
+/// to stop. 1.5 covers the pod and a relative wind up to ~1.1 times the vertical speed.
+/// (In the runs of `tests/control_cascade.rs` the braking caps do not bind at all.)
+const BRAKING_DRAG_FACTOR: f64 = 1.5;
 
 /// Longest time a bound integrates before calling the change impossible, s.
 const MAX_TIME_S: f64 = 1.0e6;
@@ -191,11 +198,19 @@ impl Vertical {
             + self.p.virtual_mass_coefficient * a.density_kgm3 * gas_volume_m3
     }
 
-    /// Upward acceleration of the exact 1-D model, m/s^2 (w positive up).
-    fn accel_up(&self, a: &AmbientState, air_kg: f64, s: Superheat, w: f64) -> f64 {
+    /// Upward acceleration of the 1-D model, m/s^2 (w positive up), with the drag
+    /// multiplied by `drag_factor`.
+    fn accel_up(
+        &self,
+        a: &AmbientState,
+        air_kg: f64,
+        s: Superheat,
+        w: f64,
+        drag_factor: f64,
+    ) -> f64 {
         let v = self.gas_volume_m3(a, air_kg, s);
         let lift = self.lift_kg(a, air_kg, s);
-        (a.gravity_mps2 * lift - self.drag_per_w2(a, v) * w * w.abs())
+        (a.gravity_mps2 * lift - drag_factor * self.drag_per_w2(a, v) * w * w.abs())
             / self.virtual_mass_kg(a, air_kg, v)
     }
 
@@ -220,7 +235,7 @@ impl Vertical {
         let hi = self.air_at_dp_kg(&a, dp_max, s).max(0.0);
         self.air_candidates(&a, 0.0, hi, s)
             .into_iter()
-            .map(|m| -dir * self.accel_up(&a, m, s, dir * w))
+            .map(|m| -dir * self.accel_up(&a, m, s, dir * w, BRAKING_DRAG_FACTOR))
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -231,7 +246,7 @@ impl Vertical {
         let hi = self.air_at_dp_kg(&a, dp_max, s).max(0.0);
         self.air_candidates(&a, 0.0, hi, s)
             .into_iter()
-            .map(|m| dir * self.accel_up(&a, m, s, dir * w))
+            .map(|m| dir * self.accel_up(&a, m, s, dir * w, 1.0))
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -401,8 +416,18 @@ pub fn climb_time_s(
             low.temperature_k
         };
         let r = p.helium_gas_constant_jkgk / R_AIR_JKGK;
-        model
-            .air_candidates(&a, lo, hi, s)
+        // Candidates: the sampled range plus the kinks of the surrogates (where the ambient
+        // lift meets the full cap, and where the smallest added mass switches form).
+        let mut cands = model.air_candidates(&a, lo, hi, s);
+        let r_he = p.helium_mass_kg * r;
+        let kinks = [
+            (low.density_kgm3 * p.volume_m3 - r_he * (1.0 + s.helium_k / t_he))
+                / (1.0 + s.air_k / t_air),
+            (high.density_kgm3 * p.volume_m3 - r_he * (1.0 + s.helium_k.min(0.0) / t_min_k))
+                / (1.0 + s.air_k.min(0.0) / t_min_k),
+        ];
+        cands.extend(kinks.into_iter().filter(|m| *m > lo && *m < hi));
+        cands
             .into_iter()
             .map(|m| {
                 // Lift with the gases at ambient pressure (>= the full envelope's) ...
