@@ -187,3 +187,67 @@ impl CascadeController {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A slack balloon at `altitude_m` climbing at `w_mps` with `air_kg` in the ballonet.
+    fn slack(altitude_m: f64, w_mps: f64, air_kg: f64) -> Estimate {
+        let a = Atmosphere::standard().at(altitude_m);
+        Estimate {
+            time_s: 0.0,
+            altitude_m,
+            vertical_speed_mps: w_mps,
+            full: false,
+            dp_pa: 0.0,
+            ambient_pressure_pa: a.pressure_pa,
+            ambient_temperature_k: a.temperature_k,
+            ambient_density_kgm3: a.density_kgm3,
+            helium_temperature_k: a.temperature_k,
+            air_temperature_k: a.temperature_k,
+            helium_volume_m3: 500.0,
+            ballonet_volume_m3: 0.0,
+            ballonet_air_kg: air_kg,
+            heaviness_kg: -4.0,
+            baro_altitude_m: altitude_m,
+        }
+    }
+
+    #[test]
+    fn slack_climb_empties_the_ballonet_then_refills_in_time() {
+        let p = VehicleParams::default();
+        let mut c = CascadeController::new(p, CascadeConfig::default());
+        let target = 15_000.0;
+        let neutral = c.neutral_air_kg(target);
+        assert!(neutral > 100.0 && neutral < 200.0, "{neutral}");
+        // Far below the target: vent at the full rate.
+        let out = c.step(&slack(11_000.0, 2.5, 200.0), target, 1.0);
+        assert_eq!(out.blower_cmd_kgs, -p.blower_max_flow_kgs);
+        assert_eq!(out.commanded_air_kg, 0.0);
+        // Empty, 1000 m to go at 3 m/s (333 s) > refill (neutral / F + 30 s): keep venting.
+        let refill_s = neutral / p.blower_max_flow_kgs + 30.0;
+        assert!(1_000.0 / 3.0 > refill_s);
+        let out = c.step(&slack(14_000.0, 3.0, 0.0), target, 1.0);
+        assert!(out.blower_cmd_kgs < 0.0);
+        // Closer: the time to go is the refill time: refill at the full rate.
+        let out = c.step(&slack(target - 3.0 * refill_s + 1.0, 3.0, 0.0), target, 1.0);
+        assert_eq!(out.blower_cmd_kgs, p.blower_max_flow_kgs);
+        assert_eq!(out.commanded_air_kg, neutral);
+        // Latched: slower (longer time to go) it keeps refilling.
+        let out = c.step(&slack(target - 3.0 * refill_s, 0.5, 50.0), target, 1.0);
+        assert_eq!(out.blower_cmd_kgs, p.blower_max_flow_kgs);
+        // A new target above starts a new decision: vent again.
+        let out = c.step(&slack(12_000.0, 2.5, 80.0), 16_000.0, 1.0);
+        assert_eq!(out.blower_cmd_kgs, -p.blower_max_flow_kgs);
+    }
+
+    #[test]
+    fn slack_above_the_target_prefills_to_its_neutral_air() {
+        let p = VehicleParams::default();
+        let mut c = CascadeController::new(p, CascadeConfig::default());
+        let out = c.step(&slack(16_000.0, 0.5, 20.0), 15_000.0, 1.0);
+        assert_eq!(out.commanded_air_kg, c.neutral_air_kg(15_000.0));
+        assert_eq!(out.blower_cmd_kgs, p.blower_max_flow_kgs);
+    }
+}
