@@ -274,7 +274,13 @@ impl Vehicle {
     ) -> anyhow::Result<()> {
         use anyhow::Context;
         let (tx, mut rx) = mpsc::channel::<Incoming>(1024);
+        // The simulator link is read in this loop itself (the lockstep hot path: one hop
+        // fewer per step than a receive task and the channel); ground links by their tasks.
+        let sim = self.sim_link.map(|i| (i, self.links[i].clone()));
         for (i, link) in self.links.iter().enumerate() {
+            if Some(i) == self.sim_link {
+                continue;
+            }
             let link = link.clone();
             let tx = tx.clone();
             tokio::spawn(async move {
@@ -299,6 +305,18 @@ impl Vehicle {
         loop {
             tokio::select! {
                 _ = &mut shutdown => break,
+                r = async {
+                    match &sim {
+                        Some((i, l)) => (*i, l.recv().await),
+                        None => std::future::pending().await,
+                    }
+                } => match r {
+                    (link, Ok(received)) => self.handle(Incoming { link, received }).await,
+                    (link, Err(e)) => {
+                        tracing::error!("link {link}: {e}");
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                    }
+                },
                 Some(inc) = rx.recv() => self.handle(inc).await,
                 _ = heartbeat.tick() => {
                     self.check_sim_link();
