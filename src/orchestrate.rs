@@ -115,11 +115,16 @@ fn bin(dir: &Path, name: &str) -> Result<PathBuf> {
     }
 }
 
-/// (stdout, stderr) of a child, both into `path`.
-fn log_file(path: &Path) -> Result<(Stdio, Stdio)> {
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+/// Starts `cmd` with no stdin and its stdout and stderr both into `log`; killed if dropped.
+fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
+    let f = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
     let g = f.try_clone()?;
-    Ok((Stdio::from(f), Stdio::from(g)))
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::from(f))
+        .stderr(Stdio::from(g))
+        .kill_on_drop(true);
+    let program = cmd.as_std().get_program().to_string_lossy().into_owned();
+    cmd.spawn().with_context(|| format!("starting {program}"))
 }
 
 /// SIGINT, then SIGKILL if the process has not exited after [`STOP_GRACE`].
@@ -189,15 +194,7 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     if let Some(c) = &opts.config {
         ap_cmd.arg("--config").arg(c);
     }
-    let (stdout, stderr) = log_file(&out("autopilot.log"))?;
-    ap_cmd
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .kill_on_drop(true);
-    let mut autopilot = ap_cmd
-        .spawn()
-        .with_context(|| format!("starting {}", autopilot_bin.display()))?;
+    let mut autopilot = spawn_logged(&mut ap_cmd, &out("autopilot.log"))?;
 
     let waited = Instant::now();
     while control.vehicle().is_none() {
@@ -242,16 +239,8 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     if let Some(c) = &opts.config {
         sim_cmd.arg("--config").arg(c);
     }
-    let (stdout, stderr) = log_file(&out("sim.log"))?;
-    sim_cmd
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .kill_on_drop(true);
     let started = Instant::now();
-    let mut sim = sim_cmd
-        .spawn()
-        .with_context(|| format!("starting {}", sim_bin.display()))?;
+    let mut sim = spawn_logged(&mut sim_cmd, &out("sim.log"))?;
 
     let interrupted = tokio::signal::ctrl_c();
     tokio::pin!(interrupted);

@@ -53,6 +53,17 @@ pub struct SensorModel {
     pod_rng: ChaCha8Rng,
 }
 
+/// Zero-mean white noise of standard deviation `sigma` from `rng`; 0 (and no draw) when the
+/// sensors are disabled or `sigma` is 0.
+fn gauss(enabled: bool, rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
+    if enabled && sigma > 0.0 {
+        let n: f64 = StandardNormal.sample(rng);
+        sigma * n
+    } else {
+        0.0
+    }
+}
+
 impl SensorModel {
     pub fn new(cfg: &SensorConfig, launch: &LaunchConfig) -> Self {
         Self {
@@ -65,21 +76,11 @@ impl SensorModel {
     }
 
     fn noise(&mut self, sigma: f64) -> f64 {
-        if self.cfg.enabled && sigma > 0.0 {
-            let n: f64 = StandardNormal.sample(&mut self.rng);
-            sigma * n
-        } else {
-            0.0
-        }
+        gauss(self.cfg.enabled, &mut self.rng, sigma)
     }
 
     fn pod_noise(&mut self, sigma: f64) -> f64 {
-        if self.cfg.enabled && sigma > 0.0 {
-            let n: f64 = StandardNormal.sample(&mut self.pod_rng);
-            sigma * n
-        } else {
-            0.0
-        }
+        gauss(self.cfg.enabled, &mut self.pod_rng, sigma)
     }
 
     fn bias(&self, b: f64) -> f64 {

@@ -97,14 +97,7 @@ async fn main() {
 }
 
 async fn run(cli: Cli) -> Result<()> {
-    let gcs_urls = if cli.gcs.is_empty() {
-        vec![
-            "udpout:127.0.0.1:14550".to_string(),
-            "udpout:127.0.0.1:14540".to_string(),
-        ]
-    } else {
-        cli.gcs.clone()
-    };
+    let gcs_urls = balloon_autopilot::mav::endpoint::gcs_or_default(&cli.gcs);
     let gcs = gcs_urls
         .iter()
         .map(|u| offset(u, cli.instance))

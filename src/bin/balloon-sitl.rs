@@ -194,14 +194,7 @@ fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_default();
-    let gcs = if cli.gcs.is_empty() {
-        vec![
-            "udpout:127.0.0.1:14550".to_string(),
-            "udpout:127.0.0.1:14540".to_string(),
-        ]
-    } else {
-        cli.gcs.clone()
-    };
+    let gcs = balloon_autopilot::mav::endpoint::gcs_or_default(&cli.gcs);
     let opts = TwoProcessOptions {
         bin_dir,
         mission: cli.mission.clone(),

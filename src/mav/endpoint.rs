@@ -40,6 +40,19 @@ pub const DEFAULT_PEER_TIMEOUT: Duration = Duration::from_secs(10);
 /// is full the peer heard least recently is dropped.
 pub const MAX_PEERS: usize = 32;
 
+/// The ground-station endpoints a vehicle sends to when none are given, as PX4 SITL does:
+/// the GCS port (QGroundControl, MAVProxy) and the offboard API port (MAVSDK).
+pub const DEFAULT_GCS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
+
+/// `given`, or [`DEFAULT_GCS`] when it is empty.
+pub fn gcs_or_default(given: &[String]) -> Vec<String> {
+    if given.is_empty() {
+        DEFAULT_GCS.iter().map(ToString::to_string).collect()
+    } else {
+        given.to_vec()
+    }
+}
+
 /// A parsed MAVLink endpoint URL.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Endpoint {
