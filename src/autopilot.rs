@@ -12,7 +12,9 @@
 
 use serde::Serialize;
 
+use crate::control::cascade::CascadeConfig;
 use crate::control::protection::{EnvelopeProtection, ProtectionAction};
+use crate::control::reach::ReachMonitor;
 use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
 use crate::mission::{Executor, ExecutorConfig, MissionItem, MissionLimits, Plan, validate};
@@ -141,6 +143,7 @@ pub struct Autopilot {
     events: Vec<Event>,
     now_s: f64,
     link_lost: bool,
+    reach: ReachMonitor,
 }
 
 impl Autopilot {
@@ -183,6 +186,7 @@ impl Autopilot {
             events: Vec::new(),
             now_s: 0.0,
             link_lost: false,
+            reach: ReachMonitor::default(),
         }
     }
 
@@ -553,6 +557,18 @@ impl Autopilot {
         };
         self.output = output;
         self.raw_cmd_kgs = raw;
+        if flying
+            && self.mode != FlightMode::Manual
+            && let Some(target) = self.target_altitude_m
+        {
+            let ceiling = self.params.dp_limit_pa - CascadeConfig::default().dp_margin_pa;
+            if let Some(msg) =
+                self.reach
+                    .update(est, target, ceiling, self.settings.executor.acceptance_m)
+            {
+                self.event(4, msg);
+            }
+        }
     }
 
     fn flying(&self) -> bool {

@@ -6,6 +6,7 @@
 //! - [`cascade`]: altitude -> vertical speed -> heaviness -> ballonet air -> blower flow.
 //! - [`protection`]: the last stage; near the envelope limit it holds or deflates.
 //! - [`bound`]: the minimum-time bound for an altitude change under the pressure limit.
+//! - [`reach`]: says when the vehicle has stalled short of a target it cannot reach now.
 //!
 //! Controllers are plain structs: `step(&mut self, estimate, target, dt) -> command`.
 //! No clocks, no I/O.
@@ -14,6 +15,7 @@ pub mod bound;
 pub mod cascade;
 pub mod paper;
 pub mod protection;
+pub mod reach;
 
 use serde::{Deserialize, Serialize};
 

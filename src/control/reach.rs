@@ -1,0 +1,197 @@
+//! [`ReachMonitor`]: tells the operator, once per target, that the vehicle has stopped short
+//! of its target because the envelope has nothing left to give.
+//!
+//! A superpressure balloon holds only a band of altitudes, and the band moves with the sun:
+//! below some altitude the heaviness it needs would take a pressure difference above the
+//! ceiling (the limit minus the controller's margin; sun-warmed ballonet air raises the
+//! pressure without adding weight), and above the float of its helium with an empty
+//! ballonet there is no air left to vent. Targets are range-checked against the ground and
+//! the ceiling altitude only, because the lower edge of the band depends on the gas
+//! temperatures of the moment; so the vehicle flies as far as it can and this monitor says
+//! so when it has stalled there. Pure: time comes in with the estimate.
+
+use crate::estimator::Estimate;
+
+/// Flight time a stall must last before it is reported, s.
+pub const STALL_S: f64 = 600.0;
+/// Slower than this counts as stalled, m/s.
+pub const STALL_SPEED_MPS: f64 = 0.1;
+/// Within this of the pressure ceiling counts as "at the ceiling", Pa.
+pub const CEILING_BAND_PA: f64 = 10.0;
+/// Less ballonet air than this counts as empty, kg.
+pub const EMPTY_AIR_KG: f64 = 1.0;
+
+/// Watches one target at a time (see the module doc).
+#[derive(Debug, Clone, Default)]
+pub struct ReachMonitor {
+    target_m: Option<f64>,
+    stalled_since_s: Option<f64>,
+    reported: bool,
+}
+
+impl ReachMonitor {
+    /// Feeds one control period. `dp_ceiling_pa` is the highest pressure difference the
+    /// controller will command; `acceptance_m` how close counts as reached. Returns the
+    /// message to report, at most once per target.
+    pub fn update(
+        &mut self,
+        est: &Estimate,
+        target_m: f64,
+        dp_ceiling_pa: f64,
+        acceptance_m: f64,
+    ) -> Option<String> {
+        if self.target_m != Some(target_m) {
+            *self = Self {
+                target_m: Some(target_m),
+                ..Self::default()
+            };
+        }
+        let error_m = target_m - est.altitude_m;
+        let stalled = error_m.abs() > acceptance_m
+            && est.vertical_speed_mps.abs() < STALL_SPEED_MPS
+            && if error_m < 0.0 {
+                est.full && est.dp_pa >= dp_ceiling_pa - CEILING_BAND_PA
+            } else {
+                est.ballonet_air_kg < EMPTY_AIR_KG
+            };
+        if !stalled {
+            self.stalled_since_s = None;
+            return None;
+        }
+        let since = *self.stalled_since_s.get_or_insert(est.time_s);
+        if self.reported || est.time_s - since < STALL_S {
+            return None;
+        }
+        self.reported = true;
+        Some(if error_m < 0.0 {
+            format!(
+                "Target {target_m:.0} m out of reach now: holding {:.0} m, envelope at its \
+                 {dp_ceiling_pa:.0} Pa ceiling (no heaviness left)",
+                est.altitude_m
+            )
+        } else {
+            format!(
+                "Target {target_m:.0} m out of reach: holding {:.0} m with an empty ballonet",
+                est.altitude_m
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn est(t: f64, alt: f64, vs: f64, dp: f64, air: f64) -> Estimate {
+        Estimate {
+            time_s: t,
+            altitude_m: alt,
+            vertical_speed_mps: vs,
+            full: true,
+            dp_pa: dp,
+            ambient_pressure_pa: 27_000.0,
+            ambient_temperature_k: 224.0,
+            ambient_density_kgm3: 0.42,
+            helium_temperature_k: 226.0,
+            air_temperature_k: 227.0,
+            helium_volume_m3: 265.0,
+            ballonet_volume_m3: 1015.0,
+            ballonet_air_kg: air,
+            heaviness_kg: 0.0,
+            baro_altitude_m: alt,
+        }
+    }
+
+    #[test]
+    fn a_descent_stalled_at_the_ceiling_is_reported_once_after_the_stall_time() {
+        let mut m = ReachMonitor::default();
+        let mut said = Vec::new();
+        for t in 0..2000 {
+            let e = est(f64::from(t), 9825.0, 0.01, 447.0, 430.0);
+            if let Some(s) = m.update(&e, 3000.0, 450.0, 50.0) {
+                said.push((t, s));
+            }
+        }
+        assert_eq!(said.len(), 1, "{said:?}");
+        assert_eq!(said[0].0, 600);
+        assert!(said[0].1.contains("3000 m out of reach"), "{}", said[0].1);
+        // A new target is watched afresh.
+        let e = est(3000.0, 9825.0, 0.01, 447.0, 430.0);
+        assert!(m.update(&e, 2000.0, 450.0, 50.0).is_none());
+        let e = est(3600.0, 9825.0, 0.01, 447.0, 430.0);
+        assert!(m.update(&e, 2000.0, 450.0, 50.0).is_some());
+    }
+
+    #[test]
+    fn moving_reached_or_below_the_ceiling_is_not_a_stall() {
+        let mut m = ReachMonitor::default();
+        for t in 0..2000 {
+            let t = f64::from(t);
+            // Still descending.
+            assert!(
+                m.update(&est(t, 12_000.0, -0.5, 449.0, 400.0), 10_000.0, 450.0, 50.0)
+                    .is_none()
+            );
+        }
+        let mut m = ReachMonitor::default();
+        for t in 0..2000 {
+            let t = f64::from(t);
+            // Holding short of the target with pressure to spare: the controller is not out
+            // of authority (it may be settling), so nothing is said.
+            assert!(
+                m.update(&est(t, 10_200.0, 0.0, 300.0, 400.0), 10_000.0, 450.0, 50.0)
+                    .is_none()
+            );
+            // Reached.
+            assert!(
+                m.update(&est(t, 10_020.0, 0.0, 449.0, 400.0), 10_000.0, 450.0, 50.0)
+                    .is_none()
+            );
+        }
+        // A stall that breaks before the stall time restarts the clock.
+        let mut m = ReachMonitor::default();
+        for t in 0..500 {
+            assert!(
+                m.update(
+                    &est(f64::from(t), 9825.0, 0.0, 447.0, 430.0),
+                    3000.0,
+                    450.0,
+                    50.0
+                )
+                .is_none()
+            );
+        }
+        assert!(
+            m.update(&est(500.0, 9825.0, -0.3, 447.0, 430.0), 3000.0, 450.0, 50.0)
+                .is_none()
+        );
+        for t in 501..1100 {
+            assert!(
+                m.update(
+                    &est(f64::from(t), 9825.0, 0.0, 447.0, 430.0),
+                    3000.0,
+                    450.0,
+                    50.0
+                )
+                .is_none()
+            );
+        }
+    }
+
+    #[test]
+    fn a_climb_stalled_with_an_empty_ballonet_is_reported() {
+        let mut m = ReachMonitor::default();
+        let said: Vec<String> = (0..700)
+            .filter_map(|t| {
+                m.update(
+                    &est(f64::from(t), 20_003.0, 0.0, 240.0, 0.2),
+                    20_400.0,
+                    450.0,
+                    50.0,
+                )
+            })
+            .collect();
+        assert_eq!(said.len(), 1);
+        assert!(said[0].contains("empty ballonet"), "{}", said[0]);
+    }
+}
