@@ -61,6 +61,10 @@ struct Cli {
     /// Mission file (.plan or .waypoints) to preload; takes precedence over the store.
     #[arg(long)]
     mission: Option<PathBuf>,
+    /// Flight log: CSV of the autopilot's estimates and commands, one row per second of
+    /// flight time (the simulator's clock in lockstep).
+    #[arg(long)]
+    flight_log: Option<PathBuf>,
     /// Mission store: the mission and its current item, restored at start and rewritten
     /// atomically whenever an upload, a clear or the current item changes them.
     #[arg(long)]
@@ -143,14 +147,7 @@ async fn main() {
 }
 
 async fn run(cli: Cli) -> Result<()> {
-    let gcs_urls = if cli.gcs.is_empty() {
-        vec![
-            "udpout:127.0.0.1:14550".to_string(),
-            "udpout:127.0.0.1:14540".to_string(),
-        ]
-    } else {
-        cli.gcs.clone()
-    };
+    let gcs_urls = balloon_autopilot::mav::endpoint::gcs_or_default(&cli.gcs);
     let gcs = gcs_urls
         .iter()
         .map(|u| offset(u, cli.instance))
@@ -218,6 +215,7 @@ async fn run(cli: Cli) -> Result<()> {
         sim_timeout: Duration::from_secs(2),
         home_lat_deg: sim_cfg.launch.latitude_deg,
         home_lon_deg: sim_cfg.launch.longitude_deg,
+        flight_log: cli.flight_log.clone(),
         mission_store: cli.mission_store.clone(),
     };
     let mut v = Vehicle::open(cfg, ap, params)
@@ -228,10 +226,7 @@ async fn run(cli: Cli) -> Result<()> {
         v.notice(4, w);
     }
     eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
-    v.run(async {
-        let _ = tokio::signal::ctrl_c().await;
-    })
-    .await
+    v.run(shutdown_signal()).await
 }
 
 /// The simulator configuration, the parameters and the autopilot they make.
@@ -339,4 +334,20 @@ fn with_sources(e: &dyn std::error::Error) -> String {
         source = s.source();
     }
     text
+}
+
+/// Resolves on SIGINT or SIGTERM, so that logs are flushed either way.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
 }

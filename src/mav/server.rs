@@ -7,8 +7,8 @@
 //! (`HIL_SENSOR.time_usec`), so a lockstep run is deterministic.
 //!
 //! Simulator link contract (see `docs/mavlink.md`): per step the simulator sends
-//! `NAMED_VALUE_FLOAT` SIM_THE / SIM_TAIR / SIM_FLOW (helium K, air K, blower flow kg/s),
-//! `HIL_GPS`, `HIL_STATE_QUATERNION`, and last `HIL_SENSOR` (pressures in hPa, ambient
+//! `NAMED_VALUE_FLOAT` SIM_THE / SIM_TAIR / SIM_FLOW (helium K, air K, blower flow kg/s) and
+//! SIM_TENS / SIM_PODT / SIM_PODP (load cell N, pod inclinometer rad), `HIL_GPS`, `HIL_STATE_QUATERNION`, and last `HIL_SENSOR` (pressures in hPa, ambient
 //! temperature in degC); the autopilot answers each `HIL_SENSOR` with
 //! `HIL_ACTUATOR_CONTROLS` echoing its `time_usec`, `controls[0]` = blower command in kg/s,
 //! `controls[1]` = 1 to release the launch hold.
@@ -32,6 +32,7 @@ use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Pe
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received};
 use crate::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState, Refusal};
 use crate::estimator::Measurements;
+use crate::flight_log::FlightLog;
 use crate::mission::store::{self, StoredMission};
 use crate::params::{PARAMS, ParamStore};
 
@@ -69,6 +70,7 @@ pub mod cmd {
     pub const SET_MESSAGE_INTERVAL: u16 = 511;
     pub const REQUEST_MESSAGE: u16 = 512;
     pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+    pub const DO_SET_STANDARD_MODE: u16 = 262;
     /// Manual blower flow, param1 kg/s (MAV_CMD_USER_1).
     pub const USER_1_BLOWER: u16 = 31010;
 }
@@ -87,6 +89,8 @@ pub struct ServerConfig {
     pub sim_timeout: Duration,
     pub home_lat_deg: f64,
     pub home_lon_deg: f64,
+    /// The flight log CSV ([`crate::flight_log`]), one row per second of flight time.
+    pub flight_log: Option<PathBuf>,
     /// Where the mission and its current item are kept across restarts (rewritten
     /// atomically whenever either changes); `None`: not kept.
     pub mission_store: Option<PathBuf>,
@@ -108,6 +112,10 @@ struct HilExtras {
     helium_k: Option<f64>,
     air_k: Option<f64>,
     flow_kgs: Option<f64>,
+    /// Load cell (N) and pod inclinometer (rad); display only.
+    cable_tension_n: Option<f64>,
+    pod_theta_rad: Option<f64>,
+    pod_phi_rad: Option<f64>,
     gps_alt_m: Option<f64>,
     gps_vd_mps: Option<f64>,
     lat_e7: i32,
@@ -130,6 +138,30 @@ const STREAMS: &[(u32, f64)] = &[
     (42, 1.0),  // MISSION_CURRENT
     (251, 1.0), // NAMED_VALUE_FLOAT (the balloon's own quantities)
     (242, 0.2), // HOME_POSITION
+    (436, 0.5), // CURRENT_MODE
+];
+
+/// The modes the vehicle offers (AVAILABLE_MODES, index = position + 1): flight mode, the
+/// MAVLink standard mode it is, MAV_MODE_PROPERTY bits, name.
+const MODES: [(FlightMode, MavStandardMode, u32, &str); 3] = [
+    (
+        FlightMode::Manual,
+        MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+        1, // ADVANCED: the operator drives the blower
+        "MANUAL",
+    ),
+    (
+        FlightMode::AltitudeHold,
+        MavStandardMode::MAV_STANDARD_MODE_ALTITUDE_HOLD,
+        0,
+        "ALTHOLD",
+    ),
+    (
+        FlightMode::Mission,
+        MavStandardMode::MAV_STANDARD_MODE_MISSION,
+        4, // AUTO_MODE
+        "MISSION",
+    ),
 ];
 
 /// The vehicle process state.
@@ -147,6 +179,9 @@ pub struct Vehicle {
     boot: Instant,
     last_readings: Option<Measurements>,
     statustext_id: u16,
+    flight_log: Option<FlightLog>,
+    /// The mode CURRENT_MODE last announced (it is sent again on every change).
+    announced_mode: FlightMode,
     /// The mission protocol; a partner's route is (link index, peer address).
     missions: MissionProtocol<(usize, SocketAddr)>,
     /// (current item, state, item count) last announced in MISSION_CURRENT.
@@ -165,7 +200,7 @@ fn text<const N: usize>(s: &str) -> CharArray<N> {
 
 /// A MAVLink fixed-size name (param_id, NAMED_VALUE_FLOAT name) as text, NULs stripped;
 /// empty if it is not UTF-8.
-fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
+pub(super) fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
     chars
         .to_str()
         .unwrap_or("")
@@ -221,6 +256,11 @@ impl Vehicle {
             }
             None => None,
         };
+        let ap_mode = ap.mode();
+        let flight_log = match &cfg.flight_log {
+            Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
+            None => None,
+        };
         let intervals = STREAMS
             .iter()
             .map(|(id, hz)| (*id, Some(1.0 / hz)))
@@ -244,6 +284,8 @@ impl Vehicle {
             boot: Instant::now(),
             last_readings: None,
             statustext_id: 0,
+            flight_log,
+            announced_mode: ap_mode,
         })
     }
 
@@ -267,8 +309,15 @@ impl Vehicle {
         mut self,
         shutdown: impl std::future::Future<Output = ()>,
     ) -> anyhow::Result<()> {
+        use anyhow::Context;
         let (tx, mut rx) = mpsc::channel::<Incoming>(1024);
+        // The simulator link is read in this loop itself (the lockstep hot path: one hop
+        // fewer per step than a receive task and the channel); ground links by their tasks.
+        let sim = self.sim_link.map(|i| (i, self.links[i].clone()));
         for (i, link) in self.links.iter().enumerate() {
+            if Some(i) == self.sim_link {
+                continue;
+            }
             let link = link.clone();
             let tx = tx.clone();
             tokio::spawn(async move {
@@ -293,6 +342,18 @@ impl Vehicle {
         loop {
             tokio::select! {
                 _ = &mut shutdown => break,
+                r = async {
+                    match &sim {
+                        Some((i, l)) => (*i, l.recv().await),
+                        None => std::future::pending().await,
+                    }
+                } => match r {
+                    (link, Ok(received)) => self.handle(Incoming { link, received }).await,
+                    (link, Err(e)) => {
+                        tracing::error!("link {link}: {e}");
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                    }
+                },
                 Some(inc) = rx.recv() => self.handle(inc).await,
                 _ = heartbeat.tick() => {
                     self.check_sim_link();
@@ -305,7 +366,23 @@ impl Vehicle {
         for l in &self.links {
             let _ = l.flush_tlog();
         }
+        if let Some(log) = &mut self.flight_log {
+            log.flush().context("flushing the flight log")?;
+        }
         Ok(())
+    }
+
+    /// A flight-log row if this sample starts a new second; a write error is reported once
+    /// and ends the log (the vehicle flies on).
+    async fn record_flight_log(&mut self, time_us: u64, dp_pa: f64) {
+        let Some(log) = &mut self.flight_log else {
+            return;
+        };
+        if let Err(e) = log.record(time_us, &self.ap, dp_pa) {
+            self.flight_log = None;
+            self.statustext(3, &format!("flight log stopped: {e}"))
+                .await;
+        }
     }
 
     async fn broadcast(&self, msg: &MavMessage) {
@@ -339,6 +416,11 @@ impl Vehicle {
             self.reached_repeat = Some((seq, REACHED_REPEATS));
         }
         self.mission_progress().await;
+    }
+
+    /// Startup notices, once a ground station can hear them (checked on the telemetry timer,
+    /// not per lockstep step).
+    async fn flush_notices(&mut self) {
         if !self.pending_notices.is_empty() && self.gcs_listening() {
             for (severity, text) in std::mem::take(&mut self.pending_notices) {
                 self.statustext(severity, &text).await;
@@ -484,6 +566,9 @@ impl Vehicle {
                     "SIM_THE" => self.extras.helium_k = Some(v),
                     "SIM_TAIR" => self.extras.air_k = Some(v),
                     "SIM_FLOW" => self.extras.flow_kgs = Some(v),
+                    "SIM_TENS" => self.extras.cable_tension_n = Some(v),
+                    "SIM_PODT" => self.extras.pod_theta_rad = Some(v),
+                    "SIM_PODP" => self.extras.pod_phi_rad = Some(v),
                     _ => {}
                 }
             }
@@ -534,6 +619,7 @@ impl Vehicle {
                     ..Default::default()
                 });
                 self.reply(link, peer, &reply).await;
+                self.record_flight_log(d.time_usec, m.dp_pa).await;
                 self.flush_events().await;
             }
             _ => {}
@@ -714,6 +800,33 @@ impl Vehicle {
                 return result;
             }
             cmd::USER_1_BLOWER => refused(self.ap.manual_blower(f64::from(p[0]))),
+            cmd::REQUEST_MESSAGE if p[0] as u32 == 435 => {
+                // param2: 0 = every mode, else the 1-based index of one.
+                let index = p[1];
+                let wanted: Vec<usize> = if index == 0.0 {
+                    (0..MODES.len()).collect()
+                } else if index >= 1.0 && index <= MODES.len() as f32 && index.fract() == 0.0 {
+                    vec![index as usize - 1]
+                } else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                for i in wanted {
+                    let msg = Self::available_mode(i);
+                    self.reply(link, peer, &msg).await;
+                }
+                None
+            }
+            cmd::DO_SET_STANDARD_MODE => {
+                let wanted = p[0];
+                match MODES.iter().find(|(_, standard, _, _)| {
+                    *standard != MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD
+                        && *standard as u32 as f32 == wanted
+                }) {
+                    Some((mode, _, _, _)) => refused(self.ap.set_mode(*mode)),
+                    // The spec's answer for a standard mode the vehicle does not have.
+                    None => return MavResult::MAV_RESULT_FAILED,
+                }
+            }
             cmd::REQUEST_MESSAGE => {
                 let id = p[0] as u32;
                 match self.message(id) {
@@ -787,8 +900,32 @@ impl Vehicle {
         }
     }
 
+    /// AVAILABLE_MODES for `MODES[i]`.
+    fn available_mode(i: usize) -> MavMessage {
+        let (mode, standard, properties, name) = MODES[i];
+        MavMessage::AVAILABLE_MODES(AVAILABLE_MODES_DATA {
+            number_modes: MODES.len() as u8,
+            mode_index: i as u8 + 1,
+            standard_mode: standard,
+            custom_mode: Self::custom_mode_of(mode),
+            properties: MavModeProperty::from_bits_truncate(properties),
+            mode_name: text(name),
+        })
+    }
+
+    fn standard_mode_of(mode: FlightMode) -> MavStandardMode {
+        MODES.iter().find(|(m, _, _, _)| *m == mode).map_or(
+            MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+            |(_, s, _, _)| *s,
+        )
+    }
+
     fn custom_mode(&self) -> u32 {
-        match self.ap.mode() {
+        Self::custom_mode_of(self.ap.mode())
+    }
+
+    fn custom_mode_of(mode: FlightMode) -> u32 {
+        match mode {
             FlightMode::Manual => px4::encode(px4::MAIN_MANUAL, 0),
             FlightMode::AltitudeHold => px4::encode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER),
             FlightMode::Mission => px4::encode(px4::MAIN_AUTO, px4::SUB_AUTO_MISSION),
@@ -949,6 +1086,11 @@ impl Vehicle {
                     MavLandedState::MAV_LANDED_STATE_ON_GROUND
                 },
             }),
+            436 => MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
+                standard_mode: Self::standard_mode_of(self.ap.mode()),
+                custom_mode: self.custom_mode(),
+                intended_custom_mode: self.custom_mode(),
+            }),
             42 => MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                 seq: self.ap.mission_current(),
                 total: self.ap.mission_items().len() as u16,
@@ -996,6 +1138,15 @@ impl Vehicle {
             ("DP_PA", e.dp_pa),
             ("DP_CMD", c.commanded_dp_pa),
             ("TGT_ALT", self.ap.target_altitude_m().unwrap_or(f64::NAN)),
+            ("CABLE_N", self.extras.cable_tension_n.unwrap_or(f64::NAN)),
+            (
+                "POD_TH_DEG",
+                self.extras.pod_theta_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
+            (
+                "POD_PH_DEG",
+                self.extras.pod_phi_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
         ]
         .iter()
         .map(|(n, v)| {
@@ -1020,6 +1171,12 @@ impl Vehicle {
                     .then_some(*id)
             })
             .collect();
+        if self.ap.mode() != self.announced_mode {
+            self.announced_mode = self.ap.mode();
+            if let Some(m) = self.message(436) {
+                self.broadcast(&m).await;
+            }
+        }
         for id in due {
             self.last_sent.insert(id, now);
             if id == 251 {
@@ -1039,6 +1196,7 @@ impl Vehicle {
         }
         let outputs = self.missions.tick(self.boot.elapsed().as_secs_f64());
         self.mission_outputs(outputs).await;
+        self.flush_notices().await;
         self.flush_events().await;
     }
 }
