@@ -46,7 +46,8 @@
 //! - **One dialect.** Messages outside ardupilotmega are counted as `unknown_message` and
 //!   dropped; their CRC cannot be checked, so they cannot be forwarded either (no routing).
 //! - **No target filtering.** Frames addressed to other systems are handed up like any other;
-//!   the vehicle decides what is for it.
+//!   the vehicle decides what is for it (the mission protocol ignores requests for another
+//!   system or component).
 //! - **Signed or 32-bit-system-id frames are never sent**; frames with the crate's
 //!   non-standard 32-bit system id flag are rejected on input.
 //! - **Peers are source addresses.** A ground station that sends from one port and listens on

@@ -25,6 +25,9 @@ from mission_client import (
     upload,
 )
 
+# Generous: many request/answer round trips on a possibly loaded CI machine.
+pytestmark = pytest.mark.timeout(600)
+
 GLOBAL_INT = MAV.MAV_FRAME_GLOBAL_INT
 REL_INT = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 NO_FRAME = MAV.MAV_FRAME_MISSION
