@@ -16,10 +16,12 @@
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
 //!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`).
 //! - [`table1`]: the paper's Table 1 recomputed from first principles.
+//! - [`cli`]: the exit-code convention of the binaries (usage errors exit 2).
 //!
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
 pub mod atmosphere;
+pub mod cli;
 pub mod config;
 pub mod hil;
 pub mod model;

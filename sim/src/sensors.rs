@@ -92,8 +92,12 @@ impl SensorModel {
         let c = self.cfg.clone();
         let [north, east, _] = out.position_ned_m;
         let lat = self.origin_lat_deg + (north / EARTH_MEAN_RADIUS_M).to_degrees();
-        let lon = self.origin_lon_deg
-            + (east / (EARTH_MEAN_RADIUS_M * self.origin_lat_deg.to_radians().cos())).to_degrees();
+        // Wrapped to [-180, 180): a long drift east must not run off the end of degE7.
+        let lon = (self.origin_lon_deg
+            + (east / (EARTH_MEAN_RADIUS_M * self.origin_lat_deg.to_radians().cos())).to_degrees()
+            + 180.0)
+            .rem_euclid(360.0)
+            - 180.0;
         let v = out.velocity_ned_mps;
         SensorReadings {
             time_s: out.time_s,
@@ -127,6 +131,30 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::sim::Simulator;
+
+    #[test]
+    fn longitude_wraps_after_a_long_drift_east() {
+        let mut cfg = Config::default();
+        cfg.sensors.enabled = false;
+        let mut out = Simulator::new(&cfg).outputs();
+        let per_deg_m =
+            EARTH_MEAN_RADIUS_M * cfg.launch.latitude_deg.to_radians().cos() * std::f64::consts::PI
+                / 180.0;
+        // 200 degrees east of the launch longitude.
+        out.position_ned_m[1] = 200.0 * per_deg_m;
+        let r = SensorModel::new(&cfg.sensors, &cfg.launch).measure(&out);
+        let want = (cfg.launch.longitude_deg + 200.0 + 180.0).rem_euclid(360.0) - 180.0;
+        assert!(
+            (-180.0..180.0).contains(&r.longitude_deg),
+            "{}",
+            r.longitude_deg
+        );
+        assert!(
+            (r.longitude_deg - want).abs() < 1e-9,
+            "{} vs {want}",
+            r.longitude_deg
+        );
+    }
 
     #[test]
     fn disabled_sensors_read_the_truth() {

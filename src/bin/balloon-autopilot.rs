@@ -26,6 +26,7 @@ use balloon_autopilot::mission::store::{self, StoredMission};
 use balloon_autopilot::mission::validate;
 use balloon_autopilot::params::ParamStore;
 use balloon_autopilot::vehicle::VehicleParams;
+use balloon_sim::cli::{exit_with, usage, usage_of};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -93,19 +94,6 @@ enum MissionCommand {
     },
 }
 
-#[derive(Debug)]
-struct UsageError;
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("invalid input")
-    }
-}
-impl std::error::Error for UsageError {}
-
-fn usage(msg: String) -> anyhow::Error {
-    anyhow::Error::new(UsageError).context(msg)
-}
-
 fn offset(e: &str, n: u16) -> Result<Endpoint> {
     let mut ep: Endpoint = e.parse().map_err(|err| usage(format!("{e}: {err}")))?;
     match &mut ep {
@@ -136,13 +124,7 @@ async fn main() {
         None => run(cli).await,
     };
     if let Err(e) = result {
-        eprintln!("balloon-autopilot: error: {e:#}");
-        let code = if e.downcast_ref::<UsageError>().is_some() {
-            2
-        } else {
-            1
-        };
-        std::process::exit(code);
+        exit_with("balloon-autopilot", &e);
     }
 }
 
@@ -167,7 +149,7 @@ async fn run(cli: Cli) -> Result<()> {
     let (sim_cfg, params, mut ap) = autopilot(cli.config.as_deref(), cli.params.as_deref())?;
     let mut warnings = Vec::new();
     if let Some(m) = &cli.mission {
-        let items = balloon_autopilot::mission::load_file(m).map_err(|e| usage(e.to_string()))?;
+        let items = balloon_autopilot::mission::load_file(m).map_err(|e| usage_of(&e))?;
         ap.set_mission(items)
             .map_err(|e| usage(format!("{}: {e}", m.display())))?;
         if let Some(path) = &cli.mission_store {
@@ -234,8 +216,7 @@ fn autopilot(
     config: Option<&std::path::Path>,
     params_file: Option<&std::path::Path>,
 ) -> Result<(balloon_sim::config::Config, ParamStore, Autopilot)> {
-    let sim_cfg =
-        balloon_sim::config::Config::load_or_default(config).map_err(|e| usage(e.to_string()))?;
+    let sim_cfg = balloon_sim::config::Config::load_or_default(config).map_err(|e| usage_of(&e))?;
     let vehicle = VehicleParams::from_sim_config(&sim_cfg);
     let settings = Settings::default();
     let mut params = ParamStore::from_settings(&vehicle, &settings);

@@ -24,6 +24,7 @@ use balloon_autopilot::control::ControllerKind;
 use balloon_autopilot::mission::load_file;
 use balloon_autopilot::orchestrate::{Speed, TwoProcessOptions, run_two_process};
 use balloon_autopilot::sitl::{Run, RunOptions, run_in_process, write_outputs};
+use balloon_sim::cli::{exit_with, usage, usage_of};
 use balloon_sim::config::Config;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -86,29 +87,10 @@ struct Cli {
     seed: u64,
 }
 
-#[derive(Debug)]
-struct UsageError;
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("invalid input")
-    }
-}
-impl std::error::Error for UsageError {}
-
-fn usage(msg: String) -> anyhow::Error {
-    anyhow::Error::new(UsageError).context(msg)
-}
-
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(&cli) {
-        eprintln!("balloon-sitl: error: {e:#}");
-        let code = if e.downcast_ref::<UsageError>().is_some() {
-            2
-        } else {
-            1
-        };
-        std::process::exit(code);
+        exit_with("balloon-sitl", &e);
     }
 }
 
@@ -125,11 +107,11 @@ fn run(cli: &Cli) -> Result<()> {
             cli.max_time
         )));
     }
-    let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage(e.to_string()))?;
-    let items = load_file(&cli.mission).map_err(|e| usage(e.to_string()))?;
+    let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage_of(&e))?;
+    let items = load_file(&cli.mission).map_err(|e| usage_of(&e))?;
     if !cli.in_process {
         if cli.batch.is_some() {
-            return Err(usage("--batch runs in-process: add --in-process".into()));
+            return Err(usage("--batch runs in-process: add --in-process"));
         }
         return two_process(cli, controller);
     }
@@ -147,7 +129,7 @@ fn run(cli: &Cli) -> Result<()> {
     if let Some(n) = cli.batch {
         return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
     }
-    let run = run_in_process(&cfg, items, &name, &opts).map_err(|e| usage(e.to_string()))?;
+    let run = run_in_process(&cfg, items, &name, &opts).map_err(|e| usage_of(&e))?;
     report(&name, &run, &cli.out, !cli.no_plots)
 }
 

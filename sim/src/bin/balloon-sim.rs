@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use balloon_sim::atmosphere::Atmosphere;
+use balloon_sim::cli::{exit_with, usage, usage_of};
 use balloon_sim::config::Config;
 use balloon_sim::hil::{LinkEnd, LinkOptions};
 use balloon_sim::model::{Actuators, Phase};
@@ -105,18 +106,8 @@ fn parse_speed(s: &str) -> std::result::Result<Speed, String> {
     }
 }
 
-/// Errors that map to exit code 2.
-#[derive(Debug)]
-struct UsageError;
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("invalid input")
-    }
-}
-impl std::error::Error for UsageError {}
-
 fn load_config(path: Option<&Path>) -> Result<Config> {
-    Config::load_or_default(path).map_err(|e| anyhow::Error::new(UsageError).context(e.to_string()))
+    Config::load_or_default(path).map_err(|e| usage_of(&e))
 }
 
 fn main() {
@@ -151,18 +142,8 @@ fn main() {
         }),
     };
     if let Err(e) = result {
-        eprintln!("balloon-sim: error: {e:#}");
-        let code = if e.downcast_ref::<UsageError>().is_some() {
-            2
-        } else {
-            1
-        };
-        std::process::exit(code);
+        exit_with("balloon-sim", &e);
     }
-}
-
-fn usage(msg: String) -> anyhow::Error {
-    anyhow::Error::new(UsageError).context(msg)
 }
 
 fn inspect(config: Option<&Path>, altitude_m: f64) -> Result<()> {
