@@ -1,4 +1,4 @@
-"""Helpers shared by the mission tests: a pymavlink mission client written from the MAVLink
+"""Helpers shared by the tests (the mission tests and the MAVSDK tests): a pymavlink mission client written from the MAVLink
 mission protocol (upload, download, clear, with their own retries), the lockstep start of
 balloon-sim + balloon-autopilot, a lossy UDP proxy, and a QGC WPL 110 reader.
 
@@ -26,6 +26,18 @@ STEP_S = 1.0
 
 
 _last_heartbeat: dict[int, float] = {}
+
+
+def wait_for(what, predicate, timeout_s, poll_s=0.1):
+    """Polls predicate() until it returns a truthy value; fails with the last value seen."""
+    deadline = time.time() + timeout_s
+    last = None
+    while time.time() < deadline:
+        last = predicate()
+        if last:
+            return last
+        time.sleep(poll_s)
+    raise AssertionError(f"{what}: not within {timeout_s} s (last {last!r})")
 
 
 def keepalive(m):

@@ -14,20 +14,10 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
+from mission_client import wait_for
+
 HOME_AMSL_M = 10.0  # the simulator's launch point
 TOLERANCE_M = 50.0
-
-
-def wait_for(what, predicate, timeout_s):
-    """Polls predicate() until it returns a truthy value; fails with the last value seen."""
-    deadline = time.time() + timeout_s
-    last = None
-    while time.time() < deadline:
-        last = predicate()
-        if last:
-            return last
-        time.sleep(0.1)
-    raise AssertionError(f"{what}: not within {timeout_s} s (last {last!r})")
 
 
 def altitude_settles(telemetry, target_m, timeout_s, hold_s=3.0):

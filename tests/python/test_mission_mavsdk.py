@@ -22,20 +22,9 @@ from mavsdk.plugins.mission_raw import MissionRaw
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
-from mission_client import MAV, start_autopilot, start_sim
+from mission_client import MAV, start_autopilot, start_sim, wait_for
 
 HOME_AMSL_M = 10.0
-
-
-def wait_for(what, predicate, timeout_s):
-    deadline = time.time() + timeout_s
-    last = None
-    while time.time() < deadline:
-        last = predicate()
-        if last:
-            return last
-        time.sleep(0.2)
-    raise AssertionError(f"{what}: not within {timeout_s} s (last {last!r})")
 
 
 @pytest.fixture
