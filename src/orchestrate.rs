@@ -127,6 +127,19 @@ fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
     cmd.spawn().with_context(|| format!("starting {program}"))
 }
 
+/// The last non-empty line of a child's log (its error message, when it failed).
+fn last_line(log: &Path) -> String {
+    std::fs::read_to_string(log)
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_else(|| "no output".into())
+}
+
 /// SIGINT, then SIGKILL if the process has not exited after [`STOP_GRACE`].
 async fn stop(child: &mut Child) {
     if let Ok(Some(_)) = child.try_wait() {
@@ -200,7 +213,8 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     while control.vehicle().is_none() {
         if let Ok(Some(status)) = autopilot.try_wait() {
             bail!(
-                "balloon-autopilot exited ({status}) before its first heartbeat; see {}",
+                "balloon-autopilot exited ({status}) before its first heartbeat: {} (log: {})",
+                last_line(&out("autopilot.log")),
                 out("autopilot.log").display()
             );
         }
@@ -265,7 +279,8 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
         if let Ok(Some(status)) = autopilot.try_wait() {
             stop(&mut sim).await;
             bail!(
-                "balloon-autopilot exited ({status}) during the flight; see {}",
+                "balloon-autopilot exited ({status}) during the flight: {} (log: {})",
+                last_line(&out("autopilot.log")),
                 out("autopilot.log").display()
             );
         }
