@@ -127,6 +127,16 @@ fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
     cmd.spawn().with_context(|| format!("starting {program}"))
 }
 
+/// `t=T s: text` for every event line of the autopilot's log.
+fn flight_events(log: &Path) -> Vec<String> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| l.strip_prefix(crate::mav::server::EVENT_PREFIX))
+        .map(|rest| format!("t={rest}"))
+        .collect()
+}
+
 /// The last non-empty line of a child's log (its error message, when it failed).
 fn last_line(log: &Path) -> String {
     std::fs::read_to_string(log)
@@ -314,7 +324,11 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
         .and_then(|p| p.last().copied())
         .is_some_and(|p| p == 3.0);
     summary.wall_time_s = wall_time_s;
-    summary.events = control.take_events();
+    // Events with their exact flight time from the autopilot's event log; the STATUSTEXTs
+    // seen on the control link (times only to the telemetry rate) if the log has none.
+    let logged = flight_events(&out("autopilot.log"));
+    let seen = control.take_events();
+    summary.events = if logged.is_empty() { seen } else { logged };
     let flown_s = sim_table
         .column("time_s")
         .and_then(|t| t.last().copied())

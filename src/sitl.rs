@@ -307,7 +307,7 @@ pub fn run_in_process(
             blower_cmd_kgs: cmd.blower_cmd_kgs,
         });
         for e in ap.take_events() {
-            events.push(format!("t={:.0} s: {}", e.time_s, e.text));
+            events.push(format!("t={:.1} s: {}", e.time_s, e.text));
         }
         if step.is_multiple_of(sample_every) {
             row.clear();
@@ -325,7 +325,7 @@ pub fn run_in_process(
         }
         if sim.step() == Phase::Burst {
             events.push(format!(
-                "t={:.0} s: envelope burst (dp above {} Pa)",
+                "t={:.1} s: envelope burst (dp above {} Pa)",
                 sim.time_s(),
                 cfg.envelope.burst_dp_pa
             ));

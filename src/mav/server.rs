@@ -75,6 +75,9 @@ pub mod cmd {
     pub const USER_1_BLOWER: u16 = 31010;
 }
 
+/// Start of every event line the vehicle writes to stderr: `event t=123.4 s: text`.
+pub const EVENT_PREFIX: &str = "event t=";
+
 /// How the vehicle process is set up.
 #[derive(Debug, Clone)]
 pub struct ServerConfig {
@@ -408,6 +411,8 @@ impl Vehicle {
 
     async fn flush_events(&mut self) {
         for e in self.ap.take_events() {
+            // The flight's event log, in flight time (stderr; balloon-sitl keeps it).
+            eprintln!("{EVENT_PREFIX}{:.1} s: {}", e.time_s, e.text);
             self.statustext(e.severity, &e.text).await;
         }
         for seq in self.ap.take_reached() {

@@ -109,6 +109,20 @@ def test_the_profile_flies_through_two_processes_like_in_process(
     for kind in ("HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_CURRENT", "STATUSTEXT", "COMMAND_ACK"):
         assert seen.get(kind, 0) > 0, (kind, seen)
     assert any("Mission complete" in e for e in s["events"]), s["events"]
+    # The event log carries flight times (from the autopilot's own log, not the telemetry
+    # rate): the mission's progress events match the in-process run's, in order and time.
+    def progress(events):
+        out = []
+        for e in events:
+            time_part, _, text = e.partition(" s: ")
+            if "reached" in text or "complete" in text:
+                out.append((float(time_part.removeprefix("t=")), text))
+        return out
+
+    two_progress, one_progress = progress(s["events"]), progress(r["events"])
+    assert [t for _, t in two_progress] == [t for _, t in one_progress], (two_progress, one_progress)
+    for (a, _), (b, _) in zip(two_progress, one_progress):
+        assert abs(a - b) <= 20.0, (two_progress, one_progress)
     # The balloon's own quantities for stock tools, including the pod sensors: the load
     # cell reads about the pod's weight (30 kg), the inclinometer a few degrees.
     for name in ("AIR_KG", "HEAVY_KG", "DP_PA", "CABLE_N", "POD_TH_DEG", "POD_PH_DEG"):
