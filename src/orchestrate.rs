@@ -268,12 +268,23 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
 
     let interrupted = tokio::signal::ctrl_c();
     tokio::pin!(interrupted);
+    // Progress on a terminal only (indicatif draws nothing when stderr is not one).
+    let bar = indicatif::ProgressBar::new_spinner();
     let end = loop {
         tokio::select! {
             _ = &mut interrupted => break EndReason::Interrupted,
             () = control.pump(Duration::from_millis(200)) => {}
         }
         let w = control.watch();
+        bar.set_message(format!(
+            "flight t = {:.0} s, altitude {:.0} m, mission item {}/{}, {:.0}x real time",
+            w.time_s,
+            w.altitude_m,
+            w.mission_item.0,
+            w.mission_item.1,
+            w.time_s / started.elapsed().as_secs_f64().max(1e-3)
+        ));
+        bar.tick();
         if !opts.stay
             && let Some(t) = w.completed_at_s
             && w.time_s >= t + opts.tail_s
@@ -300,6 +311,7 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
             bail!("balloon-autopilot went silent for {SILENCE_LIMIT:?}");
         }
     };
+    bar.finish_and_clear();
     let wall_time_s = started.elapsed().as_secs_f64();
     stop(&mut sim).await;
     stop(&mut autopilot).await;

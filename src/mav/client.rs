@@ -50,8 +50,12 @@ pub struct Watch {
     /// Flight time of the latest GLOBAL_POSITION_INT (`time_boot_ms`: the autopilot's clock,
     /// the simulator's in lockstep), s.
     pub time_s: f64,
+    /// Estimated altitude AMSL of the latest GLOBAL_POSITION_INT, m.
+    pub altitude_m: f64,
     /// MISSION_CURRENT.mission_state (MAVLink MISSION_STATE value), once heard.
     pub mission_state: Option<u8>,
+    /// MISSION_CURRENT.seq and .total.
+    pub mission_item: (u16, u16),
     /// `time_s` when MISSION_STATE_COMPLETE was first seen.
     pub completed_at_s: Option<f64>,
     /// STATUSTEXTs as `t~T s: text` (T = `time_s` when it arrived).
@@ -64,9 +68,13 @@ impl Watch {
     fn see(&mut self, m: &MavMessage) {
         self.last_heard = Some(Instant::now());
         match m {
-            MavMessage::GLOBAL_POSITION_INT(d) => self.time_s = f64::from(d.time_boot_ms) / 1e3,
+            MavMessage::GLOBAL_POSITION_INT(d) => {
+                self.time_s = f64::from(d.time_boot_ms) / 1e3;
+                self.altitude_m = f64::from(d.alt) / 1e3;
+            }
             MavMessage::MISSION_CURRENT(d) => {
                 self.mission_state = Some(d.mission_state as u8);
+                self.mission_item = (d.seq, d.total);
                 if d.mission_state == MissionState::MISSION_STATE_COMPLETE
                     && self.completed_at_s.is_none()
                 {
