@@ -6,6 +6,7 @@
 # Idempotent. Needs Rust (cargo, rustfmt, clippy) and Python >= 3.11 with venv/pip.
 # Environment: PYTHON (interpreter for the venv, default python3), CARGO_TARGET_DIR (honoured),
 # extra arguments are passed to pytest (e.g. scripts/test.sh -k interop -x).
+# `scripts/test.sh --venv-only` only sets up .venv (the Python clients, for docs/usage.md).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -46,6 +47,10 @@ ensure_venv() {
 }
 
 ensure_venv
+if [[ "${1:-}" == "--venv-only" ]]; then
+    echo "==> .venv ready: $venv/bin (python, mavproxy.py, mavlogdump.py)"
+    exit 0
+fi
 
 step "cargo fmt --check"
 cargo fmt --all -- --check

@@ -106,7 +106,7 @@ pub const PARAMS: &[ParamDef] = &[
         min: 0.0,
         max: 25000.0,
         unit: "m",
-        description: "takeoff altitude above home when NAV_TAKEOFF gives none (PX4 name, set by MAVSDK)",
+        description: "takeoff altitude above home when NAV_TAKEOFF gives none (PX4's name)",
     },
 ];
 

@@ -24,12 +24,34 @@ from pymavlink import mavutil  # noqa: E402
 
 ACCEPT_M = 50.0
 ACCEPT_MPS = 0.5
+_last_heartbeat = 0.0
+
+
+def heartbeat(m):
+    """Our HEARTBEAT once a second, as a ground station sends it: a vehicle serving a
+    `udpin:` port only talks to clients it hears."""
+    global _last_heartbeat
+    if time.time() - _last_heartbeat >= 1.0:
+        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        _last_heartbeat = time.time()
+
+
+def wait_vehicle(m, timeout_s):
+    """The vehicle's first HEARTBEAT (ground stations' heartbeats are skipped)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        heartbeat(m)
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if hb is not None and hb.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+            return hb
+    return None
 
 
 def command(m, cmd, *params, timeout_s=5.0):
     """COMMAND_LONG, resent until its COMMAND_ACK arrives; returns the MAV_RESULT."""
     params = list(params) + [0.0] * (7 - len(params))
     for confirmation in range(5):
+        heartbeat(m)
         m.mav.command_long_send(m.target_system, m.target_component, cmd, confirmation, *params)
         deadline = time.time() + timeout_s / 5
         while time.time() < deadline:
@@ -45,6 +67,7 @@ def wait_reached(m, target_m, timeout_s):
     last_print = 0.0
     dp_hpa = float("nan")
     while time.time() < deadline:
+        heartbeat(m)
         msg = m.recv_match(type=["GLOBAL_POSITION_INT", "SCALED_PRESSURE", "STATUSTEXT"], blocking=True, timeout=1)
         if msg is None:
             continue
@@ -74,7 +97,7 @@ def main() -> int:
     args = ap.parse_args()
 
     m = mavutil.mavlink_connection(args.url, source_system=255, source_component=190)
-    hb = m.wait_heartbeat(timeout=30)
+    hb = wait_vehicle(m, 30)
     if hb is None:
         print("no heartbeat", file=sys.stderr)
         return 1

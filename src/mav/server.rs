@@ -24,6 +24,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use mavlink::MessageData;
 use mavlink::types::CharArray;
 use tokio::sync::mpsc;
 
@@ -834,12 +835,23 @@ impl Vehicle {
             }
             cmd::REQUEST_MESSAGE => {
                 let id = p[0] as u32;
-                match self.message(id) {
-                    Some(msg) => {
+                if id == NAMED_VALUE_FLOAT_DATA::ID {
+                    for msg in self.named_values() {
                         self.reply(link, peer, &msg).await;
-                        None
                     }
-                    None => return MavResult::MAV_RESULT_UNSUPPORTED,
+                    None
+                } else {
+                    match self.message(id) {
+                        Some(msg) => {
+                            self.reply(link, peer, &msg).await;
+                            None
+                        }
+                        // A stream with nothing to report yet (no sensor data).
+                        None if STREAMS.iter().any(|(s, _)| *s == id) => {
+                            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                        }
+                        None => return MavResult::MAV_RESULT_UNSUPPORTED,
+                    }
                 }
             }
             cmd::REQUEST_AUTOPILOT_CAPABILITIES => {
@@ -870,7 +882,9 @@ impl Vehicle {
                 } else {
                     Some(f64::from(us) / 1e6)
                 };
-                if self.message(id).is_none() {
+                // Every stream of the table (some have nothing to say before the first
+                // sensor data, NAMED_VALUE_FLOAT is a group) and anything message() builds.
+                if default.is_none() && self.message(id).is_none() {
                     return MavResult::MAV_RESULT_UNSUPPORTED;
                 }
                 self.intervals.insert(id, value);

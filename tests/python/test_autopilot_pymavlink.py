@@ -203,6 +203,13 @@ def test_autopilot_version_and_message_interval(autopilot):
     while m.recv_match(type="ALTITUDE", blocking=False):
         pass
     assert m.recv_match(type="ALTITUDE", blocking=True, timeout=1.5) is None
+    # Every stream of the table can be re-rated, even one with nothing to say yet: the
+    # NAMED_VALUE_FLOAT group, and SCALED_PRESSURE before any sensor data (no simulator
+    # here). Requesting the latter now is TEMPORARILY_REJECTED, an unknown id UNSUPPORTED.
+    assert command(m, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 251, 500_000) == MAV_RESULT_ACCEPTED
+    assert command(m, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 29, 500_000) == MAV_RESULT_ACCEPTED
+    assert command(m, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 29) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert command(m, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 9999) == MAV_RESULT_UNSUPPORTED
 
 
 def test_bad_input_leaves_the_autopilot_running_and_answering(autopilot):

@@ -20,45 +20,65 @@ pytestmark = pytest.mark.timeout(900)
 SCRIPT_BUDGET_S = 600
 
 
-@pytest.fixture
-def sitl(balloon_bin, free_udp_port, repo_root, tmp_path):
-    """balloon-sitl --no-start at full speed, sending to two fresh ground-station ports."""
-    gcs, api = free_udp_port(), free_udp_port()
+def start_sitl(balloon_bin, free_udp_port, repo_root, tmp_path, gcs_urls):
+    """balloon-sitl --no-start at full speed with these ground-station endpoints."""
     out = tmp_path / "run"
     log = open(tmp_path / "sitl.log", "w")
-    proc = subprocess.Popen(
-        [
-            balloon_bin("balloon-sitl"),
-            repo_root / "mission" / "profile_event.plan",
-            "--no-start",
-            "--speed",
-            "max",
-            "--max-time",
-            "1e6",
-            "--no-plots",
-            "--out",
-            out,
-            "--sim-port",
-            str(free_udp_port()),
-            "--gcs",
-            f"udpout:127.0.0.1:{gcs}",
-            "--gcs",
-            f"udpout:127.0.0.1:{api}",
-        ],
-        stdout=log,
-        stderr=subprocess.STDOUT,
+    args = [
+        balloon_bin("balloon-sitl"),
+        repo_root / "mission" / "profile_event.plan",
+        "--no-start",
+        "--speed",
+        "max",
+        "--max-time",
+        "1e6",
+        "--no-plots",
+        "--out",
+        out,
+        "--sim-port",
+        str(free_udp_port()),
+    ]
+    for url in gcs_urls:
+        args += ["--gcs", url]
+    proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT)
+    return {"proc": proc, "out": out, "log": log}
+
+
+def stop_sitl(state):
+    proc = state["proc"]
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    state["log"].close()
+
+
+@pytest.fixture
+def sitl(balloon_bin, free_udp_port, repo_root, tmp_path):
+    """balloon-sitl --no-start sending to two fresh ground-station ports (udpout)."""
+    gcs, api = free_udp_port(), free_udp_port()
+    state = start_sitl(
+        balloon_bin, free_udp_port, repo_root, tmp_path, [f"udpout:127.0.0.1:{gcs}", f"udpout:127.0.0.1:{api}"]
     )
-    state = {"proc": proc, "gcs": gcs, "api": api, "out": out}
+    state.update(gcs=gcs, api=api)
     try:
         yield state
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        log.close()
+        stop_sitl(state)
+
+
+@pytest.fixture
+def sitl_serving(balloon_bin, free_udp_port, repo_root, tmp_path):
+    """balloon-sitl --no-start whose autopilot serves a udpin port clients connect to."""
+    port = free_udp_port()
+    state = start_sitl(balloon_bin, free_udp_port, repo_root, tmp_path, [f"udpin:127.0.0.1:{port}"])
+    state.update(port=port)
+    try:
+        yield state
+    finally:
+        stop_sitl(state)
 
 
 def stop_and_summarise(sitl):
@@ -125,3 +145,24 @@ def test_mavsdk_example_reaches_its_altitude(sitl, repo_root):
     s = stop_and_summarise(sitl)
     assert reached(s, 15000.0), s["targets"]
     assert s["max_dp_pa"] < 500.0
+
+
+def test_pymavlink_example_connects_to_a_serving_vehicle(sitl_serving, repo_root):
+    """The other direction: the script sends first (udpout) and keeps the vehicle's
+    attention with its heartbeats."""
+    r = run_example(
+        repo_root,
+        "pymavlink_altitude.py",
+        "--url",
+        f"udpout:127.0.0.1:{sitl_serving['port']}",
+        "--takeoff",
+        "15000",
+        "--then",
+        "14500",
+        "--timeout",
+        "300",
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "reached 15000 m" in r.stdout and "reached 14500 m" in r.stdout
+    s = stop_and_summarise(sitl_serving)
+    assert reached(s, 15000.0) and reached(s, 14500.0), s["targets"]
