@@ -622,7 +622,8 @@ impl Vehicle {
                     time_usec: d.time_usec,
                     controls,
                     mode: self.base_mode(),
-                    ..Default::default()
+                    // Said explicitly: the generated bitflags' Default is their first flag.
+                    flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
                 });
                 self.reply(link, peer, &reply).await;
                 self.record_flight_log(d.time_usec, m.dp_pa).await;
