@@ -43,8 +43,9 @@
 //! it to the blower's limit; a non-finite value reads as 0); `controls[1]` >= 0.5 releases
 //! the launch hold (the autopilot sends 1.0; the simulator latches the release: once
 //! released, the vehicle stays released whatever later answers say); `mode` = the
-//! autopilot's base mode (not used by the simulator); `flags` = LOCKSTEP (1; not used by the simulator either). MAVLink 1 answers are
-//! accepted too; anything else (other messages, garbage, bad CRCs) is ignored.
+//! autopilot's base mode (not used by the simulator); `flags` = LOCKSTEP (1; not used by
+//! the simulator either). MAVLink 1 answers are accepted too; anything else (other
+//! messages, garbage, bad CRCs) is ignored.
 //!
 //! # Lockstep
 //! After sending a set the simulator waits for the `HIL_ACTUATOR_CONTROLS` whose
