@@ -150,32 +150,11 @@ mod tests {
         }
         // A stall that breaks before the stall time restarts the clock.
         let mut m = ReachMonitor::default();
-        for t in 0..500 {
-            assert!(
-                m.update(
-                    &est(f64::from(t), 9825.0, 0.0, 447.0, 430.0),
-                    3000.0,
-                    450.0,
-                    50.0
-                )
-                .is_none()
-            );
-        }
-        assert!(
-            m.update(&est(500.0, 9825.0, -0.3, 447.0, 430.0), 3000.0, 450.0, 50.0)
-                .is_none()
-        );
-        for t in 501..1100 {
-            assert!(
-                m.update(
-                    &est(f64::from(t), 9825.0, 0.0, 447.0, 430.0),
-                    3000.0,
-                    450.0,
-                    50.0
-                )
-                .is_none()
-            );
-        }
+        let mut at =
+            |t: f64, vs: f64| m.update(&est(t, 9825.0, vs, 447.0, 430.0), 3000.0, 450.0, 50.0);
+        assert!((0..500).all(|t| at(f64::from(t), 0.0).is_none()));
+        assert!(at(500.0, -0.3).is_none());
+        assert!((501..1100).all(|t| at(f64::from(t), 0.0).is_none()));
     }
 
     #[test]
