@@ -237,7 +237,7 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     // Finer progress than the default rates (wall clock): completion and time are seen
     // within a few tenths of a second of wall time.
     control
-        .command(VehicleCommand::FastProgress { interval_s: 0.05 })
+        .command(VehicleCommand::FastProgress { interval_s: 0.1 })
         .await
         .context("asking for progress telemetry")?;
     if opts.start {

@@ -1,5 +1,6 @@
 //! The standard-modes service of the vehicle process over real UDP: AVAILABLE_MODES (all,
-//! one, a bad index), CURRENT_MODE on request and on change, and DO_SET_STANDARD_MODE.
+//! one, a bad index), CURRENT_MODE on request and on change, and DO_SET_STANDARD_MODE; and
+//! message rates per link (SET_MESSAGE_INTERVAL on one link leaves the others alone).
 //!
 //! pymavlink 2.4.50's dialects predate AVAILABLE_MODES / CURRENT_MODE (ids 435 / 436), so
 //! the client here is the crate's own codec on a UDP socket; QGroundControl asks for both.
@@ -15,13 +16,20 @@ use balloon_autopilot::params::ParamStore;
 use balloon_autopilot::vehicle::VehicleParams;
 
 async fn vehicle() -> SocketAddr {
+    vehicle_with_links(1).await[0]
+}
+
+/// A vehicle serving `n` udpin ground links; their addresses.
+async fn vehicle_with_links(n: usize) -> Vec<SocketAddr> {
     let cfg = balloon_sim::config::Config::default();
     let params = VehicleParams::from_sim_config(&cfg);
     let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
     let server = ServerConfig {
         system_id: 1,
-        gcs: vec!["udpin:127.0.0.1:0".parse().unwrap()],
+        gcs: (0..n)
+            .map(|_| "udpin:127.0.0.1:0".parse().unwrap())
+            .collect(),
         sim: None,
         param_file: None,
         tlog: None,
@@ -34,9 +42,9 @@ async fn vehicle() -> SocketAddr {
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
         .unwrap();
-    let addr = v.local_addr(0);
+    let addrs = (0..n).map(|i| v.local_addr(i)).collect();
     tokio::spawn(v.run(std::future::pending()));
-    addr
+    addrs
 }
 
 async fn client(vehicle: SocketAddr) -> MavLink {
@@ -211,5 +219,40 @@ async fn available_modes_current_mode_and_set_standard_mode() {
         got.iter().any(|m| matches!(m, MavMessage::CURRENT_MODE(d)
             if d.custom_mode == 1 << 16)),
         "no CURRENT_MODE for MANUAL within 1.5 s"
+    );
+}
+
+#[tokio::test]
+async fn message_intervals_are_per_link() {
+    let addrs = vehicle_with_links(2).await;
+    let (fast, slow) = (client(addrs[0]).await, client(addrs[1]).await);
+    // Both links must have heard their client before they send it anything.
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+    fast.broadcast(&hb).await.unwrap();
+    slow.broadcast(&hb).await.unwrap();
+    let set = MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL;
+    fast.broadcast(&command(set, 141.0, 100_000.0))
+        .await
+        .unwrap();
+    let got = collect(&fast, Duration::from_secs(2), |m| is_ack(m, set)).await;
+    assert_eq!(ack_of(&got, set), Some(MavResult::MAV_RESULT_ACCEPTED));
+
+    // ALTITUDE (141) over the same 3 s on both links: 10 Hz on the one that asked, the
+    // default 2 Hz on the other.
+    let count = |msgs: &[MavMessage]| {
+        msgs.iter()
+            .filter(|m| matches!(m, MavMessage::ALTITUDE(_)))
+            .count()
+    };
+    let wait = Duration::from_secs(3);
+    let (a, b) = tokio::join!(
+        collect(&fast, wait, |_| false),
+        collect(&slow, wait, |_| false)
+    );
+    let (n_fast, n_slow) = (count(&a), count(&b));
+    assert!(n_fast >= 20, "fast link: {n_fast} ALTITUDE in 3 s");
+    assert!(
+        (3..=10).contains(&n_slow),
+        "slow link: {n_slow} ALTITUDE in 3 s"
     );
 }

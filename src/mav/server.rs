@@ -178,8 +178,10 @@ pub struct Vehicle {
     extras: HilExtras,
     last_sensor: Option<Instant>,
     /// Interval per message id, s (None = disabled).
-    intervals: HashMap<u32, Option<f64>>,
-    last_sent: HashMap<u32, Instant>,
+    /// Per link (SET_MESSAGE_INTERVAL acts on the link it came in on, as in PX4): interval
+    /// per message id, s (None = disabled), and when each was last sent.
+    intervals: Vec<HashMap<u32, Option<f64>>>,
+    last_sent: Vec<HashMap<u32, Instant>>,
     boot: Instant,
     last_readings: Option<Measurements>,
     statustext_id: u16,
@@ -194,6 +196,7 @@ pub struct Vehicle {
     stored_current: u16,
     /// The last item reached and how many repeats of its MISSION_ITEM_REACHED are left.
     reached_repeat: Option<(u16, u8)>,
+    last_reached_repeat: Option<Instant>,
     /// Operator notices waiting for a ground station to hear them (startup problems).
     pending_notices: Vec<(u8, String)>,
 }
@@ -265,16 +268,19 @@ impl Vehicle {
             Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
             None => None,
         };
-        let intervals = STREAMS
+        let default_intervals: HashMap<u32, Option<f64>> = STREAMS
             .iter()
             .map(|(id, hz)| (*id, Some(1.0 / hz)))
             .collect();
+        let intervals = vec![default_intervals; links.len()];
+        let last_sent = vec![HashMap::new(); links.len()];
         let stored_current = ap.mission_current();
         Ok(Self {
             missions: MissionProtocol::new(cfg.system_id, 1),
             mission_announced: None,
             stored_current,
             reached_repeat: None,
+            last_reached_repeat: None,
             pending_notices: Vec::new(),
             cfg,
             ap,
@@ -284,7 +290,7 @@ impl Vehicle {
             extras: HilExtras::default(),
             last_sensor: None,
             intervals,
-            last_sent: HashMap::new(),
+            last_sent,
             boot: Instant::now(),
             last_readings: None,
             statustext_id: 0,
@@ -888,7 +894,7 @@ impl Vehicle {
                 if default.is_none() && self.message(id).is_none() {
                     return MavResult::MAV_RESULT_UNSUPPORTED;
                 }
-                self.intervals.insert(id, value);
+                self.intervals[link].insert(id, value);
                 None
             }
             _ => return MavResult::MAV_RESULT_UNSUPPORTED,
@@ -1181,38 +1187,51 @@ impl Vehicle {
 
     async fn telemetry(&mut self) {
         let now = Instant::now();
-        let due: Vec<u32> = self
-            .intervals
-            .iter()
-            .filter_map(|(id, iv)| {
-                let iv = (*iv)?;
-                let last = self.last_sent.get(id).copied();
-                (last.is_none_or(|t| now.duration_since(t).as_secs_f64() >= iv - 0.05))
-                    .then_some(*id)
-            })
-            .collect();
         if self.ap.mode() != self.announced_mode {
             self.announced_mode = self.ap.mode();
             if let Some(m) = self.message(436) {
                 self.broadcast(&m).await;
             }
         }
-        for id in due {
-            self.last_sent.insert(id, now);
-            if id == 251 {
-                for m in self.named_values() {
-                    self.broadcast(&m).await;
+        // Each link at its own rates; a message due on several links is built once.
+        let mut built: HashMap<u32, Vec<MavMessage>> = HashMap::new();
+        for link in 0..self.links.len() {
+            if Some(link) == self.sim_link {
+                continue;
+            }
+            let due: Vec<u32> = self.intervals[link]
+                .iter()
+                .filter_map(|(id, iv)| {
+                    let iv = (*iv)?;
+                    let last = self.last_sent[link].get(id).copied();
+                    (last.is_none_or(|t| now.duration_since(t).as_secs_f64() >= iv - 0.05))
+                        .then_some(*id)
+                })
+                .collect();
+            for id in due {
+                self.last_sent[link].insert(id, now);
+                let msgs = built.entry(id).or_insert_with(|| {
+                    if id == NAMED_VALUE_FLOAT_DATA::ID {
+                        self.named_values()
+                    } else {
+                        self.message(id).into_iter().collect()
+                    }
+                });
+                for m in msgs.iter() {
+                    let _ = self.links[link].broadcast(m).await;
                 }
-            } else if let Some(m) = self.message(id) {
-                self.broadcast(&m).await;
             }
-            if id == 42
-                && let Some((seq, left @ 1..)) = self.reached_repeat
-            {
-                let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });
-                self.broadcast(&msg).await;
-                self.reached_repeat = Some((seq, left - 1));
-            }
+        }
+        // MISSION_ITEM_REACHED again once a second of wall time (MAVSDK's progress needs it).
+        if let Some((seq, left @ 1..)) = self.reached_repeat
+            && self
+                .last_reached_repeat
+                .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+        {
+            self.last_reached_repeat = Some(now);
+            let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });
+            self.broadcast(&msg).await;
+            self.reached_repeat = Some((seq, left - 1));
         }
         let outputs = self.missions.tick(self.boot.elapsed().as_secs_f64());
         self.mission_outputs(outputs).await;
