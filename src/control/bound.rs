@@ -251,16 +251,17 @@ impl Vertical {
     }
 
     /// Kinetic energy per mass (m^2/s^2) along a uniform altitude grid `h_i = h_start +
-    /// i dh`, integrating `dE/dh = f(h, w)` (RK4) from `E = 0` at `h_start`; kept >= 0.
+    /// i dh`, integrating `dE/dh = f(h, w)` (RK4) from `E = e_start` at `h_start`; kept >= 0.
     fn energy_profile(
         &self,
         h_start: f64,
         dh: f64,
         n: usize,
+        e_start: f64,
         f: &dyn Fn(f64, f64) -> f64,
     ) -> Vec<f64> {
         let mut e = Vec::with_capacity(n + 1);
-        let mut y = 0.0f64;
+        let mut y = e_start;
         e.push(y);
         let rate = |h: f64, y: f64| f(h, (2.0 * y.max(0.0)).sqrt());
         let step = dh.abs();
@@ -302,27 +303,13 @@ pub fn descent_time_s(
     };
     // Braking: backwards (upwards) from the stop, deceleration of a vehicle moving down.
     let brake = |h: f64, w: f64| model.braking_decel(h, w, -1.0, dp_max, superheat_at(h));
-    let e_band = model.energy_profile(stop_m, band_dh, n_band, &brake);
+    let e_band = model.energy_profile(stop_m, band_dh, n_band, 0.0, &brake);
     let e_brake_reach = *e_band.last().unwrap_or(&0.0);
     // Continue the braking profile up from the reach altitude to the start.
-    let e_brake_up = {
-        let mut y = e_brake_reach;
-        let mut v = vec![y];
-        let rate = |h: f64, y: f64| brake(h, (2.0 * y.max(0.0)).sqrt());
-        for i in 0..n_travel {
-            let h = reach_m + i as f64 * dh;
-            let k1 = rate(h, y);
-            let k2 = rate(h + 0.5 * dh, y + 0.5 * dh * k1);
-            let k3 = rate(h + 0.5 * dh, y + 0.5 * dh * k2);
-            let k4 = rate(h + dh, y + dh * k3);
-            y += dh / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-            v.push(y);
-        }
-        v.reverse(); // index i: altitude from_m - i dh
-        v
-    };
+    let mut e_brake_up = model.energy_profile(reach_m, dh, n_travel, e_brake_reach, &brake);
+    e_brake_up.reverse(); // index i: altitude from_m - i dh
     let drive = |h: f64, w: f64| model.drive_accel(h, w, -1.0, dp_max, superheat_at(h));
-    let e_fwd = model.energy_profile(step.from_m, -dh, n_travel, &drive);
+    let e_fwd = model.energy_profile(step.from_m, -dh, n_travel, 0.0, &drive);
     let w: Vec<f64> = e_fwd
         .iter()
         .zip(&e_brake_up)
@@ -381,7 +368,7 @@ pub fn climb_time_s(
     let cold = Superheat::new(BRAKING_SUPERHEAT_K, BRAKING_SUPERHEAT_K);
     let brake_dh = 2.0;
     let n_brake = ((stop_m - h_lo) / brake_dh).ceil() as usize;
-    let e_brake = model.energy_profile(stop_m, -brake_dh, n_brake, &|h, w| {
+    let e_brake = model.energy_profile(stop_m, -brake_dh, n_brake, 0.0, &|h, w| {
         model.braking_decel(h, w, 1.0, step.dp_max_pa, cold)
     });
     let w_brake = |h: f64| {

@@ -14,7 +14,7 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
-from mission_client import wait_for
+from mission_client import start_autopilot, start_sim, wait_for
 
 HOME_AMSL_M = 10.0  # the simulator's launch point
 TOLERANCE_M = 50.0
@@ -43,14 +43,8 @@ def altitude_settles(telemetry, target_m, timeout_s, hold_s=3.0):
 def vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
     gcs = free_udp_port()
     sim = free_udp_port()
-    ap = spawn(
-        [balloon_bin("balloon-autopilot"), "--gcs", f"udpin:127.0.0.1:{gcs}", "--sim", f"udpin:127.0.0.1:{sim}", "--params", tmp_path / "p.txt"],
-        name="autopilot",
-    )
-    sm = spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "max", "--out", tmp_path / "truth.csv"],
-        name="sim",
-    )
+    ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path)
+    sm = start_sim(spawn, balloon_bin, sim, tmp_path)
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         assert mavsdk.add_any_connection(f"udpout://127.0.0.1:{gcs}") == ConnectionResult.SUCCESS

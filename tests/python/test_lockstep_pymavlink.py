@@ -17,6 +17,8 @@ import pytest
 
 from pymavlink import mavutil
 
+from mission_client import start_autopilot, start_sim
+
 MAV_RESULT_ACCEPTED = 0
 # Position target with only the altitude used: ignore vx..yaw_rate; lat/lon are ignored by
 # the balloon anyway (it drifts).
@@ -26,14 +28,8 @@ ALT_ONLY_MASK = 0b0000_1101_1111_1000
 def start(balloon_bin, spawn, free_udp_port, tmp_path):
     gcs = free_udp_port()
     sim = free_udp_port()
-    ap = spawn(
-        [balloon_bin("balloon-autopilot"), "--gcs", f"udpin:127.0.0.1:{gcs}", "--sim", f"udpin:127.0.0.1:{sim}", "--params", tmp_path / "p.txt"],
-        name="autopilot",
-    )
-    sm = spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "max", "--out", tmp_path / "truth.csv"],
-        name="sim",
-    )
+    ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path)
+    sm = start_sim(spawn, balloon_bin, sim, tmp_path)
     os.environ.setdefault("MAVLINK20", "1")
     m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs}", source_system=255, source_component=190)
     deadline = time.time() + 10
