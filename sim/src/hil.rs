@@ -355,6 +355,40 @@ impl Sender<'_> {
     }
 }
 
+/// How long a wait for the answer polls before it blocks. An answer usually comes within
+/// tens of microseconds; polling keeps this core out of its idle states, whose wake-up
+/// latency otherwise halves the lockstep rate on an idle machine (docs/performance.md).
+pub const SPIN_BEFORE_BLOCKING: Duration = Duration::from_micros(500);
+
+/// One datagram from `socket`, which the link keeps non-blocking: polled for up to `spin`,
+/// then a blocking read with the socket's read timeout (the only time the mode changes).
+fn recv_spinning(socket: &UdpSocket, buf: &mut [u8], spin: Duration) -> io::Result<usize> {
+    let until = Instant::now() + spin;
+    loop {
+        match socket.recv_from(buf) {
+            Ok((n, _)) => return Ok(n),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock && Instant::now() < until => {
+                std::hint::spin_loop();
+            }
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+            Err(e) => return Err(e),
+        }
+    }
+    socket.set_nonblocking(false)?;
+    let r = socket.recv_from(buf).map(|(n, _)| n);
+    socket.set_nonblocking(true)?;
+    r
+}
+
+/// Puts the caller's socket back into blocking mode when the link ends, however it ends.
+struct BlockingOnDrop<'a>(&'a UdpSocket);
+
+impl Drop for BlockingOnDrop<'_> {
+    fn drop(&mut self) {
+        let _ = self.0.set_nonblocking(false);
+    }
+}
+
 fn is_transient(e: &io::Error) -> bool {
     matches!(
         e.kind(),
@@ -367,7 +401,8 @@ fn is_transient(e: &io::Error) -> bool {
 }
 
 /// Runs the simulator against the autopilot at `opts.peer` over `socket` (bound by the
-/// caller, blocking mode), in lockstep, until the duration or a burst.
+/// caller; non-blocking while the link runs, blocking again when it returns), in lockstep,
+/// until the duration or a burst.
 ///
 /// `on_instant` is called once per simulated instant, after the autopilot's answer for it
 /// has been applied and before the step (so `sim.actuators` is the command held over the
@@ -405,6 +440,9 @@ pub fn run_link(
     socket
         .set_read_timeout(Some((opts.resend_after / 5).max(Duration::from_millis(1))))
         .map_err(LinkError::Receive)?;
+    // Non-blocking while the link runs (see recv_spinning); blocking again afterwards.
+    socket.set_nonblocking(true).map_err(LinkError::Receive)?;
+    let _restore = BlockingOnDrop(socket);
     let mut start: Option<Instant> = None;
     let mut waiting = false;
     loop {
@@ -443,8 +481,8 @@ pub fn run_link(
                 deadline = Instant::now() + opts.resend_after;
                 continue;
             }
-            let n = match socket.recv_from(&mut buf) {
-                Ok((n, _from)) => n,
+            let n = match recv_spinning(socket, &mut buf, SPIN_BEFORE_BLOCKING) {
+                Ok(n) => n,
                 Err(e) if is_transient(&e) => continue,
                 Err(e) => return Err(LinkError::Receive(e)),
             };
