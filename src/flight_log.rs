@@ -1,93 +1,14 @@
-//! The autopilot's side of a flight record: what it estimated and commanded, one row per
-//! second of flight time.
-//!
-//! The same columns come out of both closed loops: the in-process run
-//! ([`crate::sitl`]) puts them next to the simulator's truth in one time series, and the
-//! autopilot process (`balloon-autopilot --flight-log FILE`) writes them as a CSV that
-//! `balloon-sitl` joins with the simulator's truth CSV after a two-process run. Like the
-//! onboard log of a real autopilot, its clock is the flight clock (the sensor time), not
-//! the wall clock: in lockstep it is one row per simulated second at any speed.
-//!
-//! [`autopilot_values`] is pure; [`FlightLog`] is the file edge.
+//! The `--flight-log` CSV the autopilot process writes: `time_s` then the flight core's
+//! [`AUTOPILOT_COLUMNS`], one row per second of flight time (the sensor clock, not the wall
+//! clock: in lockstep it is one row per simulated second at any speed), in the record format
+//! of `balloon-record` (the same as the simulator-side time series, so `balloon-sitl` can
+//! join the two after a two-process run).
 
 use std::path::Path;
 
-use crate::autopilot::{Autopilot, MissionState};
-use crate::control::protection::ProtectionAction;
-use crate::report::{CsvStream, ReportError};
-
-/// The autopilot's columns (name, unit), in order, after `time`.
-pub const AUTOPILOT_COLUMNS: &[(&str, &str)] = &[
-    ("target_altitude", "m"),
-    ("est_altitude", "m"),
-    ("est_vertical_speed", "mps"),
-    ("cmd_vertical_speed", "mps"),
-    ("est_heaviness", "kg"),
-    ("cmd_heaviness", "kg"),
-    ("est_ballonet_air", "kg"),
-    ("cmd_ballonet_air", "kg"),
-    ("dp_estimate", "pa"),
-    ("dp_cmd", "pa"),
-    ("dp_limit", "pa"),
-    ("blower_cmd", "kgs"),
-    ("protection", "code"),
-    ("mission_seq", "n"),
-    ("mission_state", "code"),
-];
-
-/// Number of [`AUTOPILOT_COLUMNS`].
-pub const AUTOPILOT_COLUMN_COUNT: usize = 15;
-const _: () = assert!(AUTOPILOT_COLUMNS.len() == AUTOPILOT_COLUMN_COUNT);
-
-/// `protection` column: 0 none, 1 clamped, 2 hold, 3 deflate, 4 empty, 5 invalid input.
-pub fn protection_code(a: ProtectionAction) -> f64 {
-    match a {
-        ProtectionAction::None => 0.0,
-        ProtectionAction::Clamped => 1.0,
-        ProtectionAction::Hold => 2.0,
-        ProtectionAction::Deflate => 3.0,
-        ProtectionAction::Empty => 4.0,
-        ProtectionAction::Invalid => 5.0,
-    }
-}
-
-/// `mission_state` column: the MAVLink `MISSION_STATE` values (1 no mission, 2 not started,
-/// 3 active, 4 paused, 5 complete).
-pub fn mission_state_code(s: MissionState) -> f64 {
-    match s {
-        MissionState::NoMission => 1.0,
-        MissionState::NotStarted => 2.0,
-        MissionState::Active => 3.0,
-        MissionState::Paused => 4.0,
-        MissionState::Complete => 5.0,
-    }
-}
-
-/// The autopilot's row after its latest sample; `dp_measured_pa` is the envelope pressure
-/// difference it was given. NaN where there is no estimate (before the first sample) or no
-/// target.
-pub fn autopilot_values(ap: &Autopilot, dp_measured_pa: f64) -> [f64; AUTOPILOT_COLUMN_COUNT] {
-    let est = ap.estimate();
-    let e = |f: fn(&crate::estimator::Estimate) -> f64| est.map_or(f64::NAN, f);
-    let c = ap.control_output();
-    [
-        ap.target_altitude_m().unwrap_or(f64::NAN),
-        e(|x| x.altitude_m),
-        e(|x| x.vertical_speed_mps),
-        c.commanded_vertical_speed_mps,
-        e(|x| x.heaviness_kg),
-        c.commanded_heaviness_kg,
-        e(|x| x.ballonet_air_kg),
-        c.commanded_air_kg,
-        dp_measured_pa,
-        c.commanded_dp_pa,
-        ap.params().dp_limit_pa,
-        ap.command().blower_cmd_kgs,
-        protection_code(ap.protection_action()),
-        f64::from(ap.mission_current()),
-        mission_state_code(ap.mission_state()),
-    ]
-}
+use balloon_flight::autopilot::Autopilot;
+use balloon_flight::flight_record::{AUTOPILOT_COLUMNS, autopilot_values};
+use balloon_record::{CsvStream, ReportError};
 
 /// The `--flight-log` CSV: `time_s` then [`AUTOPILOT_COLUMNS`], one row at the first sample
 /// of each new second of flight time (a resent sample of the same instant writes nothing).
@@ -141,15 +62,15 @@ impl FlightLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::autopilot::Settings;
-    use crate::vehicle::VehicleParams;
+    use balloon_flight::autopilot::Settings;
+    use balloon_flight::flight_record::AUTOPILOT_COLUMN_COUNT;
+    use balloon_flight::vehicle::VehicleParams;
 
     #[test]
     fn one_row_per_new_second_and_nan_before_an_estimate() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("log.csv");
-        let cfg = balloon_sim::config::Config::default();
-        let ap = Autopilot::new(VehicleParams::from_sim_config(&cfg), Settings::default());
+        let ap = Autopilot::new(VehicleParams::default(), Settings::default());
         let mut log = FlightLog::create(&path).unwrap();
         let times = [
             0, 100_000, 999_999, 1_000_000, 1_000_000, 1_900_000, 3_000_000,

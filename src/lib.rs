@@ -1,38 +1,23 @@
 //! # balloon-autopilot
 //!
-//! The flight software of a ballonet-controlled superpressure balloon.
+//! The MAVLink vehicle: the pure flight core (`balloon-flight`) behind ground-station links
+//! and the simulator (HIL) link, with the files a vehicle keeps. This crate is the I/O edge
+//! of the flight code; it links neither the simulator nor the SITL harness.
 //!
 //! ## Layout
-//! - [`vehicle`]: what the autopilot believes about its vehicle (masses, limits).
-//! - [`estimator`]: sensor readings -> altitude, vertical speed, regime, air mass,
-//!   heaviness.
-//! - [`control`]: the paper's controller, the cascade controller, the minimum-time bound,
-//!   and the envelope protection stage.
-//! - [`mission`]: mission items with MAVLink command semantics, validation, the pure
-//!   executor, and the QGroundControl `.plan` / `QGC WPL 110` loaders.
-//! - [`autopilot`]: the flight core: modes, arming, release, targets, the control
-//!   pipeline. Pure; the processes wrap it.
-//! - [`params`]: the parameter table (REAL32 on the wire), ranges, atomic persistence.
-//! - [`flight_log`]: the autopilot's columns of a flight record (estimates, commands), and
-//!   the `--flight-log` CSV the autopilot process writes.
-//! - [`orchestrate`]: the two-process SITL run (processes, the control link, the join of
-//!   their records) behind `balloon-sitl` without `--in-process`.
-//! - [`sitl`]: the in-process closed loop (model + sensors + core) behind `balloon-sitl`.
-//! - [`report`]: what a closed-loop run writes: time-series CSV, `summary.json`, PNG plots.
-//! - [`mav`]: the only module that touches the `mavlink` crate: framing, UDP endpoints,
-//!   conversion between MAVLink messages and domain types.
+//! - [`mav`]: the only module that touches the `mavlink` crate: framing, UDP endpoints, the
+//!   event loop, commands, parameters, modes, telemetry streams, the mission protocol, HIL.
+//! - [`storage`]: files that must survive a crash: the one atomic write (temporary file,
+//!   fsync, rename, directory fsync), the mission store and the parameter file.
+//! - [`flight_log`]: the `--flight-log` CSV (the flight core's record columns, one row per
+//!   second of flight time).
+//! - [`vehicle_file`]: the vehicle sections of a TOML configuration (`--config`), read with
+//!   the schema of `balloon-physics`.
 //!
-//! Pure cores take inputs and time as arguments; sockets, clocks and files live at the
-//! edges (the binaries, [`mav`], [`report`]).
+//! Pure cores take inputs and time as arguments; sockets, clocks and files live here and in
+//! the binary.
 
-pub mod autopilot;
-pub mod control;
-pub mod estimator;
 pub mod flight_log;
 pub mod mav;
-pub mod mission;
-pub mod orchestrate;
-pub mod params;
-pub mod report;
-pub mod sitl;
-pub mod vehicle;
+pub mod storage;
+pub mod vehicle_file;

@@ -8,12 +8,12 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use balloon_autopilot::autopilot::{Autopilot, Settings};
 use balloon_autopilot::mav::dialect::*;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
 use balloon_autopilot::mav::{Endpoint, Identity, Inbound, LinkConfig, MavLink};
-use balloon_autopilot::params::ParamStore;
-use balloon_autopilot::vehicle::VehicleParams;
+use balloon_flight::autopilot::{Autopilot, Settings};
+use balloon_flight::params::ParamStore;
+use balloon_flight::vehicle::VehicleParams;
 
 async fn vehicle() -> SocketAddr {
     vehicle_with_links(1).await[0]
@@ -21,8 +21,8 @@ async fn vehicle() -> SocketAddr {
 
 /// A vehicle serving `n` udpin ground links; their addresses.
 async fn vehicle_with_links(n: usize) -> Vec<SocketAddr> {
-    let cfg = balloon_sim::config::Config::default();
-    let params = VehicleParams::from_sim_config(&cfg);
+    let cfg = balloon_physics::vehicle::VehicleDescription::default();
+    let params = VehicleParams::from_description(&cfg);
     let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
     let server = ServerConfig {

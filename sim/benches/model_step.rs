@@ -7,13 +7,12 @@ use std::hint::black_box;
 
 use balloon_sim::config::{Config, Fidelity};
 use balloon_sim::model::{Actuators, Model, Regime, State};
-use balloon_sim::statics::VehicleMasses;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn at_float(model: &Model) -> State {
     let cfg = &model.cfg;
     let air = cfg.gas.initial_ballonet_air_kg;
-    let h = VehicleMasses::from_config(cfg).float_altitude_m(&cfg.atmosphere, air);
+    let h = cfg.masses().float_altitude_m(&cfg.atmosphere, air);
     let mut s = model.initial_state();
     model.place_at(&mut s, h, air);
     model.release(&mut s);

@@ -4,10 +4,9 @@
 //! standing in for the hardware.
 //!
 //! ## Layout
-//! - [`atmosphere`]: US Standard Atmosphere 1976 and gravity (shared with the autopilot).
+//! - [`atmosphere`], [`statics`]: re-exported from `balloon-physics`, the physics the
+//!   autopilot shares (US Standard Atmosphere 1976, gravity, equilibrium relations).
 //! - [`config`]: the TOML configuration, strict and validated.
-//! - [`statics`]: equilibrium relations (free lift, neutral air, equilibrium pressure
-//!   difference, ceiling), used by `inspect`, Table 1 and the autopilot's controllers.
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
 //! - [`wind`]: wind profile and seeded turbulence.
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
@@ -16,17 +15,15 @@
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
 //!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`).
 //! - [`table1`]: the paper's Table 1 recomputed from first principles.
-//! - [`cli`]: the exit-code convention of the binaries (usage errors exit 2).
 //!
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
-pub mod atmosphere;
-pub mod cli;
 pub mod config;
 pub mod hil;
 pub mod model;
 pub mod sensors;
 pub mod sim;
-pub mod statics;
 pub mod table1;
 pub mod wind;
+
+pub use balloon_physics::{atmosphere, statics};

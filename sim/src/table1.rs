@@ -9,7 +9,6 @@ use serde::Serialize;
 
 use crate::atmosphere::{Atmosphere, R_AIR_JKGK};
 use crate::config::Config;
-use crate::statics::VehicleMasses;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
@@ -32,7 +31,7 @@ impl Row {
 /// Table 1 for a configuration (the paper's values are constants of the paper).
 pub fn table1(cfg: &Config) -> Vec<Row> {
     let atm = Atmosphere::standard();
-    let m = VehicleMasses::from_config(cfg);
+    let m = cfg.masses();
     let h0 = cfg.launch.altitude_m;
     let a0 = atm.at(h0);
     let v_he0 = m.slack_helium_volume_m3(&atm, h0);

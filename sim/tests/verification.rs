@@ -11,7 +11,6 @@ use balloon_sim::atmosphere::{Atmosphere, R_AIR_JKGK};
 use balloon_sim::config::{Config, Fidelity};
 use balloon_sim::model::{Actuators, Model, Phase, Regime};
 use balloon_sim::sim::Simulator;
-use balloon_sim::statics::VehicleMasses;
 use balloon_sim::table1::table1;
 use common::*;
 
@@ -794,7 +793,7 @@ fn floats_for_24_hours_just_above_its_ceiling_without_wind_or_blower() {
     let mut cfg = Config::default();
     calm(&mut cfg);
     let model = Model::new(&cfg);
-    let m = VehicleMasses::from_config(&cfg);
+    let m = cfg.masses();
     let ceiling = m.ceiling_altitude_m(&cfg.atmosphere, TABLE1_AIR_KG);
     let h = m.float_altitude_m(&cfg.atmosphere, TABLE1_AIR_KG);
     let mut s = released_at_float(&model, TABLE1_AIR_KG);
@@ -849,7 +848,7 @@ fn open_loop_ascent_converges_in_the_step_size() {
     let (t40, b) = ascend(40.0);
     assert!((t10 - 10_000.0).abs() < 1e-6 && (t40 - 10_000.0).abs() < 1e-6);
     let cfg = Config::default();
-    let m = VehicleMasses::from_config(&cfg);
+    let m = cfg.masses();
     let float = m.float_altitude_m(&cfg.atmosphere, TABLE1_AIR_KG);
     let dz = a.altitude_m - b.altitude_m;
     println!(
@@ -916,7 +915,7 @@ fn launch_acceleration_is_free_lift_over_total_inertia_with_virtual_mass() {
         let o = model.outputs(&s, &Actuators::default());
         let h = cfg.launch.altitude_m;
         let a = Atmosphere::standard().at(h);
-        let m = VehicleMasses::from_config(&cfg);
+        let m = cfg.masses();
         let free_lift_n = m.slack_free_lift_kg(&Atmosphere::standard(), h) * a.gravity_mps2;
         let v_gas = o.helium_volume_m3 + o.ballonet_volume_m3;
         let inertia = cfg.envelope.structure_mass_kg

@@ -18,15 +18,17 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use balloon_autopilot::autopilot::{Autopilot, Settings};
 use balloon_autopilot::mav::Endpoint;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
-use balloon_autopilot::mission::files::{FileError, FileFormat, read_file};
-use balloon_autopilot::mission::store::{self, StoredMission};
-use balloon_autopilot::mission::validate;
-use balloon_autopilot::params::ParamStore;
-use balloon_autopilot::vehicle::VehicleParams;
-use balloon_sim::cli::{exit_with, usage, usage_of};
+use balloon_autopilot::storage::mission::{self as store, StoredMission};
+use balloon_autopilot::{storage, vehicle_file};
+use balloon_cli::{exit_with, usage, usage_of};
+use balloon_flight::autopilot::{Autopilot, Settings};
+use balloon_flight::mission::formats::{FileError, FileFormat, read_file};
+use balloon_flight::mission::validate;
+use balloon_flight::params::ParamStore;
+use balloon_flight::vehicle::VehicleParams;
+use balloon_physics::vehicle::VehicleDescription;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -53,7 +55,8 @@ struct Cli {
     /// Parameter file (NAME value lines), read at start and rewritten atomically on set.
     #[arg(long)]
     params: Option<PathBuf>,
-    /// Simulator configuration whose vehicle the autopilot starts from (TOML).
+    /// Configuration whose vehicle sections ([envelope], [gas], [pod], [blower], [launch])
+    /// the autopilot starts from (TOML; a simulator configuration works as it is).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Telemetry log (.tlog) of the first ground-station link.
@@ -85,7 +88,7 @@ enum MissionCommand {
     Check {
         /// The mission file.
         file: PathBuf,
-        /// Simulator configuration whose vehicle sets home, ground and ceiling (TOML).
+        /// Configuration whose vehicle sets home, ground and ceiling (TOML vehicle sections).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Parameter file (NAME value lines), e.g. MIS_ACCEPT.
@@ -146,10 +149,10 @@ async fn run(cli: Cli) -> Result<()> {
         .filter(|id| *id < 255)
         .ok_or_else(|| usage(format!("--instance {}: allowed [0, 253]", cli.instance)))?;
 
-    let (sim_cfg, params, mut ap) = autopilot(cli.config.as_deref(), cli.params.as_deref())?;
+    let (vehicle, params, mut ap) = autopilot(cli.config.as_deref(), cli.params.as_deref())?;
     let mut warnings = Vec::new();
     if let Some(m) = &cli.mission {
-        let items = balloon_autopilot::mission::load_file(m).map_err(|e| usage_of(&e))?;
+        let items = balloon_flight::mission::load_file(m).map_err(|e| usage_of(&e))?;
         ap.set_mission(items)
             .map_err(|e| usage(format!("{}: {e}", m.display())))?;
         if let Some(path) = &cli.mission_store {
@@ -195,8 +198,8 @@ async fn run(cli: Cli) -> Result<()> {
         param_file: cli.params.clone(),
         tlog: cli.tlog.clone(),
         sim_timeout: Duration::from_secs(2),
-        home_lat_deg: sim_cfg.launch.latitude_deg,
-        home_lon_deg: sim_cfg.launch.longitude_deg,
+        home_lat_deg: vehicle.launch.latitude_deg,
+        home_lon_deg: vehicle.launch.longitude_deg,
         flight_log: cli.flight_log.clone(),
         mission_store: cli.mission_store.clone(),
     };
@@ -211,28 +214,24 @@ async fn run(cli: Cli) -> Result<()> {
     v.run(shutdown_signal()).await
 }
 
-/// The simulator configuration, the parameters and the autopilot they make.
+/// The vehicle description, the parameters and the autopilot they make.
 fn autopilot(
     config: Option<&std::path::Path>,
     params_file: Option<&std::path::Path>,
-) -> Result<(balloon_sim::config::Config, ParamStore, Autopilot)> {
-    let sim_cfg = balloon_sim::config::Config::load_or_default(config).map_err(|e| usage_of(&e))?;
-    let vehicle = VehicleParams::from_sim_config(&sim_cfg);
+) -> Result<(VehicleDescription, ParamStore, Autopilot)> {
+    let description = vehicle_file::load_or_default(config).map_err(|e| usage_of(&e))?;
+    let vehicle = VehicleParams::from_description(&description);
     let settings = Settings::default();
     let mut params = ParamStore::from_settings(&vehicle, &settings);
     if let Some(path) = params_file {
-        match std::fs::read_to_string(path) {
-            Ok(text) => {
-                for p in params.load_text(&text) {
-                    eprintln!("balloon-autopilot: {}: {p} (ignored)", path.display());
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(usage(format!("cannot read {}: {e}", path.display()))),
+        let problems = storage::params::load(&mut params, path)
+            .map_err(|e| usage(format!("cannot read {}: {e}", path.display())))?;
+        for p in problems {
+            eprintln!("balloon-autopilot: {}: {p} (ignored)", path.display());
         }
     }
     let (vehicle, settings) = params.apply(&vehicle, &settings);
-    Ok((sim_cfg, params, Autopilot::new(vehicle, settings)))
+    Ok((description, params, Autopilot::new(vehicle, settings)))
 }
 
 /// `mission check FILE`: what the vehicle would fly, item by item, or the first error.

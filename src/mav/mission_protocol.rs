@@ -54,10 +54,10 @@ use super::dialect::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
     MavFrame, MavMessage, MavMissionResult, MavMissionType, MavResult,
 };
-use crate::autopilot::Autopilot;
-use crate::mission::item::{MissionItem, has_location};
-use crate::mission::plan::mav_mission_result as result;
-use crate::mission::{MissionError, validate_item};
+use balloon_flight::autopilot::Autopilot;
+use balloon_flight::mission::item::{MissionItem, has_location};
+use balloon_flight::mission::validate::mav_mission_result as result;
+use balloon_flight::mission::{MissionError, validate_item};
 
 /// How long the vehicle waits for a requested item before requesting it again, s: the mission
 /// protocol's recommended item timeout (250 ms).
@@ -966,9 +966,9 @@ fn item_message<R>(to: &Peer<R>, item: &MissionItem, current: bool) -> Option<Ma
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::autopilot::Settings;
-    use crate::mission::item::{cmd, frame};
-    use crate::vehicle::VehicleParams;
+    use balloon_flight::autopilot::Settings;
+    use balloon_flight::mission::item::{cmd, frame};
+    use balloon_flight::vehicle::VehicleParams;
 
     type Out = Output<u8>;
 

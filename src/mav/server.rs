@@ -31,11 +31,11 @@ use tokio::sync::mpsc;
 use super::dialect::*;
 use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Peer, Target};
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received};
-use crate::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState, Refusal};
-use crate::estimator::Measurements;
 use crate::flight_log::FlightLog;
-use crate::mission::store::{self, StoredMission};
-use crate::params::{PARAMS, ParamStore};
+use crate::storage::mission::{self as store, StoredMission};
+use balloon_flight::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState, Refusal};
+use balloon_flight::estimator::Measurements;
+use balloon_flight::params::{PARAMS, ParamStore};
 
 /// PX4 custom-mode encoding (main mode bits 16-23, sub mode bits 24-31).
 pub mod px4 {
@@ -708,7 +708,7 @@ impl Vehicle {
                         let (v, s) = self.params.apply(self.ap.params(), self.ap.settings());
                         self.ap.reconfigure(v, s);
                         if let Some(path) = &self.cfg.param_file
-                            && let Err(e) = self.params.save(path)
+                            && let Err(e) = crate::storage::params::save(&self.params, path)
                         {
                             self.statustext(3, &format!("param save failed: {e}")).await;
                         }

@@ -14,14 +14,13 @@ use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use balloon_cli::{exit_with, usage, usage_of};
 use balloon_sim::atmosphere::Atmosphere;
-use balloon_sim::cli::{exit_with, usage, usage_of};
 use balloon_sim::config::Config;
 use balloon_sim::hil::{LinkEnd, LinkOptions};
 use balloon_sim::model::{Actuators, Phase};
 use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
-use balloon_sim::statics::VehicleMasses;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -155,7 +154,7 @@ fn inspect(config: Option<&Path>, altitude_m: f64) -> Result<()> {
     }
     let atm = cfg.atmosphere;
     let amb = atm.at(altitude_m);
-    let m = VehicleMasses::from_config(&cfg);
+    let m = cfg.masses();
     let air = cfg.gas.initial_ballonet_air_kg;
     let json = serde_json::json!({
         "altitude_m": altitude_m,

@@ -4,7 +4,6 @@
 
 use balloon_sim::config::{Config, Fidelity};
 use balloon_sim::model::{Actuators, Model, Outputs, State};
-use balloon_sim::statics::VehicleMasses;
 
 /// The paper's Table 1 ballonet air, kg (also the default fill).
 pub const TABLE1_AIR_KG: f64 = 5.546;
@@ -30,7 +29,7 @@ pub fn with_fidelity(mut cfg: Config, fidelity: Fidelity) -> Config {
 
 /// Altitude (m) where a full envelope holding `air_kg` is neutral, for this config.
 pub fn float_altitude_m(cfg: &Config, air_kg: f64) -> f64 {
-    VehicleMasses::from_config(cfg).float_altitude_m(&cfg.atmosphere, air_kg)
+    cfg.masses().float_altitude_m(&cfg.atmosphere, air_kg)
 }
 
 /// The vehicle released at its float altitude with `air_kg` of ballonet air, gases at

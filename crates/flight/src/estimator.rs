@@ -1,0 +1,242 @@
+//! State estimator: from what the hardware measures to what the controllers need.
+//!
+//! Inputs ([`Measurements`]) are sensor readings only (ambient static pressure, envelope
+//! pressure difference, gas and ambient temperatures, GNSS altitude and velocity, the
+//! blower flow meter); the estimator never sees the simulator's truth.
+//!
+//! - Altitude and vertical speed: a two-state Kalman filter (constant-velocity model)
+//!   fusing GNSS altitude and GNSS vertical velocity. The barometric altitude is biased on
+//!   a non-standard day, so it is reported but not fused.
+//! - Regime: full when the measured pressure difference exceeds [`FULL_DP_THRESHOLD_PA`].
+//! - Ballonet air: the flow meter integrated from the launch fill; while the envelope is
+//!   full, the gas law gives the air mass directly (`V_air = V - V_He`) and the integral is
+//!   pulled toward it with a time constant, which removes the flow meter's drift.
+//! - Heaviness: total mass minus displaced air, kg (positive sinks).
+
+use balloon_physics::atmosphere::R_AIR_JKGK;
+use serde::Serialize;
+
+use crate::vehicle::VehicleParams;
+
+/// Above this measured pressure difference the envelope is taken as full, Pa. A slack
+/// envelope reads 0 +- sensor noise (1 Pa default); 15 Pa is many sigma away.
+pub const FULL_DP_THRESHOLD_PA: f64 = 15.0;
+/// Time constant of the pull of the integrated air mass toward the gas-law value, s.
+const AIR_MASS_CORRECTION_TIME_S: f64 = 60.0;
+
+/// One set of sensor readings, SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Measurements {
+    pub time_s: f64,
+    pub static_pressure_pa: f64,
+    pub dp_pa: f64,
+    pub helium_temperature_k: f64,
+    pub air_temperature_k: f64,
+    pub ambient_temperature_k: f64,
+    pub gps_altitude_m: f64,
+    /// GNSS vertical velocity, m/s, positive down (NED).
+    pub gps_velocity_down_mps: f64,
+    pub blower_flow_kgs: f64,
+}
+
+impl Measurements {
+    pub fn is_finite(&self) -> bool {
+        [
+            self.time_s,
+            self.static_pressure_pa,
+            self.dp_pa,
+            self.helium_temperature_k,
+            self.air_temperature_k,
+            self.ambient_temperature_k,
+            self.gps_altitude_m,
+            self.gps_velocity_down_mps,
+            self.blower_flow_kgs,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+}
+
+/// What the estimator believes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    pub time_s: f64,
+    pub altitude_m: f64,
+    /// Positive up, m/s.
+    pub vertical_speed_mps: f64,
+    pub full: bool,
+    pub dp_pa: f64,
+    pub ambient_pressure_pa: f64,
+    pub ambient_temperature_k: f64,
+    pub ambient_density_kgm3: f64,
+    pub helium_temperature_k: f64,
+    pub air_temperature_k: f64,
+    pub helium_volume_m3: f64,
+    pub ballonet_volume_m3: f64,
+    pub ballonet_air_kg: f64,
+    /// Total mass minus displaced air, kg (positive = heavier than air).
+    pub heaviness_kg: f64,
+    /// Altitude from static pressure by the standard atmosphere, m (biased off-standard).
+    pub baro_altitude_m: f64,
+}
+
+/// The estimator. Construct with the vehicle parameters; feed it [`Measurements`].
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    params: VehicleParams,
+    /// Kalman state: altitude m, vertical speed up m/s; covariance.
+    x: [f64; 2],
+    p: [[f64; 2]; 2],
+    air_kg: f64,
+    last_time_s: Option<f64>,
+    last: Option<Estimate>,
+    /// GNSS noise assumptions of the filter (1 sigma).
+    pub gps_altitude_sigma_m: f64,
+    pub gps_velocity_sigma_mps: f64,
+    /// Random-walk acceleration density of the process model, m/s^2.
+    pub accel_sigma_mps2: f64,
+}
+
+impl Estimator {
+    pub fn new(params: VehicleParams) -> Self {
+        Self {
+            params,
+            x: [params.home_altitude_m, 0.0],
+            p: [[100.0, 0.0], [0.0, 1.0]],
+            air_kg: params.initial_ballonet_air_kg,
+            last_time_s: None,
+            last: None,
+            gps_altitude_sigma_m: 3.0,
+            gps_velocity_sigma_mps: 0.1,
+            accel_sigma_mps2: 0.02,
+        }
+    }
+
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// Replaces the vehicle parameters (a parameter changed on the ground station).
+    pub fn set_params(&mut self, params: VehicleParams) {
+        self.params = params;
+    }
+
+    /// The latest estimate, if any measurement arrived yet.
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.last.as_ref()
+    }
+
+    /// Updates with one set of readings. Non-finite readings are ignored (the previous
+    /// estimate stays) and `None` is returned.
+    pub fn update(&mut self, m: &Measurements) -> Option<Estimate> {
+        if !m.is_finite() || m.static_pressure_pa <= 0.0 {
+            return None;
+        }
+        let dt = match self.last_time_s {
+            Some(t) if m.time_s > t => m.time_s - t,
+            Some(_) => return self.last,
+            None => 0.0,
+        };
+        self.last_time_s = Some(m.time_s);
+        self.kalman(dt, m);
+
+        let v = &self.params;
+        // Flow meter integration (no deflation below empty).
+        self.air_kg = (self.air_kg + m.blower_flow_kgs * dt).max(0.0);
+        let full = m.dp_pa > FULL_DP_THRESHOLD_PA;
+        let p_in = m.static_pressure_pa + m.dp_pa.max(0.0);
+        let helium_volume_m3 =
+            v.helium_mass_kg * v.helium_gas_constant_jkgk * m.helium_temperature_k / p_in;
+        if full && dt > 0.0 {
+            let v_air = (v.volume_m3 - helium_volume_m3).max(0.0);
+            let gas_law_air_kg = p_in * v_air / (R_AIR_JKGK * m.air_temperature_k);
+            let k = (dt / AIR_MASS_CORRECTION_TIME_S).min(1.0);
+            self.air_kg += k * (gas_law_air_kg - self.air_kg);
+        }
+        let ballonet_volume_m3 = if full {
+            (v.volume_m3 - helium_volume_m3).max(0.0)
+        } else {
+            self.air_kg * R_AIR_JKGK * m.air_temperature_k / p_in
+        };
+        let rho = m.static_pressure_pa / (R_AIR_JKGK * m.ambient_temperature_k);
+        let heaviness_kg = v.helium_mass_kg + self.air_kg + v.fixed_mass_kg()
+            - rho * (helium_volume_m3 + ballonet_volume_m3);
+        let est = Estimate {
+            time_s: m.time_s,
+            altitude_m: self.x[0],
+            vertical_speed_mps: self.x[1],
+            full,
+            dp_pa: m.dp_pa,
+            ambient_pressure_pa: m.static_pressure_pa,
+            ambient_temperature_k: m.ambient_temperature_k,
+            ambient_density_kgm3: rho,
+            helium_temperature_k: m.helium_temperature_k,
+            air_temperature_k: m.air_temperature_k,
+            helium_volume_m3,
+            ballonet_volume_m3,
+            ballonet_air_kg: self.air_kg,
+            heaviness_kg,
+            baro_altitude_m: balloon_physics::atmosphere::Atmosphere::standard()
+                .altitude_for_pressure_m(m.static_pressure_pa),
+        };
+        self.last = Some(est);
+        Some(est)
+    }
+
+    fn kalman(&mut self, dt: f64, m: &Measurements) {
+        // Predict.
+        if dt > 0.0 {
+            let [h, w] = self.x;
+            self.x = [h + w * dt, w];
+            let p = self.p;
+            let q = self.accel_sigma_mps2 * self.accel_sigma_mps2;
+            let p00 = p[0][0] + dt * (p[0][1] + p[1][0]) + dt * dt * p[1][1] + q * dt.powi(3) / 3.0;
+            let p01 = p[0][1] + dt * p[1][1] + q * dt * dt / 2.0;
+            let p11 = p[1][1] + q * dt;
+            self.p = [[p00, p01], [p01, p11]];
+        }
+        // Update with altitude, then vertical speed (independent scalar measurements).
+        let r_h = self.gps_altitude_sigma_m.powi(2).max(1e-6);
+        self.scalar_update(0, m.gps_altitude_m, r_h);
+        let r_v = self.gps_velocity_sigma_mps.powi(2).max(1e-8);
+        self.scalar_update(1, -m.gps_velocity_down_mps, r_v);
+    }
+
+    fn scalar_update(&mut self, i: usize, z: f64, r: f64) {
+        let s = self.p[i][i] + r;
+        let k = [self.p[0][i] / s, self.p[1][i] / s];
+        let y = z - self.x[i];
+        self.x[0] += k[0] * y;
+        self.x[1] += k[1] * y;
+        let p = self.p;
+        let row_i = p[i];
+        for (a, row) in self.p.iter_mut().enumerate() {
+            for (b, cell) in row.iter_mut().enumerate() {
+                *cell = p[a][b] - k[a] * row_i[b];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nan_readings_are_ignored() {
+        let mut est = Estimator::new(VehicleParams::default());
+        let m = Measurements {
+            time_s: 0.0,
+            static_pressure_pa: f64::NAN,
+            dp_pa: 0.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            ambient_temperature_k: 288.0,
+            gps_altitude_m: 10.0,
+            gps_velocity_down_mps: 0.0,
+            blower_flow_kgs: 0.0,
+        };
+        assert!(est.update(&m).is_none());
+        assert!(est.estimate().is_none());
+    }
+}

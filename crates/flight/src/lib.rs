@@ -1,0 +1,31 @@
+//! # balloon-flight
+//!
+//! The flight core of a ballonet-controlled superpressure balloon: everything the autopilot
+//! decides, as plain deterministic code. No sockets, no clocks, no threads, no randomness, no
+//! file writes: inputs and time come in as arguments, commands go out as values. The MAVLink
+//! vehicle (`balloon-autopilot`) and the SITL harness (`balloon-sitl`) wrap it; it depends on
+//! the shared physics (`balloon-physics`) and on nothing of the simulator.
+//!
+//! ## Layout
+//! - [`vehicle`]: what the autopilot believes about its vehicle (masses, limits).
+//! - [`estimator`]: sensor readings -> altitude, vertical speed, regime, air mass,
+//!   heaviness.
+//! - [`control`]: the paper's controller, the cascade controller, the minimum-time bound,
+//!   and the envelope protection stage.
+//! - [`mission`]: mission items with MAVLink command semantics, the altitude frames,
+//!   validation, the pure executor, and the QGroundControl `.plan` / `QGC WPL 110` formats.
+//! - [`autopilot`]: the autopilot core: modes, arming, release, targets, the control
+//!   pipeline.
+//! - [`params`]: the parameter table (REAL32 on the wire), ranges, the file text.
+//! - [`flight_record`]: the autopilot's columns of a flight record (estimates, commands).
+//!
+//! The sensor -> estimator -> controller -> protection -> blower path is
+//! [`autopilot::Autopilot::on_measurements`].
+
+pub mod autopilot;
+pub mod control;
+pub mod estimator;
+pub mod flight_record;
+pub mod mission;
+pub mod params;
+pub mod vehicle;

@@ -1,0 +1,304 @@
+//! The autopilot's parameters: names (at most 16 characters, MAVLink `param_id`), SI
+//! values, allowed ranges, conversion to and from [`VehicleParams`] and [`Settings`], and
+//! the `NAME value` text of a parameter file ([`ParamStore::to_text`] /
+//! [`ParamStore::load_text`]). Writing the file is the vehicle's job
+//! (`balloon_autopilot::storage::params`, atomic).
+//!
+//! All parameters are REAL32 on the wire: integer-like ones (the controller choice) are
+//! whole numbers in a float, which avoids the INT32 encoding clash between MAVSDK
+//! (bytewise) and pymavlink/MAVProxy (C cast).
+
+use crate::autopilot::Settings;
+use crate::control::ControllerKind;
+use crate::vehicle::VehicleParams;
+
+/// One parameter's definition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamDef {
+    pub name: &'static str,
+    pub min: f64,
+    pub max: f64,
+    pub unit: &'static str,
+    pub description: &'static str,
+}
+
+/// The table, in index order (PARAM_VALUE.param_index).
+pub const PARAMS: &[ParamDef] = &[
+    ParamDef {
+        name: "CTRL_KIND",
+        min: 0.0,
+        max: 2.0,
+        unit: "",
+        description: "altitude controller: 0 paper (literal), 1 paper corrected, 2 cascade",
+    },
+    ParamDef {
+        name: "CTRL_PERIOD",
+        min: 0.1,
+        max: 10.0,
+        unit: "s",
+        description: "control period",
+    },
+    ParamDef {
+        name: "CTRL_DELTA",
+        min: 1.0,
+        max: 200.0,
+        unit: "Pa",
+        description: "paper controller: pressure-difference change threshold per period",
+    },
+    ParamDef {
+        name: "ENV_DP_LIMIT",
+        min: 50.0,
+        max: 2000.0,
+        unit: "Pa",
+        description: "envelope design limit of the pressure difference",
+    },
+    ParamDef {
+        name: "ENV_VOLUME",
+        min: 10.0,
+        max: 100000.0,
+        unit: "m^3",
+        description: "envelope volume",
+    },
+    ParamDef {
+        name: "BLOW_MAX",
+        min: 0.01,
+        max: 10.0,
+        unit: "kg/s",
+        description: "blower flow limit",
+    },
+    ParamDef {
+        name: "BLOW_TAU",
+        min: 0.0,
+        max: 60.0,
+        unit: "s",
+        description: "blower response time constant",
+    },
+    ParamDef {
+        name: "MASS_STRUCT",
+        min: 1.0,
+        max: 10000.0,
+        unit: "kg",
+        description: "structure mass",
+    },
+    ParamDef {
+        name: "MASS_POD",
+        min: 0.0,
+        max: 10000.0,
+        unit: "kg",
+        description: "pod mass",
+    },
+    ParamDef {
+        name: "MASS_HELIUM",
+        min: 0.1,
+        max: 10000.0,
+        unit: "kg",
+        description: "helium mass",
+    },
+    ParamDef {
+        name: "MIS_ACCEPT",
+        min: 1.0,
+        max: 1000.0,
+        unit: "m",
+        description: "mission: altitude acceptance band",
+    },
+    ParamDef {
+        name: "MIS_TAKEOFF_ALT",
+        min: 0.0,
+        max: 25000.0,
+        unit: "m",
+        description: "takeoff altitude above home when NAV_TAKEOFF gives none (PX4's name)",
+    },
+];
+
+/// A PARAM_SET that cannot be taken.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter {0}")]
+    Unknown(String),
+    #[error("parameter {name} = {value} is out of range: allowed [{min}, {max}] {unit}")]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+        unit: &'static str,
+    },
+}
+
+/// Parameter values (SI), read from and written to the autopilot's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamStore {
+    values: Vec<f64>,
+}
+
+impl ParamStore {
+    pub fn from_settings(v: &VehicleParams, s: &Settings) -> Self {
+        let values = PARAMS
+            .iter()
+            .map(|p| match p.name {
+                "CTRL_KIND" => f64::from(s.controller.code()),
+                "CTRL_PERIOD" => s.control_period_s,
+                "CTRL_DELTA" => s.paper_threshold_pa,
+                "ENV_DP_LIMIT" => v.dp_limit_pa,
+                "ENV_VOLUME" => v.volume_m3,
+                "BLOW_MAX" => v.blower_max_flow_kgs,
+                "BLOW_TAU" => v.blower_time_constant_s,
+                "MASS_STRUCT" => v.structure_mass_kg,
+                "MASS_POD" => v.pod_mass_kg,
+                "MASS_HELIUM" => v.helium_mass_kg,
+                "MIS_ACCEPT" => s.executor.acceptance_m,
+                "MIS_TAKEOFF_ALT" => 19_990.0,
+                _ => f64::NAN,
+            })
+            .collect();
+        Self { values }
+    }
+
+    /// Applies the values to copies of the settings.
+    pub fn apply(&self, v: &VehicleParams, s: &Settings) -> (VehicleParams, Settings) {
+        let (mut v, mut s) = (*v, *s);
+        for (p, &x) in PARAMS.iter().zip(&self.values) {
+            match p.name {
+                "CTRL_KIND" => {
+                    s.controller =
+                        ControllerKind::from_code(x.round() as u8).unwrap_or(s.controller)
+                }
+                "CTRL_PERIOD" => s.control_period_s = x,
+                "CTRL_DELTA" => s.paper_threshold_pa = x,
+                "ENV_DP_LIMIT" => v.dp_limit_pa = x,
+                "ENV_VOLUME" => v.volume_m3 = x,
+                "BLOW_MAX" => v.blower_max_flow_kgs = x,
+                "BLOW_TAU" => v.blower_time_constant_s = x,
+                "MASS_STRUCT" => v.structure_mass_kg = x,
+                "MASS_POD" => v.pod_mass_kg = x,
+                "MASS_HELIUM" => v.helium_mass_kg = x,
+                "MIS_ACCEPT" => s.executor.acceptance_m = x,
+                _ => {}
+            }
+        }
+        (v, s)
+    }
+
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    pub fn index_of(name: &str) -> Option<usize> {
+        PARAMS.iter().position(|p| p.name == name)
+    }
+
+    pub fn get(&self, index: usize) -> Option<(&'static ParamDef, f64)> {
+        Some((PARAMS.get(index)?, *self.values.get(index)?))
+    }
+
+    /// Sets a value after checking its range; returns its index.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<usize, ParamError> {
+        let i = Self::index_of(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let p = &PARAMS[i];
+        let value = if p.name == "CTRL_KIND" {
+            value.round()
+        } else {
+            value
+        };
+        if !(value.is_finite() && value >= p.min && value <= p.max) {
+            return Err(ParamError::OutOfRange {
+                name: p.name,
+                value,
+                min: p.min,
+                max: p.max,
+                unit: p.unit,
+            });
+        }
+        self.values[i] = value;
+        Ok(i)
+    }
+
+    /// `NAME value` lines.
+    pub fn to_text(&self) -> String {
+        PARAMS
+            .iter()
+            .zip(&self.values)
+            .map(|(p, v)| format!("{} {}\n", p.name, v))
+            .collect()
+    }
+
+    /// Reads `NAME value` lines over the current values. Unknown names and out-of-range
+    /// values are reported (returned) and skipped; the rest is applied.
+    pub fn load_text(&mut self, text: &str) -> Vec<String> {
+        let mut problems = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let mut parts = line.split_whitespace();
+            let (Some(name), Some(value), None) = (parts.next(), parts.next(), parts.next()) else {
+                problems.push(format!("line {}: expected `NAME value`", n + 1));
+                continue;
+            };
+            match value.parse::<f64>() {
+                Ok(v) => {
+                    if let Err(e) = self.set(name, v) {
+                        problems.push(format!("line {}: {e}", n + 1));
+                    }
+                }
+                Err(_) => problems.push(format!("line {}: `{value}` is not a number", n + 1)),
+            }
+        }
+        problems
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_fit_mavlink_param_id() {
+        for p in PARAMS {
+            assert!(p.name.len() <= 16, "{}", p.name);
+        }
+    }
+
+    #[test]
+    fn round_trip_through_settings_and_text() {
+        let v = VehicleParams::default();
+        let s = Settings::default();
+        let mut store = ParamStore::from_settings(&v, &s);
+        store.set("CTRL_DELTA", 25.0).unwrap();
+        store.set("CTRL_KIND", 1.0).unwrap();
+        let (v2, s2) = store.apply(&v, &s);
+        assert_eq!(s2.paper_threshold_pa, 25.0);
+        assert_eq!(s2.controller, ControllerKind::PaperCorrected);
+        assert_eq!(v2, v);
+        let mut other = ParamStore::from_settings(&v, &s);
+        assert!(other.load_text(&store.to_text()).is_empty());
+        assert_eq!(other, store);
+    }
+
+    #[test]
+    fn out_of_range_and_unknown_are_refused_and_keep_the_value() {
+        let mut store = ParamStore::from_settings(&VehicleParams::default(), &Settings::default());
+        let before = store.clone();
+        assert!(matches!(
+            store.set("ENV_DP_LIMIT", f64::NAN),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            store.set("BLOW_MAX", 50.0),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            store.set("NOPE", 1.0),
+            Err(ParamError::Unknown(_))
+        ));
+        assert_eq!(store, before);
+        let problems = store.load_text("BLOW_MAX 99\nGARBAGE\nFOO 1\n");
+        assert_eq!(problems.len(), 3, "{problems:?}");
+        assert_eq!(store, before);
+    }
+}

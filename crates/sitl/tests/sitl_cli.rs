@@ -1,0 +1,136 @@
+//! `balloon-sitl --in-process` as a user runs it: real files in, real files out.
+
+use std::process::Command;
+
+/// `balloon-sitl` started in the repository root, where a user runs it (the mission paths
+/// below are relative to it).
+fn sitl() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"));
+    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    c
+}
+
+#[test]
+fn event_profile_flies_to_completion_and_writes_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sitl()
+        .args(["mission/profile_event.waypoints", "--in-process", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["completed"], true);
+    assert_eq!(summary["burst"], false);
+    let max_dp = summary["max_dp_pa"].as_f64().unwrap();
+    assert!(max_dp < 500.0, "max dp {max_dp}");
+    assert!(summary["max_blower_flow_kgs"].as_f64().unwrap() <= 0.5 + 1e-9);
+    let targets = summary["targets"].as_array().unwrap();
+    let alts: Vec<f64> = targets
+        .iter()
+        .map(|t| t["altitude_m"].as_f64().unwrap())
+        .collect();
+    assert_eq!(alts, vec![20_000.0, 10_000.0, 15_000.0]);
+    for t in targets {
+        assert!(t["reached_at_s"].is_number(), "{t}");
+        let step = 5_000.0;
+        assert!(t["overshoot_m"].as_f64().unwrap() < 0.01 * step, "{t}");
+        assert!(t["hold_error_m"].as_f64().unwrap() < 10.0, "{t}");
+    }
+    for key in [
+        "sim_time_s",
+        "wall_time_s",
+        "max_vertical_speed_ms",
+        "max_cable_tension_n",
+        "max_pod_angle_deg",
+    ] {
+        assert!(summary[key].is_number(), "{key}");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("timeseries.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "time_s",
+        "altitude_m",
+        "est_altitude_m",
+        "dp_pa",
+        "blower_cmd_kgs",
+    ] {
+        assert!(
+            header.split(',').any(|h| h == col),
+            "{col} missing in {header}"
+        );
+    }
+    for png in [
+        "fig05_motion.png",
+        "fig11_pressure.png",
+        "fig12_temperatures.png",
+    ] {
+        let bytes = std::fs::read(dir.path().join(png)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png}");
+    }
+}
+
+#[test]
+fn bad_inputs_exit_2_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.waypoints");
+    std::fs::write(&bad, "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t0\t0\t10\t1\n1\t0\t0\t22\t0\t0\t0\t0\t0\t0\t40000\t1\n").unwrap();
+    let out = sitl()
+        .arg(&bad)
+        .args(["--in-process", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("40000") && err.contains("ceiling"), "{err}");
+
+    let out = sitl()
+        .args([
+            "mission/profile_event.plan",
+            "--in-process",
+            "--controller",
+            "pid",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller pid"));
+}
+
+#[test]
+fn batch_mode_writes_one_row_per_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sitl()
+        .args([
+            "mission/profile_timed.plan",
+            "--in-process",
+            "--batch",
+            "2",
+            "--no-plots",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.path().join("batch.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    for row in &rows[1..] {
+        let cols: Vec<&str> = row.split(',').collect();
+        assert_eq!(cols[3], "false", "burst in {row}");
+        assert!(cols[5].parse::<f64>().unwrap() < 500.0, "{row}");
+    }
+}
