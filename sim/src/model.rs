@@ -24,7 +24,7 @@
 //! two angles the only extra degrees of freedom. The accelerations and T solve one linear
 //! system (9x9 for the 8-DOF model, 6x6 for the point-mass reduction). See `docs/model.md`.
 
-use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector4};
 use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
@@ -227,6 +227,116 @@ struct Evaluation {
     pod_body: Vector3<f64>,
 }
 
+/// The thermodynamic part of one evaluation ([`Model::thermodynamics`]): the state of the
+/// gases (regime, internal pressure, volumes, the clamped air mass) and the rates of the
+/// thermal, air-mass, blower and energy-account states. Units are in the names.
+#[derive(Debug, Clone, Copy)]
+struct Thermo {
+    regime: Regime,
+    /// Internal pressure of both cells, Pa.
+    p_in_pa: f64,
+    /// Helium volume, m^3.
+    v_he_m3: f64,
+    /// Ballonet air volume, m^3.
+    v_air_m3: f64,
+    /// Gas volume `v_he_m3 + v_air_m3`, m^3.
+    v_gas_m3: f64,
+    /// Ballonet air mass clamped at zero, kg.
+    air_mass_kg: f64,
+    /// `V_gas^(2/3)`, m^2: the area scale of the heat flows (Eq 23) and of the drag.
+    area_m2: f64,
+    /// Helium temperature rate, K/s.
+    dt_he_k_per_s: f64,
+    /// Ballonet air temperature rate, K/s.
+    dt_air_k_per_s: f64,
+    /// Ballonet air mass rate (blower plus relief valve), kg/s.
+    mdot_air_kgs: f64,
+    /// Rate of the blower's flow state (first-order lag to the command), kg/s^2.
+    d_flow_kgs2: f64,
+    /// Actual blower flow, kg/s (+ inflates; zero when deflating an empty ballonet).
+    blower_kgs: f64,
+    /// Relief-valve flow, kg/s (<= 0).
+    relief_kgs: f64,
+    /// Heat flow into the helium, W.
+    q_he_w: f64,
+    /// Heat flow into the ballonet air, W.
+    q_air_w: f64,
+    /// Work rate of the helium, `P dV/dt`, W.
+    work_he_w: f64,
+    /// Work rate of the ballonet air, `P dV/dt`, W.
+    work_air_w: f64,
+    /// Enthalpy carried into (+) / out of (-) the ballonet with the air flows, W.
+    enthalpy_air_w: f64,
+}
+
+impl Thermo {
+    /// Writes the rates of the thermodynamic states (temperatures, air mass, blower flow,
+    /// flow and energy accounts) into `dx`.
+    fn write_rates(&self, dx: &mut StateVector) {
+        dx[ix::T_HE] = self.dt_he_k_per_s;
+        dx[ix::T_AIR] = self.dt_air_k_per_s;
+        dx[ix::M_AIR] = self.mdot_air_kgs;
+        dx[ix::FLOW] = self.d_flow_kgs2;
+        dx[ix::BLOWN] = self.blower_kgs;
+        dx[ix::VENTED] = -self.relief_kgs;
+        dx[ix::Q_HE] = self.q_he_w;
+        dx[ix::Q_AIR] = self.q_air_w;
+        dx[ix::W_HE] = self.work_he_w;
+        dx[ix::W_AIR] = self.work_air_w;
+        dx[ix::H_AIR] = self.enthalpy_air_w;
+    }
+}
+
+/// The motion part of one evaluation ([`Model::motion`]): the forces reported in the
+/// outputs and the rates of the 8-DOF motion states (all zero except the cable tension
+/// unless flying). Units are in the names.
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    /// Rate of the position, NED, m/s (the velocity of the centre of volume).
+    position_rate_ned_mps: Vector3<f64>,
+    /// Acceleration of the centre of volume, NED, m/s^2.
+    accel_ned_mps2: Vector3<f64>,
+    /// Rate of the attitude quaternion (w, x, y, z), 1/s.
+    quat_rate_wxyz_per_s: Vector4<f64>,
+    /// Angular acceleration, body FRD, rad/s^2.
+    alpha_body_rps2: Vector3<f64>,
+    /// Pod angle rates (theta_L, phi_L), rad/s.
+    pod_angle_rate_rps: Vector2<f64>,
+    /// Pod angle accelerations (theta_L, phi_L), rad/s^2.
+    pod_angle_accel_rps2: Vector2<f64>,
+    /// Wind at the centre of volume (profile plus gust), NED, m/s.
+    wind_ned_mps: Vector3<f64>,
+    /// Buoyancy `rho V_gas g`, N.
+    buoyancy_n: f64,
+    /// Weight of balloon, gases and pod, N.
+    weight_n: f64,
+    /// Vertical aerodynamic force on balloon and pod, N, positive up.
+    drag_up_n: f64,
+    /// Cable tension, N.
+    tension_n: f64,
+    /// Pod position relative to the centre of volume, body axes, m.
+    pod_body_m: Vector3<f64>,
+}
+
+impl Motion {
+    /// Writes the rates of the motion states (position, velocity, attitude, body rates,
+    /// pod angles and their rates) into `dx`.
+    fn write_rates(&self, dx: &mut StateVector) {
+        dx.fixed_rows_mut::<3>(ix::POS)
+            .copy_from(&self.position_rate_ned_mps);
+        dx.fixed_rows_mut::<3>(ix::VEL)
+            .copy_from(&self.accel_ned_mps2);
+        dx.fixed_rows_mut::<4>(ix::QUAT)
+            .copy_from(&self.quat_rate_wxyz_per_s);
+        dx.fixed_rows_mut::<3>(ix::OMEGA)
+            .copy_from(&self.alpha_body_rps2);
+        dx.fixed_rows_mut::<2>(ix::POD_ANG)
+            .copy_from(&self.pod_angle_rate_rps);
+        dx.fixed_rows_mut::<2>(ix::POD_RATE)
+            .copy_from(&self.pod_angle_accel_rps2);
+    }
+}
+
 /// The vehicle model: parameters plus the equations. Stateless; see [`State`].
 #[derive(Debug, Clone)]
 pub struct Model {
@@ -311,11 +421,46 @@ impl Model {
         (regime, p_in, nrt_he / p_in, nrt_air / p_in)
     }
 
-    /// The right-hand side of the model equations.
+    /// The right-hand side of the model equations: the thermodynamics, then the motion
+    /// (which needs the gas masses and volumes), assembled into one state derivative.
     fn evaluate(&self, state: &State, x: &StateVector, act: &Actuators) -> Evaluation {
+        let altitude_m = -x[ix::POS + 2];
+        let amb = self.atm.at(altitude_m);
+        let thermo = self.thermodynamics(state, x, act, &amb);
+        let motion = self.motion(state, x, altitude_m, &amb, &thermo);
+        let mut dx = StateVector::zeros();
+        thermo.write_rates(&mut dx);
+        motion.write_rates(&mut dx);
+        Evaluation {
+            dx,
+            regime: thermo.regime,
+            ambient: amb,
+            wind_ned: motion.wind_ned_mps,
+            p_in: thermo.p_in_pa,
+            v_he: thermo.v_he_m3,
+            v_air: thermo.v_air_m3,
+            relief_kgs: thermo.relief_kgs,
+            buoyancy_n: motion.buoyancy_n,
+            weight_n: motion.weight_n,
+            drag_up_n: motion.drag_up_n,
+            tension_n: motion.tension_n,
+            pod_body: motion.pod_body_m,
+        }
+    }
+
+    /// The thermodynamics of the two cells at one instant (see [`Thermo`]): the gas regime
+    /// and internal pressure, the blower lag and relief valve, the heat flows of Eq 23, the
+    /// gas temperature rates (the coupled energy equations) and the energy-account rates.
+    /// Reads the gas states, the blower flow state and, for the slack regime's `dP/dt`,
+    /// the vertical velocity; `amb` is the atmosphere at the centre of volume.
+    fn thermodynamics(
+        &self,
+        state: &State,
+        x: &StateVector,
+        act: &Actuators,
+        amb: &AmbientState,
+    ) -> Thermo {
         let cfg = &self.cfg;
-        let altitude = -x[ix::POS + 2];
-        let amb = self.atm.at(altitude);
         let (rho, g, p_amb, t_amb) = (
             amb.density_kgm3,
             amb.gravity_mps2,
@@ -360,7 +505,8 @@ impl Model {
 
         // ---- Heat (Eq 23, areas from the current gas volume) ----
         let th = &cfg.thermal;
-        // V^(2/3) as the square of a cube root: cheaper than powf, used three times below.
+        // V^(2/3) as the square of a cube root: cheaper than powf, used three times (twice
+        // here, once more for the drag reference area in `motion`).
         let cbrt_v_gas = v_gas.cbrt();
         let area = cbrt_v_gas * cbrt_v_gas;
         let t_mean = (t_he * v_he + t_air * v_air) / v_gas;
@@ -371,9 +517,8 @@ impl Model {
         let q_he = q_ext * v_he / v_gas + q_int;
         let q_air = q_ext * v_air / v_gas - q_int;
 
-        // ---- Velocities ----
-        let vel: Vector3<f64> = x.fixed_rows::<3>(ix::VEL).into();
-        let vz_down = if moving { vel.z } else { 0.0 };
+        // ---- Vertical velocity (the slack regime's pressure rate) ----
+        let vz_down = if moving { x[ix::VEL + 2] } else { 0.0 };
 
         // ---- Temperatures and internal pressure ----
         let c_he = m_he * self.cp_he;
@@ -400,10 +545,55 @@ impl Model {
         let dv_air =
             R_AIR_JKGK * (mdot_air * t_air + m_air * dt_air) / p_in - v_air * dp_in_dt / p_in;
 
+        Thermo {
+            regime,
+            p_in_pa: p_in,
+            v_he_m3: v_he,
+            v_air_m3: v_air,
+            v_gas_m3: v_gas,
+            air_mass_kg: m_air,
+            area_m2: area,
+            dt_he_k_per_s: dt_he,
+            dt_air_k_per_s: dt_air,
+            mdot_air_kgs: mdot_air,
+            d_flow_kgs2: d_flow,
+            blower_kgs,
+            relief_kgs,
+            q_he_w: q_he,
+            q_air_w: q_air,
+            work_he_w: p_in * dv_he,
+            work_air_w: p_in * dv_air,
+            enthalpy_air_w: self.cp_air * (inflow_kgs * t_amb + outflow_kgs * t_air),
+        }
+    }
+
+    /// The 8-DOF motion at one instant (see [`Motion`]): the forces on the balloon
+    /// (weight, buoyancy, drag) and on the pod, and the Newton-Euler system with the cable
+    /// constraint solved for the accelerations and the cable tension (captive, 8-DOF or
+    /// point-mass form; nothing moves unless flying). Takes the gas masses and volumes from
+    /// `thermo`; `amb` is the atmosphere at the centre of volume, at `altitude_m`.
+    fn motion(
+        &self,
+        state: &State,
+        x: &StateVector,
+        altitude_m: f64,
+        amb: &AmbientState,
+        thermo: &Thermo,
+    ) -> Motion {
+        let cfg = &self.cfg;
+        let (rho, g) = (amb.density_kgm3, amb.gravity_mps2);
+        let moving = state.phase == Phase::Flying;
+        let m_he = state.helium_mass_kg;
+        let m_air = thermo.air_mass_kg;
+        let v_gas = thermo.v_gas_m3;
+
+        // ---- Velocities ----
+        let vel: Vector3<f64> = x.fixed_rows::<3>(ix::VEL).into();
+
         // ---- Forces ----
-        let wind = self.wind.at(altitude) + state.gust_ned_mps;
+        let wind = self.wind.at(altitude_m) + state.gust_ned_mps;
         // Equivalent-sphere area pi r^2 with r = (3 V / 4 pi)^(1/3): pi^(1/3) (3/4)^(2/3) V^(2/3).
-        let s_ref = EQUIVALENT_SPHERE_AREA_PER_V23 * area;
+        let s_ref = EQUIVALENT_SPHERE_AREA_PER_V23 * thermo.area_m2;
         let e = &cfg.envelope;
         let m_body = e.structure_mass_kg + m_he + m_air;
         let m_added = e.virtual_mass_coefficient * rho * v_gas;
@@ -449,7 +639,7 @@ impl Model {
         let e_body = l_vec / len; // unit vector suspension -> pod
         let e_world = rot * e_body;
         let v_pod = vel + rot * (pdot_body + omega.cross(&p_body));
-        let wind_pod = self.wind.at(altitude - (rot * p_body).z) + state.gust_ned_mps;
+        let wind_pod = self.wind.at(altitude_m - (rot * p_body).z) + state.gust_ned_mps;
         let v_rel_p = wind_pod - v_pod;
         let f_drag_p = 0.5
             * rho
@@ -459,13 +649,23 @@ impl Model {
             * v_rel_p;
         let f_pod = m_pod * g * down + f_drag_p;
 
-        let mut dx = StateVector::zeros();
+        // Attitude quaternion rate (w, x, y, z) at the body rates.
+        let quat_rate = || {
+            let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
+            Vector4::new(qd.w, qd.i, qd.j, qd.k)
+        };
         let tension;
         let accel;
+        let alpha;
+        let pod_accel;
+        let quat_dot;
         if !moving {
             // Held or landed: no motion; the cable carries the pod's weight.
             tension = m_pod * g;
             accel = Vector3::zeros();
+            alpha = Vector3::zeros();
+            pod_accel = Vector2::zeros();
+            quat_dot = Vector4::zeros();
         } else if self.captive_balloon {
             // The pod rows of the systems below with a_O = 0 and alpha = 0.
             // Unknowns [theta_dd, phi_dd, T].
@@ -478,13 +678,9 @@ impl Model {
             let z = a.lu().solve(&b).unwrap_or_else(Vector3::zeros);
             accel = Vector3::zeros();
             tension = z[2];
-            dx[ix::POD_RATE] = z[0];
-            dx[ix::POD_RATE + 1] = z[1];
-            let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
-            dx[ix::QUAT] = qd.w;
-            dx[ix::QUAT + 1] = qd.i;
-            dx[ix::QUAT + 2] = qd.j;
-            dx[ix::QUAT + 3] = qd.k;
+            alpha = Vector3::zeros();
+            pod_accel = Vector2::new(z[0], z[1]);
+            quat_dot = quat_rate();
         } else if cfg.integration.fidelity == Fidelity::Full8Dof {
             // The 9x9 system in the unknowns [a_O (NED, 3), alpha (body, 3), theta_dd,
             // phi_dd, T], in three block rows (docs/model.md, "Equations of motion"):
@@ -534,15 +730,9 @@ impl Model {
                 .unwrap_or_else(SVector::zeros);
             accel = (b_a - u * z) * inv_m;
             tension = z[5];
-            dx.fixed_rows_mut::<3>(ix::OMEGA)
-                .copy_from(&Vector3::new(z[0], z[1], z[2]));
-            dx[ix::POD_RATE] = z[3];
-            dx[ix::POD_RATE + 1] = z[4];
-            let qd = q.quaternion() * nalgebra::Quaternion::from_imag(omega) * 0.5;
-            dx[ix::QUAT] = qd.w;
-            dx[ix::QUAT + 1] = qd.i;
-            dx[ix::QUAT + 2] = qd.j;
-            dx[ix::QUAT + 3] = qd.k;
+            alpha = Vector3::new(z[0], z[1], z[2]);
+            pod_accel = Vector2::new(z[3], z[4]);
+            quat_dot = quat_rate();
         } else {
             // Point mass (level balloon, no rotation): the 6x6 system in [a_O (3), theta_dd,
             // phi_dd, T]
@@ -557,42 +747,29 @@ impl Model {
             let z = k.lu().solve(&rhs).unwrap_or_else(Vector3::zeros);
             tension = z[2];
             accel = (f_balloon + tension * e_world) * inv_m;
-            dx[ix::POD_RATE] = z[0];
-            dx[ix::POD_RATE + 1] = z[1];
+            alpha = Vector3::zeros();
+            pod_accel = Vector2::new(z[0], z[1]);
+            quat_dot = Vector4::zeros();
         }
-        if moving {
-            dx.fixed_rows_mut::<3>(ix::POS).copy_from(&vel);
-            dx.fixed_rows_mut::<3>(ix::VEL).copy_from(&accel);
-            dx[ix::POD_ANG] = thd;
-            dx[ix::POD_ANG + 1] = phd;
-        }
-        dx[ix::T_HE] = dt_he;
-        dx[ix::T_AIR] = dt_air;
-        dx[ix::M_AIR] = mdot_air;
-        dx[ix::FLOW] = d_flow;
-        dx[ix::BLOWN] = blower_kgs;
-        dx[ix::VENTED] = -relief_kgs;
-        dx[ix::Q_HE] = q_he;
-        dx[ix::Q_AIR] = q_air;
-        dx[ix::W_HE] = p_in * dv_he;
-        dx[ix::W_AIR] = p_in * dv_air;
-        dx[ix::H_AIR] = self.cp_air * (inflow_kgs * t_amb + outflow_kgs * t_air);
+        let (position_rate, pod_angle_rate) = if moving {
+            (vel, Vector2::new(thd, phd))
+        } else {
+            (Vector3::zeros(), Vector2::zeros())
+        };
 
-        let drag_up = -(f_drag_b.z + f_drag_p.z);
-        Evaluation {
-            dx,
-            regime,
-            ambient: amb,
-            wind_ned: wind,
-            p_in,
-            v_he,
-            v_air,
-            relief_kgs,
+        Motion {
+            position_rate_ned_mps: position_rate,
+            accel_ned_mps2: accel,
+            quat_rate_wxyz_per_s: quat_dot,
+            alpha_body_rps2: alpha,
+            pod_angle_rate_rps: pod_angle_rate,
+            pod_angle_accel_rps2: pod_accel,
+            wind_ned_mps: wind,
             buoyancy_n: buoyancy,
             weight_n: (m_body + m_pod) * g,
-            drag_up_n: drag_up,
+            drag_up_n: -(f_drag_b.z + f_drag_p.z),
             tension_n: tension,
-            pod_body: p_body,
+            pod_body_m: p_body,
         }
     }
 
@@ -636,10 +813,10 @@ impl Model {
         state.phase
     }
 
-    /// No deflation below empty, across a whole step. The rate rule in `evaluate` stops the
-    /// outflow once the ballonet is empty, but an RK4 step that starts just above empty
-    /// still removes up to `|flow| dt` (its stages average rates taken on both sides of
-    /// empty), which left a negative air mass behind. The air that the step removed beyond
+    /// No deflation below empty, across a whole step. The rate rule in `thermodynamics`
+    /// stops the outflow once the ballonet is empty, but an RK4 step that starts just above
+    /// empty still removes up to `|flow| dt` (its stages average rates taken on both sides
+    /// of empty), which left a negative air mass behind. The air that the step removed beyond
     /// empty is put back, and taken off the flow accounts that removed it (blower and relief
     /// valve, in proportion), so that air = initial + blown - vented stays exact; the work
     /// and enthalpy accounts are corrected by the same mass (`R T` and `c_p T` per kg), so
