@@ -10,8 +10,9 @@
 //!   `MAV_MISSION_RESULT` code for the `MISSION_ACK`.
 //! - [`executor`]: the pure [`Executor`]: `step(time_s, altitude_m, vertical_speed_mps)`
 //!   gives the target altitude, the current item and the items reached. No clock, no I/O.
-//! - [`formats`]: QGroundControl `.plan` and `QGC WPL 110` readers and writers (the vehicle's
-//!   own store, which survives a restart, is `balloon_autopilot::storage::mission`).
+//! - [`formats`]: QGroundControl `.plan` ([`formats::qgc_plan`]) and `QGC WPL 110`
+//!   ([`formats::wpl`]) readers and writers (the vehicle's own store, which survives a
+//!   restart, is `balloon_autopilot::storage::mission`).
 //!
 //! Data flow: file or MAVLink upload -> `Vec<MissionItem>` -> [`validate()`] -> [`Plan`] ->
 //! [`Executor`] -> target altitude for the altitude controller.

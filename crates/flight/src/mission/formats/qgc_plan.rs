@@ -1,0 +1,436 @@
+//! QGroundControl `.plan` JSON: the reader ([`parse_plan_json`]) and the writer
+//! ([`to_plan_json`]).
+//!
+//! A `.plan` is a JSON document with `fileType` "Plan", version 1, whose `mission`
+//! (version 2) holds `plannedHomePosition` (home, see the [module doc](super)) and
+//! `items`. Only what is flown is kept.
+//!
+//! - Items must be `SimpleItem`s; complex items (surveys, corridor scans) are refused, and
+//!   so are geofences and rally points: a balloon cannot steer horizontally to honour them.
+//! - Unknown keys are refused (`deny_unknown_fields`), so a misspelt key is an error, not
+//!   a default. QGroundControl's editing aids (`Altitude`, `AltitudeMode`, ...) are read
+//!   and ignored.
+//! - NaN params are written `null` (JSON has no NaN; infinities are written `null` too),
+//!   and `null` params are read as NaN.
+//! - The writer sets `firmwareType` to [`PLAN_FIRMWARE_TYPE`] (generic, so QGroundControl
+//!   uploads no home item) and `vehicleType` to [`PLAN_VEHICLE_TYPE`].
+//! - Errors name the item (`mission.items[i]`), the key, or the line serde_json reports
+//!   (JSON syntax errors).
+
+use serde::Deserialize;
+use serde::de::IgnoredAny;
+use serde_json::{Value, json};
+
+use super::{
+    FileFormat, HomePosition, Location, MissionFile, ParseError, ParseReason, at, file_to_int,
+    jump_param_out, without_bom,
+};
+use crate::mission::item::{MissionItem, cmd, has_location};
+
+/// `.plan` `firmwareType` written: `MAV_AUTOPILOT_GENERIC`, which also tells QGroundControl
+/// not to upload a home item.
+pub const PLAN_FIRMWARE_TYPE: u32 = 0;
+/// `.plan` `vehicleType` written: `MAV_TYPE_AIRSHIP` ("controlled"); MAVLink's
+/// `MAV_TYPE_FREE_BALLOON` is the uncontrolled kind.
+pub const PLAN_VEHICLE_TYPE: u32 = 7;
+/// `.plan` `cruiseSpeed`/`hoverSpeed` written, m/s. QGroundControl uses them only for its
+/// time estimates; a balloon moves with the wind, 10 m/s being a typical stratospheric wind.
+pub const PLAN_SPEED_MPS: f64 = 10.0;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct PlanIn {
+    file_type: String,
+    version: i64,
+    #[serde(rename = "groundStation")]
+    _ground_station: Option<IgnoredAny>,
+    mission: MissionIn,
+    geo_fence: Option<Value>,
+    rally_points: Option<Value>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct MissionIn {
+    version: i64,
+    #[serde(rename = "firmwareType")]
+    _firmware_type: Option<IgnoredAny>,
+    #[serde(rename = "vehicleType")]
+    _vehicle_type: Option<IgnoredAny>,
+    #[serde(rename = "cruiseSpeed")]
+    _cruise_speed: Option<IgnoredAny>,
+    #[serde(rename = "hoverSpeed")]
+    _hover_speed: Option<IgnoredAny>,
+    #[serde(rename = "globalPlanAltitudeMode")]
+    _global_plan_altitude_mode: Option<IgnoredAny>,
+    planned_home_position: Option<Vec<Option<f64>>>,
+    items: Vec<Value>,
+}
+
+/// A `SimpleItem`. `Altitude`, `AltitudeMode` and `AMSLAltAboveTerrain` are QGroundControl's
+/// editing aids; `frame` and `params` are what is flown.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct SimpleItemIn {
+    #[serde(rename = "type")]
+    _kind: IgnoredAny,
+    command: u16,
+    frame: u8,
+    params: [Option<f64>; 7],
+    auto_continue: bool,
+    do_jump_id: Option<i64>,
+    #[serde(rename = "Altitude")]
+    _altitude: Option<IgnoredAny>,
+    #[serde(rename = "AltitudeMode")]
+    _altitude_mode: Option<IgnoredAny>,
+    #[serde(rename = "AMSLAltAboveTerrain")]
+    _amsl_alt_above_terrain: Option<IgnoredAny>,
+}
+
+/// Parse a QGroundControl `.plan` (JSON, `fileType` "Plan", version 1, mission version 2).
+pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
+    let plan: PlanIn = serde_json::from_str(without_bom(text)).map_err(json_error)?;
+    let not_a_plan = |key, message: String| at(Location::Key(key), ParseReason::NotAPlan(message));
+    if plan.file_type != "Plan" {
+        return Err(not_a_plan(
+            "fileType",
+            format!("fileType {:?}, expected \"Plan\"", plan.file_type),
+        ));
+    }
+    if plan.version != 1 {
+        return Err(not_a_plan(
+            "version",
+            format!("version {}, expected 1", plan.version),
+        ));
+    }
+    if plan.mission.version != 2 {
+        return Err(not_a_plan(
+            "mission.version",
+            format!("mission version {}, expected 2", plan.mission.version),
+        ));
+    }
+    if has_entries(&plan.geo_fence, &["circles", "polygons"]) {
+        return Err(at(
+            Location::Key("geoFence"),
+            ParseReason::Horizontal("a geofence"),
+        ));
+    }
+    if has_entries(&plan.rally_points, &["points"]) {
+        return Err(at(
+            Location::Key("rallyPoints"),
+            ParseReason::Horizontal("rally points"),
+        ));
+    }
+    let home = match plan.mission.planned_home_position.as_deref() {
+        None => None,
+        Some(&[latitude, longitude, altitude]) => match (latitude, longitude, altitude) {
+            (Some(latitude_deg), Some(longitude_deg), Some(altitude_m)) => Some(HomePosition {
+                latitude_deg,
+                longitude_deg,
+                altitude_m,
+            }),
+            _ => None,
+        },
+        Some(_) => {
+            return Err(not_a_plan(
+                "mission.plannedHomePosition",
+                "expected [latitude, longitude, altitude]".to_owned(),
+            ));
+        }
+    };
+
+    let mut items = Vec::with_capacity(plan.mission.items.len());
+    let mut jump_ids = Vec::with_capacity(plan.mission.items.len());
+    for (index, value) in plan.mission.items.into_iter().enumerate() {
+        let location = Location::Item(index);
+        match value.get("type").and_then(Value::as_str) {
+            Some("SimpleItem") => {}
+            Some("ComplexItem") => {
+                let kind = value.get("complexItemType").and_then(Value::as_str);
+                return Err(at(
+                    location,
+                    ParseReason::ComplexItem {
+                        kind: kind.unwrap_or("unknown").to_owned(),
+                    },
+                ));
+            }
+            other => {
+                return Err(at(
+                    location,
+                    ParseReason::NotAPlan(format!("item type {other:?}, expected \"SimpleItem\"")),
+                ));
+            }
+        }
+        let simple: SimpleItemIn = serde_json::from_value(value)
+            .map_err(|e| at(location, ParseReason::NotAPlan(e.to_string())))?;
+        let [p1, p2, p3, p4, x, y, z] = simple.params;
+        let has_position = has_location(simple.command);
+        let seq = u16::try_from(index).map_err(|_| {
+            at(
+                location,
+                ParseReason::OutOfRange {
+                    field: "item index",
+                    value: index as f64,
+                },
+            )
+        })?;
+        let int_param = |value: Option<f64>, field| {
+            file_to_int(value.unwrap_or(f64::NAN), has_position, field)
+                .map_err(|reason| at(location, reason))
+        };
+        items.push(MissionItem {
+            seq,
+            frame: simple.frame,
+            command: simple.command,
+            current: false,
+            autocontinue: simple.auto_continue,
+            param1: json_to_f32(p1),
+            param2: json_to_f32(p2),
+            param3: json_to_f32(p3),
+            param4: json_to_f32(p4),
+            x: int_param(x, "params[4]")?,
+            y: int_param(y, "params[5]")?,
+            z: json_to_f32(z),
+        });
+        jump_ids.push(simple.do_jump_id);
+    }
+    // DO_JUMP param1 names the target's doJumpId; make it the target's item number.
+    for (index, item) in items.iter_mut().enumerate() {
+        if item.command != cmd::DO_JUMP {
+            continue;
+        }
+        let id = f64::from(item.param1);
+        let target = jump_ids
+            .iter()
+            .position(|&jump_id| jump_id.is_some_and(|j| j as f64 == id));
+        match target {
+            Some(target) => item.param1 = target as f32,
+            None => return Err(at(Location::Item(index), ParseReason::JumpIdMissing(id))),
+        }
+    }
+    let sources = (0..items.len()).map(Location::Item).collect();
+    Ok(MissionFile {
+        format: FileFormat::QgcPlan,
+        home,
+        items,
+        sources,
+    })
+}
+
+/// serde_json's message without its position, which goes into the location instead.
+fn json_error(error: serde_json::Error) -> ParseError {
+    let message = error.to_string();
+    let suffix = format!(" at line {} column {}", error.line(), error.column());
+    let message = message.strip_suffix(&suffix).unwrap_or(&message).to_owned();
+    let reason = if error.is_data() {
+        ParseReason::NotAPlan(message)
+    } else {
+        ParseReason::Json(message)
+    };
+    ParseError {
+        location: (error.line() > 0).then_some(Location::Line(error.line())),
+        reason,
+    }
+}
+
+fn has_entries(section: &Option<Value>, keys: &[&str]) -> bool {
+    section.as_ref().is_some_and(|section| {
+        keys.iter().any(|key| {
+            section
+                .get(key)
+                .and_then(Value::as_array)
+                .is_some_and(|entries| !entries.is_empty())
+        })
+    })
+}
+
+fn json_to_f32(value: Option<f64>) -> f32 {
+    value.map_or(f32::NAN, |value| value as f32)
+}
+
+/// Render `items` (a mission numbered from 0) as a QGroundControl `.plan`.
+pub fn to_plan_json(items: &[MissionItem], home: &HomePosition) -> String {
+    let items: Vec<Value> = items
+        .iter()
+        .enumerate()
+        .map(|(index, item)| {
+            let location = has_location(item.command);
+            json!({
+                "autoContinue": item.autocontinue,
+                "command": item.command,
+                "doJumpId": index + 1,
+                "frame": item.frame,
+                "params": [
+                    f32_json(jump_param_out(item)),
+                    f32_json(item.param2),
+                    f32_json(item.param3),
+                    f32_json(item.param4),
+                    int_json(item.x, location),
+                    int_json(item.y, location),
+                    f32_json(item.z),
+                ],
+                "type": "SimpleItem",
+            })
+        })
+        .collect();
+    let plan = json!({
+        "fileType": "Plan",
+        "geoFence": { "circles": [], "polygons": [], "version": 2 },
+        "groundStation": "balloon-autopilot",
+        "mission": {
+            "cruiseSpeed": f64_json(PLAN_SPEED_MPS),
+            "firmwareType": PLAN_FIRMWARE_TYPE,
+            "hoverSpeed": f64_json(PLAN_SPEED_MPS),
+            "items": items,
+            "plannedHomePosition": [
+                f64_json(home.latitude_deg),
+                f64_json(home.longitude_deg),
+                f64_json(home.altitude_m),
+            ],
+            "vehicleType": PLAN_VEHICLE_TYPE,
+            "version": 2,
+        },
+        "rallyPoints": { "points": [], "version": 2 },
+        "version": 1,
+    });
+    // Serialising a `Value` cannot fail (its map keys are strings).
+    let mut text = serde_json::to_string_pretty(&plan).unwrap_or_default();
+    text.push('\n');
+    text
+}
+
+/// A number as JSON: integers without a fraction, non-finite values as `null`.
+fn f64_json(value: f64) -> Value {
+    if !value.is_finite() {
+        Value::Null
+    } else if value.fract() == 0.0 && value.abs() < 9.0e15 {
+        json!(value as i64)
+    } else {
+        json!(value)
+    }
+}
+
+/// An f32 by its shortest decimal form, so 0.1f32 is written 0.1, not 0.10000000149.
+fn f32_json(value: f32) -> Value {
+    f64_json(value.to_string().parse().unwrap_or(f64::NAN))
+}
+
+fn int_json(value: i32, location: bool) -> Value {
+    match (location, value) {
+        (true, i32::MAX) => Value::Null,
+        (true, value) => f64_json(f64::from(value) / 1e7),
+        (false, value) => json!(value),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::parse;
+    use super::super::test_fixtures::{home, mixed_items, same};
+    use super::*;
+
+    #[test]
+    fn plan_round_trip() {
+        let items = mixed_items();
+        let text = to_plan_json(&items, &home());
+        let file = parse(&text).unwrap();
+        assert_eq!(file.format, FileFormat::QgcPlan);
+        assert!(same(&file.items, &items), "{text}");
+        assert_eq!(file.home, Some(home()));
+        assert!(text.contains("\"params\": [\n          0.1,"), "{text}");
+    }
+
+    #[test]
+    fn plan_errors() {
+        let truncated = "{\n  \"fileType\": \"Plan\",\n  \"mission\": {\n";
+        let error = parse(truncated).unwrap_err();
+        assert!(matches!(error.reason, ParseReason::Json(_)));
+        assert_eq!(error.location, Some(Location::Line(4)));
+
+        let minimal = |items: &str| {
+            format!(
+                r#"{{"fileType": "Plan", "version": 1, "mission": {{"version": 2, "items": [{items}]}}}}"#
+            )
+        };
+        let complex = minimal(
+            r#"{"type": "SimpleItem", "command": 16, "frame": 0, "params": [0,0,0,0,0,0,100], "autoContinue": true, "doJumpId": 1}, {"type": "ComplexItem", "complexItemType": "survey"}"#,
+        );
+        let error = parse(&complex).unwrap_err();
+        assert_eq!(error.location, Some(Location::Item(1)));
+        assert_eq!(
+            error.reason,
+            ParseReason::ComplexItem {
+                kind: "survey".into()
+            }
+        );
+        assert!(error.to_string().contains("complex items unsupported"));
+
+        let typo = minimal(
+            r#"{"type": "SimpleItem", "comand": 16, "frame": 0, "params": [0,0,0,0,0,0,100], "autoContinue": true}"#,
+        );
+        let error = parse(&typo).unwrap_err();
+        assert_eq!(error.location, Some(Location::Item(0)));
+        assert!(error.to_string().contains("comand"), "{error}");
+
+        let six_params = minimal(
+            r#"{"type": "SimpleItem", "command": 16, "frame": 0, "params": [0,0,0,0,0,0], "autoContinue": true}"#,
+        );
+        assert_eq!(
+            parse(&six_params).unwrap_err().location,
+            Some(Location::Item(0))
+        );
+
+        let bad_jump = minimal(
+            r#"{"type": "SimpleItem", "command": 177, "frame": 2, "params": [5,1,0,0,0,0,0], "autoContinue": true, "doJumpId": 1}"#,
+        );
+        let error = parse(&bad_jump).unwrap_err();
+        assert_eq!(
+            (error.location, error.reason),
+            (Some(Location::Item(0)), ParseReason::JumpIdMissing(5.0))
+        );
+
+        let wrong_type = minimal("").replace("\"Plan\"", "\"GeoFence\"");
+        assert_eq!(
+            parse(&wrong_type).unwrap_err().location,
+            Some(Location::Key("fileType"))
+        );
+
+        let fenced = minimal("").replace(
+            "\"version\": 1,",
+            r#""version": 1, "geoFence": {"circles": [{"circle": {"center": [0, 0], "radius": 10}, "inclusion": true}], "polygons": [], "version": 2},"#,
+        );
+        assert_eq!(
+            parse(&fenced).unwrap_err().reason,
+            ParseReason::Horizontal("a geofence")
+        );
+    }
+
+    #[test]
+    fn plan_null_params_are_nan_and_jump_ids_map_to_items() {
+        let text = r#"{
+          "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+          "geoFence": {"circles": [], "polygons": [], "version": 2},
+          "rallyPoints": {"points": [], "version": 2},
+          "mission": {
+            "version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 15, "hoverSpeed": 5,
+            "globalPlanAltitudeMode": 1, "plannedHomePosition": [47.3977418, 8.5455939, null],
+            "items": [
+              {"AMSLAltAboveTerrain": null, "Altitude": 50, "AltitudeMode": 1, "autoContinue": true,
+               "command": 22, "doJumpId": 7, "frame": 3, "params": [0, 0, 0, null, 47.3977418, 8.5455939, 50],
+               "type": "SimpleItem"},
+              {"autoContinue": true, "command": 177, "doJumpId": 8, "frame": 2,
+               "params": [7, 2, 0, 0, 0, 0, 0], "type": "SimpleItem"}
+            ]
+          }
+        }"#;
+        let file = parse(text).unwrap();
+        assert_eq!(file.home, None);
+        assert!(file.items[0].param4.is_nan());
+        assert_eq!(
+            (file.items[0].x, file.items[0].y),
+            (473_977_418, 85_455_939)
+        );
+        assert_eq!(file.items[1].param1, 0.0);
+        assert_eq!(file.items[1].seq, 1);
+    }
+}
