@@ -1,59 +1,19 @@
-//! The hardware-in-the-loop link: the simulator stands in for the vehicle's sensors and
-//! blower, the autopilot flies it over MAVLink 2 on UDP, in lockstep.
+//! The hardware-in-the-loop link, the simulator's end: the simulator stands in for the
+//! vehicle's sensors and blower, the autopilot flies it over MAVLink 2 on UDP, in lockstep.
 //!
-//! # The wire contract
-//! The autopilot binds UDP `0.0.0.0:4560`. The simulator (`balloon-sim link --connect
-//! HOST:PORT`, default `127.0.0.1:4560`) sends from an ephemeral port and receives the
-//! answers there. Every frame the simulator sends is MAVLink 2, ardupilotmega dialect,
-//! system id [`SYSTEM_ID`] = 1, component id [`COMPONENT_ID`] = 51 (`MAV_COMP_ID_USER27`,
-//! one of the user range: the common dialect has no simulator component id), sequence
-//! numbers counting up across all frames.
-//!
-//! Every simulation step (one model step at the configured rate, 10 Hz by default) the
-//! simulator sends one *set*, all its frames back to back in ONE datagram (a receiver must
-//! parse every frame of a datagram, as MAVLink over UDP allows), in this order:
-//! 1. `NAMED_VALUE_FLOAT` (id 251) x6, `time_boot_ms` = sim time in ms (wrapping at 2^32):
-//!    `SIM_THE` = helium temperature, K; `SIM_TAIR` = ballonet air temperature, K;
-//!    `SIM_FLOW` = blower flow meter, kg/s, positive into the ballonet; `SIM_TENS` = load
-//!    cell, cable tension, N; `SIM_PODT` / `SIM_PODP` = pod inclinometer, the cable angles
-//!    theta / phi, rad. (What `HIL_SENSOR`
-//!    has no field for.)
-//! 2. `HIL_GPS` (id 113): `time_usec`, `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
-//!    `vel` = ground speed cm/s, `vn`/`ve`/`vd` cm/s, `eph`/`epv` 100, `cog` cdeg in
-//!    [0, 36000) (65535 below 0.1 m/s ground speed: unknown), `satellites_visible` 12,
-//!    `id` 0, `yaw` 0 (not available).
-//! 3. `HIL_STATE_QUATERNION` (id 115): truth, for ground-station display only:
-//!    `attitude_quaternion` (w, x, y, z; body FRD to NED), body rates rad/s, `lat`/`lon`
-//!    degE7, `alt` mm AMSL, `vx`/`vy`/`vz` cm/s NED; airspeeds and accelerations 0.
-//! 4. `HIL_SENSOR` (id 107), LAST: it marks the set complete. `time_usec` = sim time in us
-//!    (this drives the autopilot's clock), `abs_pressure` = ambient static pressure hPa,
-//!    `diff_pressure` = envelope pressure difference (internal minus ambient) hPa,
-//!    `temperature` = ambient temperature degC, `pressure_alt` = US Standard Atmosphere
-//!    1976 altitude of the measured static pressure, m; `fields_updated` = ABS_PRESSURE |
-//!    DIFF_PRESSURE | PRESSURE_ALT | TEMPERATURE = 0x200 | 0x400 | 0x800 | 0x1000 = 0x1E00;
-//!    the accelerometer, gyro and magnetometer fields are 0 and not flagged; `id` 0.
-//!
-//! GPS, pressures, temperatures and flow come from [`SensorModel::measure`] (noise and bias
-//! as configured), never the truth; `HIL_STATE_QUATERNION` is the truth (its lat/lon are
-//! the sensor model's noise-free conversion of the true position).
-//!
-//! The autopilot answers each `HIL_SENSOR` with `HIL_ACTUATOR_CONTROLS` (id 93):
-//! `time_usec` = the `time_usec` of the `HIL_SENSOR` it answers; `controls[0]` = blower
-//! command in **kg/s, SI, not normalised to [-1, 1]** (positive inflates; the model clamps
-//! it to the blower's limit; a non-finite value reads as 0); `controls[1]` >= 0.5 releases
-//! the launch hold (the autopilot sends 1.0; the simulator latches the release: once
-//! released, the vehicle stays released whatever later answers say); `mode` = the
-//! autopilot's base mode (not used by the simulator); `flags` = LOCKSTEP (1; not used by
-//! the simulator either). MAVLink 1 answers are accepted too; anything else (other
-//! messages, garbage, bad CRCs) is ignored.
+//! The wire contract (messages, order, names, units, identities, clamping) is the
+//! `balloon-hil` crate's (`crates/hil/src/lib.rs`, written for both ends). This module
+//! converts the model's outputs and the sensor model's readings to the contract's types
+//! ([`contract_set`]) and runs the socket loop ([`run_link`]) around it.
 //!
 //! # Lockstep
-//! After sending a set the simulator waits for the `HIL_ACTUATOR_CONTROLS` whose
-//! `time_usec` equals that set's `HIL_SENSOR.time_usec`; answers with any other time
-//! (late answers to a resent set, say) are ignored. It then applies the command (held until
-//! the next answer) and advances one step. With no answer within [`RESEND_AFTER`] (0.5 s)
-//! of wall time it resends the same set (same readings, same time; fresh sequence numbers)
-//! and keeps waiting, forever (the autopilot may not be up yet). A line goes to stderr once
+//! Every step the simulator sends one set ([`balloon_hil::sensor_messages`], one datagram)
+//! and waits for the `HIL_ACTUATOR_CONTROLS` whose `time_usec` equals that set's
+//! `HIL_SENSOR.time_usec`; answers with any other time (late answers to a resent set, say)
+//! are ignored. It then applies the command (held until the next answer; a release is
+//! latched) and advances one step. With no answer within [`RESEND_AFTER`] (0.5 s) of wall
+//! time it resends the same set (same readings, same time; fresh sequence numbers) and
+//! keeps waiting, forever (the autopilot may not be up yet). A line goes to stderr once
 //! when waiting begins and once when the answer arrives again. Because the sensor noise is
 //! drawn once per set and nothing depends on wall time, a link run is deterministic: the
 //! same configuration and the same answers give the same flight, however slow the peer.
@@ -61,209 +21,77 @@
 //! With a speed factor X (1 = real time), sim time never runs ahead of X times the wall
 //! time since the first set; without one the link runs as fast as the autopilot answers.
 //!
-//! The pure parts, [`sensor_messages`] and [`parse_actuators`], are separate from the
-//! socket loop [`run_link`], which takes its socket from the caller.
+//! GPS, pressures, temperatures, flow, load cell and inclinometer in a set come from
+//! [`SensorModel::measure`] (noise and bias as configured), never the truth; only
+//! `HIL_STATE_QUATERNION` carries the truth ([`contract_set`]).
+//!
+//! The conversion [`contract_set`] is pure and separate from the socket loop
+//! [`run_link`], which takes its socket from the caller.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::ardupilotmega::{
-    HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, HilSensorUpdatedFlags, MavMessage,
-    NAMED_VALUE_FLOAT_DATA,
-};
-use mavlink::{MavHeader, MavlinkVersion};
+use balloon_hil::dialect::MavMessage;
+use balloon_hil::{SensorSet, TruthState};
 use nalgebra::UnitQuaternion;
 
-use crate::atmosphere::Atmosphere;
 use crate::model::{Actuators, Outputs, Phase};
 use crate::sensors::{SensorModel, SensorReadings};
 use crate::sim::Simulator;
 
-/// System id of the simulator's frames.
-pub const SYSTEM_ID: u8 = 1;
-/// Component id of the simulator's frames: 51 (`MAV_COMP_ID_USER27`).
-pub const COMPONENT_ID: u8 = 51;
-/// The autopilot's HIL port.
-pub const DEFAULT_PORT: u16 = 4560;
+pub use balloon_hil::{COMPONENT_ID, DEFAULT_PORT, SYSTEM_ID};
+
 /// Wall time after which an unanswered set is sent again.
 pub const RESEND_AFTER: Duration = Duration::from_millis(500);
-/// `controls[1]` at or above this releases the launch hold.
-pub const RELEASE_THRESHOLD: f32 = 0.5;
-/// `HIL_SENSOR.fields_updated`: abs_pressure | diff_pressure | pressure_alt | temperature.
-pub const SENSOR_FIELDS: u32 = 0x200 | 0x400 | 0x800 | 0x1000;
 
-/// Names of the `NAMED_VALUE_FLOAT`s, in the order sent.
-pub const NAME_HELIUM_TEMPERATURE: &str = "SIM_THE";
-pub const NAME_AIR_TEMPERATURE: &str = "SIM_TAIR";
-pub const NAME_BLOWER_FLOW: &str = "SIM_FLOW";
-pub const NAME_CABLE_TENSION: &str = "SIM_TENS";
-pub const NAME_POD_THETA: &str = "SIM_PODT";
-pub const NAME_POD_PHI: &str = "SIM_PODP";
-
-/// Sim time in microseconds, as `HIL_SENSOR.time_usec` carries it.
-pub fn time_usec(time_s: f64) -> u64 {
-    (time_s * 1e6).round().max(0.0) as u64
-}
-
-fn cm_i16(v_mps: f64) -> i16 {
-    (v_mps * 100.0)
-        .round()
-        .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
-}
-
-fn deg_e7(deg: f64) -> i32 {
-    (deg * 1e7)
-        .round()
-        .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
-}
-
-fn mm_i32(m: f64) -> i32 {
-    (m * 1000.0)
-        .round()
-        .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
-}
-
-fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
-    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
-        time_boot_ms: time_ms,
-        value: value as f32,
-        name: name.into(),
-    })
-}
-
-/// One set of messages for the instant of `out` and `readings`, in the order they are
-/// sent: `NAMED_VALUE_FLOAT` x6, `HIL_GPS`, `HIL_STATE_QUATERNION`, `HIL_SENSOR` (last).
-pub fn sensor_messages(out: &Outputs, readings: &SensorReadings) -> Vec<MavMessage> {
-    let t_us = time_usec(out.time_s);
-    let t_ms = (t_us / 1000) as u32; // wraps after 49.7 days, as time_boot_ms does
+/// The contract's view of one instant: the readings as the [`SensorSet`] (the sensor
+/// model's, with noise), the truth as the [`TruthState`] (attitude as a quaternion from the
+/// model's roll, pitch, yaw; position as the sensor model's noise-free lat/lon).
+pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, TruthState) {
     let r = readings;
-
-    let [vn, ve, vd] = r.gps_velocity_ned_mps;
-    let ground_speed = vn.hypot(ve);
-    let cog = if ground_speed >= 0.1 {
-        let deg = ve.atan2(vn).to_degrees().rem_euclid(360.0);
-        ((deg * 100.0).round() as u16) % 36_000
-    } else {
-        u16::MAX
+    let sensors = SensorSet {
+        time_us: balloon_hil::time_usec(out.time_s),
+        static_pressure_pa: r.static_pressure_pa,
+        dp_pa: r.dp_pa,
+        ambient_temperature_k: r.ambient_temperature_k,
+        helium_temperature_k: r.helium_temperature_k,
+        air_temperature_k: r.air_temperature_k,
+        blower_flow_kgs: r.blower_flow_kgs,
+        cable_tension_n: r.cable_tension_n,
+        pod_theta_rad: r.pod_theta_rad,
+        pod_phi_rad: r.pod_phi_rad,
+        latitude_deg: r.latitude_deg,
+        longitude_deg: r.longitude_deg,
+        gps_altitude_m: r.gps_altitude_m,
+        gps_velocity_ned_mps: r.gps_velocity_ned_mps,
     };
-    let gps = HIL_GPS_DATA {
-        time_usec: t_us,
-        lat: deg_e7(r.latitude_deg),
-        lon: deg_e7(r.longitude_deg),
-        alt: mm_i32(r.gps_altitude_m),
-        eph: 100,
-        epv: 100,
-        vel: (ground_speed * 100.0).round().clamp(0.0, 65_534.0) as u16,
-        vn: cm_i16(vn),
-        ve: cm_i16(ve),
-        vd: cm_i16(vd),
-        cog,
-        fix_type: 3,
-        satellites_visible: 12,
-        id: 0,
-        yaw: 0,
-    };
-
     let [roll, pitch, yaw] = out.attitude_rpy_rad;
     let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
-    let [tvn, tve, tvd] = out.velocity_ned_mps;
-    let state = HIL_STATE_QUATERNION_DATA {
-        time_usec: t_us,
-        attitude_quaternion: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
-        rollspeed: out.body_rates_rps[0] as f32,
-        pitchspeed: out.body_rates_rps[1] as f32,
-        yawspeed: out.body_rates_rps[2] as f32,
-        lat: deg_e7(r.latitude_deg),
-        lon: deg_e7(r.longitude_deg),
-        alt: mm_i32(out.altitude_m),
-        vx: cm_i16(tvn),
-        vy: cm_i16(tve),
-        vz: cm_i16(tvd),
-        ind_airspeed: 0,
-        true_airspeed: 0,
-        xacc: 0,
-        yacc: 0,
-        zacc: 0,
+    let truth = TruthState {
+        attitude_quaternion_wxyz: [q.w, q.i, q.j, q.k],
+        body_rates_rps: out.body_rates_rps,
+        altitude_m: out.altitude_m,
+        velocity_ned_mps: out.velocity_ned_mps,
+        latitude_deg: r.latitude_deg,
+        longitude_deg: r.longitude_deg,
     };
-
-    let sensor = HIL_SENSOR_DATA {
-        time_usec: t_us,
-        xacc: 0.0,
-        yacc: 0.0,
-        zacc: 0.0,
-        xgyro: 0.0,
-        ygyro: 0.0,
-        zgyro: 0.0,
-        xmag: 0.0,
-        ymag: 0.0,
-        zmag: 0.0,
-        abs_pressure: (r.static_pressure_pa / 100.0) as f32,
-        diff_pressure: (r.dp_pa / 100.0) as f32,
-        pressure_alt: Atmosphere::standard().altitude_for_pressure_m(r.static_pressure_pa) as f32,
-        temperature: (r.ambient_temperature_k - 273.15) as f32,
-        // Not `Default`: the generated bitflags default to their first flag (XACC).
-        fields_updated: HilSensorUpdatedFlags::from_bits_truncate(SENSOR_FIELDS),
-        id: 0,
-    };
-
-    vec![
-        named(t_ms, NAME_HELIUM_TEMPERATURE, r.helium_temperature_k),
-        named(t_ms, NAME_AIR_TEMPERATURE, r.air_temperature_k),
-        named(t_ms, NAME_BLOWER_FLOW, r.blower_flow_kgs),
-        named(t_ms, NAME_CABLE_TENSION, r.cable_tension_n),
-        named(t_ms, NAME_POD_THETA, r.pod_theta_rad),
-        named(t_ms, NAME_POD_PHI, r.pod_phi_rad),
-        MavMessage::HIL_GPS(gps),
-        MavMessage::HIL_STATE_QUATERNION(state),
-        MavMessage::HIL_SENSOR(sensor),
-    ]
+    (sensors, truth)
 }
 
-/// The command in an autopilot answer: `(time_usec answered, actuators, release)`, or
-/// `None` if `msg` is not `HIL_ACTUATOR_CONTROLS`. `controls[0]` is the blower command in
-/// kg/s (a non-finite value reads as 0); `release` is `controls[1] >= 0.5`.
-pub fn parse_actuators(msg: &MavMessage) -> Option<(u64, Actuators, bool)> {
-    match msg {
-        MavMessage::HIL_ACTUATOR_CONTROLS(c) => {
-            let cmd = f64::from(c.controls[0]);
+/// The answer to the set of `time_us` in one datagram, as the model's actuators and the
+/// release flag; `None` if the datagram holds no such answer.
+fn answer_in(datagram: &[u8], time_us: u64) -> Option<(Actuators, bool)> {
+    balloon_hil::decode_datagram(datagram)
+        .iter()
+        .filter_map(balloon_hil::parse_actuators)
+        .find(|c| c.time_us == time_us)
+        .map(|c| {
             let actuators = Actuators {
-                blower_cmd_kgs: if cmd.is_finite() { cmd } else { 0.0 },
+                blower_cmd_kgs: c.blower_cmd_kgs,
             };
-            Some((c.time_usec, actuators, c.controls[1] >= RELEASE_THRESHOLD))
-        }
-        _ => None,
-    }
-}
-
-/// Every message in one datagram, MAVLink 1 or 2 (ardupilotmega), in order. Bytes that do
-/// not make a valid frame are skipped; this never panics.
-pub fn decode_datagram(bytes: &[u8]) -> Vec<MavMessage> {
-    let mut reader = mavlink::MavlinkReader::new(bytes);
-    let mut msgs = Vec::new();
-    // Each successful read consumes at least one frame; the reader ends with an error
-    // (end of input) once no further valid frame starts in the rest.
-    while let Ok((_, msg)) = reader.read_any_message::<MavMessage>() {
-        msgs.push(msg);
-        if msgs.len() > bytes.len() {
-            break; // cannot happen; a guard against a reader that does not consume
-        }
-    }
-    msgs
-}
-
-/// One message as a MAVLink 2 frame from the simulator's identity.
-pub fn encode(msg: &MavMessage, sequence: u8) -> Vec<u8> {
-    let header = MavHeader {
-        system_id: u32::from(SYSTEM_ID),
-        component_id: COMPONENT_ID,
-        sequence,
-    };
-    let mut buf = Vec::with_capacity(300);
-    // Writing into a Vec cannot fail.
-    mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg)
-        .expect("writing a MAVLink frame into a Vec");
-    buf
+            (actuators, c.release)
+        })
 }
 
 /// How the link runs.
@@ -337,11 +165,7 @@ struct Sender<'a> {
 impl Sender<'_> {
     /// Sends the set's frames back to back in one datagram (one system call each way).
     fn send_set(&mut self, set: &[MavMessage]) -> Result<(), LinkError> {
-        let mut datagram = Vec::with_capacity(512);
-        for msg in set {
-            datagram.extend_from_slice(&encode(msg, self.sequence));
-            self.sequence = self.sequence.wrapping_add(1);
-        }
+        let datagram = balloon_hil::encode_set(set, &mut self.sequence);
         match self.socket.send_to(&datagram, self.peer) {
             Ok(_) => Ok(()),
             // An ICMP "port unreachable" from an earlier datagram (the autopilot is not up
@@ -458,8 +282,9 @@ pub fn run_link(
 
         let out = sim.outputs();
         let readings = sensors.measure(&out);
-        let set = sensor_messages(&out, &readings);
-        let t_us = time_usec(out.time_s);
+        let (sensor_set, truth) = contract_set(&out, &readings);
+        let set = balloon_hil::sensor_messages(&sensor_set, &truth);
+        let t_us = sensor_set.time_us;
         sender.send_set(&set)?;
         let mut deadline = Instant::now() + opts.resend_after;
 
@@ -486,11 +311,7 @@ pub fn run_link(
                 Err(e) if is_transient(&e) => continue,
                 Err(e) => return Err(LinkError::Receive(e)),
             };
-            let found = decode_datagram(&buf[..n])
-                .iter()
-                .filter_map(parse_actuators)
-                .find(|(t, _, _)| *t == t_us);
-            match found {
+            match answer_in(&buf[..n], t_us) {
                 Some(a) => break a,
                 None => summary.ignored += 1,
             }
@@ -503,7 +324,7 @@ pub fn run_link(
             waiting = false;
         }
         summary.sets += 1;
-        let (_, actuators, release) = answer;
+        let (actuators, release) = answer;
         sim.set_actuators(actuators);
         if release && summary.released_at_s.is_none() {
             sim.release();
@@ -528,9 +349,6 @@ pub fn run_link(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use mavlink::dialects::ardupilotmega::{
-        HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags, MavModeFlag,
-    };
 
     fn instant() -> (Outputs, SensorReadings) {
         let cfg = Config::default();
@@ -546,44 +364,36 @@ mod tests {
     }
 
     #[test]
-    fn a_set_is_three_named_values_gps_state_and_sensor_last() {
+    fn a_set_carries_the_readings_and_only_the_state_message_the_truth() {
         let (out, r) = instant();
-        let set = sensor_messages(&out, &r);
-        let ids: Vec<u32> = set.iter().map(mavlink::Message::message_id).collect();
-        assert_eq!(ids, [251, 251, 251, 251, 251, 251, 113, 115, 107]);
-        let t_us = time_usec(out.time_s);
-        assert_eq!(t_us, 12_300_000);
-
-        let names: Vec<(String, f32, u32)> = set[..6]
-            .iter()
-            .map(|m| match m {
-                MavMessage::NAMED_VALUE_FLOAT(n) => (
-                    n.name.to_str().unwrap().trim_end_matches('\0').to_string(),
-                    n.value,
-                    n.time_boot_ms,
-                ),
-                _ => unreachable!(),
-            })
-            .collect();
+        let (s, truth) = contract_set(&out, &r);
+        assert_eq!(s.time_us, 12_300_000);
         assert_eq!(
-            names[0],
-            ("SIM_THE".into(), r.helium_temperature_k as f32, 12_300)
+            (s.static_pressure_pa, s.dp_pa, s.ambient_temperature_k),
+            (r.static_pressure_pa, r.dp_pa, r.ambient_temperature_k)
         );
         assert_eq!(
-            names[1],
-            ("SIM_TAIR".into(), r.air_temperature_k as f32, 12_300)
+            (
+                s.helium_temperature_k,
+                s.air_temperature_k,
+                s.blower_flow_kgs
+            ),
+            (
+                r.helium_temperature_k,
+                r.air_temperature_k,
+                r.blower_flow_kgs
+            )
         );
         assert_eq!(
-            names[2],
-            ("SIM_FLOW".into(), r.blower_flow_kgs as f32, 12_300)
+            (s.cable_tension_n, s.pod_theta_rad, s.pod_phi_rad),
+            (r.cable_tension_n, r.pod_theta_rad, r.pod_phi_rad)
         );
+        assert_eq!(
+            (s.latitude_deg, s.longitude_deg, s.gps_altitude_m),
+            (r.latitude_deg, r.longitude_deg, r.gps_altitude_m)
+        );
+        assert_eq!(s.gps_velocity_ned_mps, r.gps_velocity_ned_mps);
         assert!(r.blower_flow_kgs > 0.15, "{}", r.blower_flow_kgs);
-        assert_eq!(
-            names[3],
-            ("SIM_TENS".into(), r.cable_tension_n as f32, 12_300)
-        );
-        assert_eq!(names[4].0, "SIM_PODT");
-        assert_eq!(names[5], ("SIM_PODP".into(), r.pod_phi_rad as f32, 12_300));
         // A load cell reads roughly the pod's weight (30 kg) with noise, not the truth.
         assert!(
             (250.0..350.0).contains(&r.cable_tension_n),
@@ -591,125 +401,60 @@ mod tests {
             r.cable_tension_n
         );
         assert_ne!(r.cable_tension_n, out.cable_tension_n);
+        assert_ne!(s.static_pressure_pa, out.ambient.pressure_pa);
+        assert!(r.gps_velocity_ned_mps[2] < -1.0, "rising");
 
-        let MavMessage::HIL_SENSOR(s) = &set[8] else {
+        assert_eq!(truth.altitude_m, out.altitude_m);
+        assert_eq!(truth.velocity_ned_mps, out.velocity_ned_mps);
+        assert_eq!(truth.body_rates_rps, out.body_rates_rps);
+        assert_eq!(
+            (truth.latitude_deg, truth.longitude_deg),
+            (r.latitude_deg, r.longitude_deg)
+        );
+        let n: f64 = truth.attitude_quaternion_wxyz.iter().map(|c| c * c).sum();
+        assert!((n - 1.0).abs() < 1e-12);
+        // The quaternion says the model's attitude, in the contract's Euler convention.
+        let rpy = balloon_hil::euler_rpy_rad(truth.attitude_quaternion_wxyz.map(|c| c as f32));
+        for (got, want) in rpy.iter().zip(out.attitude_rpy_rad) {
+            assert!((f64::from(*got) - want).abs() < 1e-6, "{rpy:?} vs {want}");
+        }
+
+        // The standard altitude of the noisy static pressure is near the true altitude.
+        let set = balloon_hil::sensor_messages(&s, &truth);
+        let MavMessage::HIL_SENSOR(h) = &set[8] else {
             panic!()
         };
-        assert_eq!(s.time_usec, t_us);
-        assert_eq!(s.abs_pressure, (r.static_pressure_pa / 100.0) as f32);
-        assert_eq!(s.diff_pressure, (r.dp_pa / 100.0) as f32);
-        assert_eq!(s.temperature, (r.ambient_temperature_k - 273.15) as f32);
-        assert_eq!(s.fields_updated.bits(), 0x1E00);
-        assert_eq!(s.id, 0);
-        // Noisy readings, not truth.
-        assert_ne!(f64::from(s.abs_pressure), out.ambient.pressure_pa / 100.0);
-        let alt = f64::from(s.pressure_alt);
+        let alt = f64::from(h.pressure_alt);
         assert!(
             (alt - out.altitude_m).abs() < 5.0,
             "{alt} vs {}",
             out.altitude_m
         );
-
-        let MavMessage::HIL_GPS(g) = &set[6] else {
-            panic!()
-        };
-        assert_eq!(
-            (g.time_usec, g.fix_type, g.satellites_visible),
-            (t_us, 3, 12)
-        );
-        assert_eq!((g.eph, g.epv), (100, 100));
-        assert_eq!(g.alt, (r.gps_altitude_m * 1000.0).round() as i32);
-        assert_eq!(g.vd, (r.gps_velocity_ned_mps[2] * 100.0).round() as i16);
-        assert_eq!(g.lat, (r.latitude_deg * 1e7).round() as i32);
-        assert!(g.vd < -100, "rising: {}", g.vd);
-
-        let MavMessage::HIL_STATE_QUATERNION(q) = &set[7] else {
-            panic!()
-        };
-        assert_eq!(q.alt, (out.altitude_m * 1000.0).round() as i32);
-        assert_eq!(q.vz, (out.velocity_ned_mps[2] * 100.0).round() as i16);
-        let n: f32 = q.attitude_quaternion.iter().map(|c| c * c).sum();
-        assert!((n - 1.0).abs() < 1e-5);
     }
 
     #[test]
-    fn frames_round_trip_as_mavlink2_from_the_sim_identity() {
-        let (out, r) = instant();
-        for (i, msg) in sensor_messages(&out, &r).iter().enumerate() {
-            let bytes = encode(msg, i as u8);
-            assert_eq!(bytes[0], 0xFD, "MAVLink 2");
-            assert_eq!((bytes[4], bytes[5], bytes[6]), (i as u8, 1, 51));
-            assert_eq!(decode_datagram(&bytes), vec![msg.clone()]);
-        }
-    }
-
-    fn controls(t: u64, c0: f32, c1: f32) -> MavMessage {
-        let mut controls = [0.0f32; 16];
-        controls[0] = c0;
-        controls[1] = c1;
-        MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
-            time_usec: t,
-            flags: HilActuatorControlsFlags::empty(),
-            controls,
-            mode: MavModeFlag::empty(),
-        })
-    }
-
-    #[test]
-    fn actuator_controls_parse_in_si_units() {
-        assert_eq!(
-            parse_actuators(&controls(5, 0.1, 1.0)),
-            Some((
-                5,
-                Actuators {
-                    blower_cmd_kgs: f64::from(0.1f32)
+    fn only_the_answer_for_the_awaited_time_counts() {
+        use balloon_hil::dialect::MavModeFlag;
+        use balloon_hil::{ActuatorCommand, actuator_message, encode_set};
+        let answer = |time_us, blower_cmd_kgs, release| {
+            actuator_message(
+                &ActuatorCommand {
+                    time_us,
+                    blower_cmd_kgs,
+                    release,
                 },
-                true
-            ))
-        );
-        assert_eq!(
-            parse_actuators(&controls(7, -0.3, 0.0)).map(|(t, a, r)| (t, a.blower_cmd_kgs, r)),
-            Some((7, f64::from(-0.3f32), false))
-        );
-        assert_eq!(
-            parse_actuators(&controls(7, f32::NAN, 0.4)).map(|(_, a, r)| (a.blower_cmd_kgs, r)),
-            Some((0.0, false))
-        );
-        let (out, r) = instant();
-        assert!(
-            sensor_messages(&out, &r)
-                .iter()
-                .all(|m| parse_actuators(m).is_none())
-        );
-    }
-
-    #[test]
-    fn datagrams_decode_v1_and_v2_and_ignore_garbage() {
-        let msg = controls(42, 0.25, 1.0);
-        let header = MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: 9,
+                MavModeFlag::empty(),
+            )
         };
-        let mut v1 = Vec::new();
-        mavlink::write_versioned_msg(&mut v1, MavlinkVersion::V1, header, &msg).unwrap();
-        assert_eq!(v1[0], 0xFE);
-        assert_eq!(decode_datagram(&v1), vec![msg.clone()]);
-
-        let v2 = encode(&msg, 3);
-        let mut mixed = b"\xfd\x01garbage".to_vec();
-        mixed.extend_from_slice(&v2);
-        mixed.extend_from_slice(&[0xFE, 0x00, 0xFF]);
-        assert_eq!(decode_datagram(&mixed), vec![msg.clone()]);
-
-        let mut bad_crc = v2.clone();
-        let last = bad_crc.len() - 1;
-        bad_crc[last] ^= 0xFF;
-        assert!(decode_datagram(&bad_crc).is_empty());
-        for n in 0..v2.len() {
-            assert!(decode_datagram(&v2[..n]).is_empty());
-        }
-        assert!(decode_datagram(&[]).is_empty());
-        assert!(decode_datagram(&[0xFD; 600]).is_empty());
+        let mut sequence = 0;
+        let datagram = encode_set(
+            &[answer(100, 0.3, false), answer(200, -0.1, true)],
+            &mut sequence,
+        );
+        let (a, release) = answer_in(&datagram, 200).unwrap();
+        assert_eq!((a.blower_cmd_kgs, release), (f64::from(-0.1f32), true));
+        assert_eq!(answer_in(&datagram, 100).map(|(_, r)| r), Some(false));
+        assert!(answer_in(&datagram, 300).is_none());
+        assert!(answer_in(b"garbage", 200).is_none());
     }
 }

@@ -13,7 +13,8 @@
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
-//!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`).
+//!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`); the wire contract itself is the
+//!   `balloon-hil` crate's.
 //! - [`table1`]: the paper's Table 1 recomputed from first principles.
 //!
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.

@@ -5,7 +5,7 @@
 //! - `table1`: the paper's Table 1 recomputed (markdown).
 //! - `link [--connect HOST:PORT] [--speed X|max] [--duration T] [--out FILE.csv]`: the
 //!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
-//!   `balloon_sim::hil` for the wire contract).
+//!   `balloon_hil` for the wire contract, `balloon_sim::hil` for the lockstep).
 //!
 //! Exit codes: 0 success, 2 invalid configuration or arguments, 1 other failures.
 

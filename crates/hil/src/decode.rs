@@ -1,0 +1,520 @@
+//! Frames to messages, messages to domain types: the simulator's reading of an answer
+//! ([`parse_actuators`]) and the vehicle's receiver ([`SetAssembler`]).
+//!
+//! The vehicle-side values are computed exactly as the vehicle computed them before this
+//! crate existed (`f64::from(abs_pressure) * 100.0`, `f64::from(temperature) + 273.15`,
+//! `time_usec as f64 / 1e6`, ...), so moving the vehicle onto the assembler changes no
+//! flight.
+
+use crate::dialect::{HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MavMessage};
+use crate::wire::euler_rpy_rad;
+use crate::{
+    ActuatorCommand, CONTROL_BLOWER, CONTROL_RELEASE, NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW,
+    NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE, NAME_POD_PHI, NAME_POD_THETA, RELEASE_THRESHOLD,
+};
+
+/// Every message in one datagram, MAVLink 1 or 2 (ardupilotmega), in order. Bytes that do
+/// not make a valid frame are skipped; this never panics.
+pub fn decode_datagram(bytes: &[u8]) -> Vec<MavMessage> {
+    let mut reader = mavlink::MavlinkReader::new(bytes);
+    let mut msgs = Vec::new();
+    // Each successful read consumes at least one frame; the reader ends with an error
+    // (end of input) once no further valid frame starts in the rest.
+    while let Ok((_, msg)) = reader.read_any_message::<MavMessage>() {
+        msgs.push(msg);
+        if msgs.len() > bytes.len() {
+            break; // cannot happen; a guard against a reader that does not consume
+        }
+    }
+    msgs
+}
+
+/// The command in an autopilot answer, or `None` if `msg` is not `HIL_ACTUATOR_CONTROLS`.
+/// `controls[0]` is the blower command in kg/s (a non-finite value reads as 0);
+/// `release` is `controls[1] >= RELEASE_THRESHOLD` (a NaN does not release).
+pub fn parse_actuators(msg: &MavMessage) -> Option<ActuatorCommand> {
+    match msg {
+        MavMessage::HIL_ACTUATOR_CONTROLS(c) => {
+            let cmd = f64::from(c.controls[CONTROL_BLOWER]);
+            Some(ActuatorCommand {
+                time_us: c.time_usec,
+                blower_cmd_kgs: if cmd.is_finite() { cmd } else { 0.0 },
+                release: c.controls[CONTROL_RELEASE] >= RELEASE_THRESHOLD,
+            })
+        }
+        _ => None,
+    }
+}
+
+/// The latest `HIL_GPS`, as received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpsReading {
+    /// `alt` / 1000: m AMSL.
+    pub altitude_m: f64,
+    /// `vd` / 100: m/s, positive down.
+    pub velocity_down_mps: f64,
+    /// Latitude, degE7, as on the wire.
+    pub lat_e7: i32,
+    /// Longitude, degE7, as on the wire.
+    pub lon_e7: i32,
+    /// North velocity, cm/s, as on the wire.
+    pub vn_cms: i16,
+    /// East velocity, cm/s, as on the wire.
+    pub ve_cms: i16,
+    /// Down velocity, cm/s, as on the wire.
+    pub vd_cms: i16,
+}
+
+impl GpsReading {
+    fn from_wire(d: &HIL_GPS_DATA) -> Self {
+        Self {
+            altitude_m: f64::from(d.alt) / 1000.0,
+            velocity_down_mps: f64::from(d.vd) / 100.0,
+            lat_e7: d.lat,
+            lon_e7: d.lon,
+            vn_cms: d.vn,
+            ve_cms: d.ve,
+            vd_cms: d.vd,
+        }
+    }
+
+    /// Latitude, deg.
+    pub fn latitude_deg(&self) -> f64 {
+        f64::from(self.lat_e7) / 1e7
+    }
+
+    /// Longitude, deg.
+    pub fn longitude_deg(&self) -> f64 {
+        f64::from(self.lon_e7) / 1e7
+    }
+
+    /// Velocity, m/s NED.
+    pub fn velocity_ned_mps(&self) -> [f64; 3] {
+        [self.vn_cms, self.ve_cms, self.vd_cms].map(|v| f64::from(v) / 100.0)
+    }
+}
+
+/// The latest `HIL_STATE_QUATERNION` (truth, display only), as received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthReading {
+    /// Attitude quaternion (w, x, y, z), body FRD to NED, as on the wire.
+    pub attitude_quaternion_wxyz: [f32; 4],
+    /// Roll, pitch, yaw of that quaternion, rad ([`euler_rpy_rad`]).
+    pub attitude_rpy_rad: [f32; 3],
+    /// Body rates (roll, pitch, yaw), rad/s, as on the wire.
+    pub body_rates_rps: [f32; 3],
+    /// `alt` / 1000: m AMSL.
+    pub altitude_m: f64,
+    /// `vx`/`vy`/`vz` / 100: m/s NED.
+    pub velocity_ned_mps: [f64; 3],
+}
+
+impl TruthReading {
+    fn from_wire(d: &HIL_STATE_QUATERNION_DATA) -> Self {
+        Self {
+            attitude_quaternion_wxyz: d.attitude_quaternion,
+            attitude_rpy_rad: euler_rpy_rad(d.attitude_quaternion),
+            body_rates_rps: [d.rollspeed, d.pitchspeed, d.yawspeed],
+            altitude_m: f64::from(d.alt) / 1000.0,
+            velocity_ned_mps: [d.vx, d.vy, d.vz].map(|v| f64::from(v) / 100.0),
+        }
+    }
+}
+
+/// The latest value of every message of a set that is not `HIL_SENSOR`, `None` until the
+/// first one arrives. Values are kept until a newer one replaces them (never cleared).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LatestReadings {
+    /// `SIM_THE`, K.
+    pub helium_temperature_k: Option<f64>,
+    /// `SIM_TAIR`, K.
+    pub air_temperature_k: Option<f64>,
+    /// `SIM_FLOW`, kg/s, positive into the ballonet.
+    pub blower_flow_kgs: Option<f64>,
+    /// `SIM_TENS`, N.
+    pub cable_tension_n: Option<f64>,
+    /// `SIM_PODT`, rad.
+    pub pod_theta_rad: Option<f64>,
+    /// `SIM_PODP`, rad.
+    pub pod_phi_rad: Option<f64>,
+    /// `HIL_GPS`.
+    pub gps: Option<GpsReading>,
+    /// `HIL_STATE_QUATERNION`.
+    pub truth: Option<TruthReading>,
+}
+
+/// One complete set as the vehicle uses it: the `HIL_SENSOR` that completed it, in SI
+/// units, with the latest of the other messages.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReceivedSet {
+    /// `HIL_SENSOR.time_usec`, us: echo it in the answer.
+    pub time_usec: u64,
+    /// `time_usec as f64 / 1e6`: sim time, s (the vehicle's clock).
+    pub time_s: f64,
+    /// `abs_pressure * 100`: ambient static pressure, Pa.
+    pub static_pressure_pa: f64,
+    /// `diff_pressure * 100`: envelope internal minus ambient pressure, Pa.
+    pub dp_pa: f64,
+    /// `temperature + 273.15`: ambient temperature, K.
+    pub ambient_temperature_k: f64,
+    /// `pressure_alt`: standard-atmosphere altitude of the static pressure, m.
+    pub pressure_altitude_m: f64,
+    /// `SIM_THE`, K.
+    pub helium_temperature_k: f64,
+    /// `SIM_TAIR`, K.
+    pub air_temperature_k: f64,
+    /// `SIM_FLOW`, kg/s, positive into the ballonet.
+    pub blower_flow_kgs: f64,
+    /// `SIM_TENS`, N (optional: display only).
+    pub cable_tension_n: Option<f64>,
+    /// `SIM_PODT`, rad (optional: display only).
+    pub pod_theta_rad: Option<f64>,
+    /// `SIM_PODP`, rad (optional: display only).
+    pub pod_phi_rad: Option<f64>,
+    /// The latest `HIL_GPS` (required): `gps.altitude_m` and `gps.velocity_down_mps` are the
+    /// GNSS altitude and vertical speed the estimator takes.
+    pub gps: GpsReading,
+    /// The latest `HIL_STATE_QUATERNION` (optional: display only).
+    pub truth: Option<TruthReading>,
+}
+
+/// The vehicle's receiver of sets: feed it every message from the simulator link in
+/// arrival order ([`push`](Self::push)); it keeps the latest `NAMED_VALUE_FLOAT`s,
+/// `HIL_GPS` and `HIL_STATE_QUATERNION`, and yields a [`ReceivedSet`] on each `HIL_SENSOR`
+/// once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` have arrived. Before that a
+/// `HIL_SENSOR` yields `None` (an incomplete set: wait for the next).
+///
+/// Unknown `NAMED_VALUE_FLOAT` names and other messages are ignored.
+#[derive(Debug, Clone, Default)]
+pub struct SetAssembler {
+    latest: LatestReadings,
+}
+
+impl SetAssembler {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Takes one message; `Some` when it is a `HIL_SENSOR` that completes a set.
+    pub fn push(&mut self, msg: &MavMessage) -> Option<ReceivedSet> {
+        let x = &mut self.latest;
+        match msg {
+            MavMessage::NAMED_VALUE_FLOAT(d) => {
+                // A name that is not UTF-8 reads as "" (ignored).
+                let name = d.name.to_str().unwrap_or("").trim_end_matches('\0');
+                let slot = match name {
+                    NAME_HELIUM_TEMPERATURE => &mut x.helium_temperature_k,
+                    NAME_AIR_TEMPERATURE => &mut x.air_temperature_k,
+                    NAME_BLOWER_FLOW => &mut x.blower_flow_kgs,
+                    NAME_CABLE_TENSION => &mut x.cable_tension_n,
+                    NAME_POD_THETA => &mut x.pod_theta_rad,
+                    NAME_POD_PHI => &mut x.pod_phi_rad,
+                    _ => return None,
+                };
+                *slot = Some(f64::from(d.value));
+                None
+            }
+            MavMessage::HIL_GPS(d) => {
+                x.gps = Some(GpsReading::from_wire(d));
+                None
+            }
+            MavMessage::HIL_STATE_QUATERNION(d) => {
+                x.truth = Some(TruthReading::from_wire(d));
+                None
+            }
+            MavMessage::HIL_SENSOR(d) => self.complete(d),
+            _ => None,
+        }
+    }
+
+    fn complete(&self, d: &HIL_SENSOR_DATA) -> Option<ReceivedSet> {
+        let x = &self.latest;
+        let (Some(he), Some(air), Some(flow), Some(gps)) = (
+            x.helium_temperature_k,
+            x.air_temperature_k,
+            x.blower_flow_kgs,
+            x.gps,
+        ) else {
+            return None;
+        };
+        Some(ReceivedSet {
+            time_usec: d.time_usec,
+            time_s: d.time_usec as f64 / 1e6,
+            static_pressure_pa: f64::from(d.abs_pressure) * 100.0,
+            dp_pa: f64::from(d.diff_pressure) * 100.0,
+            ambient_temperature_k: f64::from(d.temperature) + 273.15,
+            pressure_altitude_m: f64::from(d.pressure_alt),
+            helium_temperature_k: he,
+            air_temperature_k: air,
+            blower_flow_kgs: flow,
+            cable_tension_n: x.cable_tension_n,
+            pod_theta_rad: x.pod_theta_rad,
+            pod_phi_rad: x.pod_phi_rad,
+            gps,
+            truth: x.truth,
+        })
+    }
+
+    /// The latest value of every other message so far (for telemetry between sets).
+    pub fn latest(&self) -> &LatestReadings {
+        &self.latest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dialect::{
+        HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags, MavModeFlag, NAMED_VALUE_FLOAT_DATA,
+    };
+    use crate::{encode_frame, fixture, sensor_messages};
+    use mavlink::{MavHeader, MavlinkVersion};
+
+    fn controls(t: u64, c0: f32, c1: f32) -> MavMessage {
+        let mut controls = [0.0f32; 16];
+        controls[0] = c0;
+        controls[1] = c1;
+        MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+            time_usec: t,
+            flags: HilActuatorControlsFlags::empty(),
+            controls,
+            mode: MavModeFlag::empty(),
+        })
+    }
+
+    fn command(time_us: u64, blower_cmd_kgs: f64, release: bool) -> Option<ActuatorCommand> {
+        Some(ActuatorCommand {
+            time_us,
+            blower_cmd_kgs,
+            release,
+        })
+    }
+
+    #[test]
+    fn actuator_controls_parse_in_si_units() {
+        assert_eq!(
+            parse_actuators(&controls(5, 0.1, 1.0)),
+            command(5, f64::from(0.1f32), true)
+        );
+        assert_eq!(
+            parse_actuators(&controls(7, -0.3, 0.0)),
+            command(7, f64::from(-0.3f32), false)
+        );
+        let (r, truth) = fixture::instant();
+        assert!(
+            sensor_messages(&r, &truth)
+                .iter()
+                .all(|m| parse_actuators(m).is_none())
+        );
+    }
+
+    #[test]
+    fn a_non_finite_blower_command_reads_as_zero() {
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            assert_eq!(
+                parse_actuators(&controls(9, bad, 1.0)),
+                command(9, 0.0, true),
+                "{bad}"
+            );
+        }
+        // Large but finite commands pass: the model clamps them to the blower's limit.
+        assert_eq!(
+            parse_actuators(&controls(9, f32::MAX, 0.0)),
+            command(9, f64::from(f32::MAX), false)
+        );
+    }
+
+    #[test]
+    fn release_is_at_or_above_one_half() {
+        let release = |c1: f32| parse_actuators(&controls(1, 0.0, c1)).unwrap().release;
+        assert!(release(RELEASE_THRESHOLD));
+        assert!(release(0.5));
+        assert!(release(1.0));
+        assert!(release(f32::INFINITY));
+        assert!(!release(0.499_999_97));
+        assert!(!release(0.0));
+        assert!(!release(-1.0));
+        assert!(!release(f32::NAN));
+    }
+
+    #[test]
+    fn datagrams_decode_v1_and_v2_and_ignore_garbage() {
+        let msg = controls(42, 0.25, 1.0);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 9,
+        };
+        let mut v1 = Vec::new();
+        mavlink::write_versioned_msg(&mut v1, MavlinkVersion::V1, header, &msg).unwrap();
+        assert_eq!(v1[0], 0xFE);
+        assert_eq!(decode_datagram(&v1), vec![msg.clone()]);
+
+        let v2 = encode_frame(&msg, 3);
+        let mut mixed = b"\xfd\x01garbage".to_vec();
+        mixed.extend_from_slice(&v2);
+        mixed.extend_from_slice(&[0xFE, 0x00, 0xFF]);
+        assert_eq!(decode_datagram(&mixed), vec![msg.clone()]);
+
+        let mut bad_crc = v2.clone();
+        let last = bad_crc.len() - 1;
+        bad_crc[last] ^= 0xFF;
+        assert!(decode_datagram(&bad_crc).is_empty());
+        for n in 0..v2.len() {
+            assert!(decode_datagram(&v2[..n]).is_empty());
+        }
+        assert!(decode_datagram(&[]).is_empty());
+        assert!(decode_datagram(&[0xFD; 600]).is_empty());
+    }
+
+    #[test]
+    fn a_datagram_of_several_frames_with_garbage_between_decodes_every_good_frame() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let answer = controls(12_300_000, 0.2, 1.0);
+        let mut bytes = b"junk\xfd\xfe".to_vec();
+        for (i, msg) in set.iter().enumerate() {
+            bytes.extend_from_slice(&encode_frame(msg, i as u8));
+            bytes.extend_from_slice(&[0x00, 0xFD, 0x03]); // a frame start that is not one
+        }
+        let mut corrupt = encode_frame(&answer, 20);
+        corrupt[12] ^= 0x55; // payload byte: bad CRC, skipped
+        bytes.extend_from_slice(&corrupt);
+        bytes.extend_from_slice(&encode_frame(&answer, 21));
+        bytes.extend_from_slice(b"\xfd\xff\xff trailing");
+        let mut want = set.clone();
+        want.push(answer);
+        assert_eq!(decode_datagram(&bytes), want);
+    }
+
+    fn feed(a: &mut SetAssembler, msgs: &[MavMessage]) -> Vec<ReceivedSet> {
+        msgs.iter().filter_map(|m| a.push(m)).collect()
+    }
+
+    #[test]
+    fn a_complete_set_yields_on_hil_sensor_only() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let mut a = SetAssembler::new();
+        for m in &set[..8] {
+            assert_eq!(a.push(m), None);
+        }
+        let got = a.push(&set[8]).expect("complete set");
+        assert_eq!(got.time_usec, 12_300_000);
+        assert_eq!(got.time_s, 12.3);
+        assert_eq!(
+            got.cable_tension_n,
+            Some(f64::from(r.cable_tension_n as f32))
+        );
+        assert!(got.truth.is_some());
+    }
+
+    #[test]
+    fn an_incomplete_set_yields_nothing() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        // Each required message missing in turn: SIM_THE, SIM_TAIR, SIM_FLOW, HIL_GPS.
+        for missing in [0, 1, 2, 6] {
+            let msgs: Vec<MavMessage> = set
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != missing)
+                .map(|(_, m)| m.clone())
+                .collect();
+            let mut a = SetAssembler::new();
+            assert!(feed(&mut a, &msgs).is_empty(), "without message {missing}");
+            // The next set completes it.
+            assert_eq!(feed(&mut a, &set).len(), 1);
+        }
+        // A HIL_SENSOR alone, or first, is not a set.
+        let mut a = SetAssembler::new();
+        assert_eq!(a.push(&set[8]), None);
+        assert_eq!(a.latest(), &LatestReadings::default());
+    }
+
+    #[test]
+    fn load_cell_inclinometer_and_truth_are_optional() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let required: Vec<MavMessage> = [0, 1, 2, 6, 8].map(|i| set[i].clone()).to_vec();
+        let mut a = SetAssembler::new();
+        let got = feed(&mut a, &required);
+        assert_eq!(got.len(), 1);
+        let s = got[0];
+        assert_eq!(
+            (s.cable_tension_n, s.pod_theta_rad, s.pod_phi_rad, s.truth),
+            (None, None, None, None)
+        );
+    }
+
+    #[test]
+    fn the_latest_values_are_kept_across_sets() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let mut a = SetAssembler::new();
+        assert_eq!(feed(&mut a, &set).len(), 1);
+        // Only a newer SIM_THE and a HIL_SENSOR: the rest is the previous set's.
+        let newer = MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms: 12_400,
+            value: 290.5,
+            name: "SIM_THE".into(),
+        });
+        let unknown = MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms: 12_400,
+            value: 1.0,
+            name: "SIM_XYZ".into(),
+        });
+        let got = feed(
+            &mut a,
+            &[newer, unknown, controls(1, 0.0, 0.0), set[8].clone()],
+        );
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].helium_temperature_k, 290.5);
+        assert_eq!(
+            got[0].air_temperature_k,
+            f64::from(r.air_temperature_k as f32)
+        );
+        assert_eq!(a.latest().helium_temperature_k, Some(290.5));
+        assert_eq!(a.latest().gps, Some(got[0].gps));
+    }
+
+    /// The decoded values are the vehicle's own formulas (`src/mav/server.rs` before the
+    /// contract moved), bit for bit.
+    #[test]
+    fn decoded_values_are_the_vehicles_formulas_bit_for_bit() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let mut a = SetAssembler::new();
+        let got = feed(&mut a, &set)[0];
+        let (
+            MavMessage::HIL_GPS(g),
+            MavMessage::HIL_STATE_QUATERNION(q),
+            MavMessage::HIL_SENSOR(d),
+        ) = (&set[6], &set[7], &set[8])
+        else {
+            panic!()
+        };
+        assert_eq!(got.time_s, d.time_usec as f64 / 1e6);
+        assert_eq!(got.static_pressure_pa, f64::from(d.abs_pressure) * 100.0);
+        assert_eq!(got.dp_pa, f64::from(d.diff_pressure) * 100.0);
+        assert_eq!(got.ambient_temperature_k, f64::from(d.temperature) + 273.15);
+        assert_eq!(got.gps.altitude_m, f64::from(g.alt) / 1000.0);
+        assert_eq!(got.gps.velocity_down_mps, f64::from(g.vd) / 100.0);
+        assert_eq!(
+            (
+                got.gps.lat_e7,
+                got.gps.lon_e7,
+                got.gps.vn_cms,
+                got.gps.ve_cms
+            ),
+            (g.lat, g.lon, g.vn, g.ve)
+        );
+        let t = got.truth.unwrap();
+        assert_eq!(t.body_rates_rps, [q.rollspeed, q.pitchspeed, q.yawspeed]);
+        let [w, x, y, z] = q.attitude_quaternion.map(f64::from);
+        let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+        let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+        let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+        assert_eq!(t.attitude_rpy_rad, [roll as f32, pitch as f32, yaw as f32]);
+    }
+}
