@@ -16,6 +16,18 @@
 //!   does not count as mission time, so a timed schedule resumes where it stopped.
 //! - A new mission replaces the old one only once it is complete and valid
 //!   ([`Autopilot::replace_mission`]); in MISSION mode and armed it is flown from item 0 at once.
+//! - Every sensor sample passes the sensor check ([`crate::sensor_check`]) before anything
+//!   else. A rejected sample changes nothing: not the flight clock ([`Autopilot::time_s`],
+//!   event times), not the estimate, not the control schedule; the held command stays. After
+//!   [`FAILSAFE_REJECTIONS`] rejected samples in a row the blower is stopped (sensor
+//!   failsafe, as for a lost link) until a sample is adopted again.
+//! - A new sensor session (the sensor clock restarted, e.g. a new simulator) is flown on at
+//!   once. Kept: mission and mission item, mode, arming, release, targets, parameters, the
+//!   controller's state and the ballonet air estimate. Reset: the estimator's time base and
+//!   its altitude filter (restarted from the new GNSS readings). Every stored flight time
+//!   (mission start and pause, control and protection schedules, the reach monitor) moves to
+//!   the new clock as if its first sample came right after the last one of the old session:
+//!   the gap does not count as mission time.
 
 use serde::Serialize;
 
@@ -26,6 +38,9 @@ use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
 use crate::mission::{
     Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
+};
+use crate::sensor_check::{
+    FAILSAFE_REJECTIONS, RejectionReport, SensorCheck, SensorLimits, Verdict,
 };
 use crate::vehicle::VehicleParams;
 
@@ -128,6 +143,9 @@ pub struct ActuatorCommand {
 pub struct Autopilot {
     params: VehicleParams,
     settings: Settings,
+    sensors: SensorCheck,
+    /// In the sensor failsafe (see the product rules).
+    sensor_failsafe: bool,
     estimator: Estimator,
     controller: Controller,
     protection: EnvelopeProtection,
@@ -167,6 +185,8 @@ impl Autopilot {
         Self {
             params,
             settings,
+            sensors: SensorCheck::new(SensorLimits::for_vehicle(&params)),
+            sensor_failsafe: false,
             estimator: Estimator::new(params),
             controller,
             protection: {
@@ -251,8 +271,35 @@ impl Autopilot {
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
     }
+    /// The flight clock: the time of the last adopted sensor sample, s (0 before any).
     pub fn time_s(&self) -> f64 {
         self.now_s
+    }
+
+    // ---- Sensor trust (for the vehicle: STATUSTEXT, SYS_STATUS, flight log) ----
+    /// The sensor check: counts per reason, the last rejection, the session, health per
+    /// sensor.
+    pub fn sensor_check(&self) -> &SensorCheck {
+        &self.sensors
+    }
+    /// Rejected sensor samples since the last call, at most one report per reason (count
+    /// since the last call, total, the last one): send them at the operator's rate.
+    pub fn take_sensor_rejections(&mut self) -> Vec<RejectionReport> {
+        self.sensors.take_rejections()
+    }
+    /// Every sensor trusted now (SYS_STATUS health; per sensor:
+    /// [`SensorCheck::healthy`]).
+    pub fn sensors_healthy(&self) -> bool {
+        self.sensors.all_healthy()
+    }
+    /// What the last sample was found to be: a flight log writes rows for adopted samples
+    /// only, and starts over its clock on a [`Verdict::NewSession`].
+    pub fn last_sample(&self) -> Option<Verdict> {
+        self.sensors.last_verdict()
+    }
+    /// In the sensor failsafe (blower stopped because every recent sample was rejected).
+    pub fn sensor_failsafe(&self) -> bool {
+        self.sensor_failsafe
     }
 
     fn event(&mut self, severity: u8, text: impl Into<String>) {
@@ -297,6 +344,7 @@ impl Autopilot {
         self.params = params;
         self.settings = settings;
         self.estimator.set_params(params);
+        self.sensors.set_limits(SensorLimits::for_vehicle(&params));
         if rebuild {
             self.controller = Controller::new(settings.controller, params);
             if let Controller::Paper(p) = &mut self.controller {
@@ -584,10 +632,19 @@ impl Autopilot {
     }
 
     // ---- The control pipeline ----
-    /// Feeds one set of sensor readings; returns the actuator command to hold.
+    /// Feeds one set of sensor readings; returns the actuator command to hold. The sensor
+    /// check comes first: a rejected sample gets the held command and changes nothing else
+    /// (see the product rules).
     pub fn on_measurements(&mut self, m: &Measurements) -> ActuatorCommand {
-        if m.time_s.is_finite() {
-            self.now_s = m.time_s;
+        match self.sensors.check(m) {
+            Verdict::Rejected(_) => return self.hold_rejected(),
+            Verdict::NewSession { previous_s } => self.begin_sensor_session(m.time_s, previous_s),
+            Verdict::Adopted | Verdict::Repeat => {}
+        }
+        self.now_s = m.time_s;
+        if self.sensor_failsafe {
+            self.sensor_failsafe = false;
+            self.event(5, "Sensor data valid again: resuming");
         }
         let Some(est) = self.estimator.update(m) else {
             return self.command;
@@ -604,6 +661,43 @@ impl Autopilot {
             self.control(&est);
         }
         self.protect(&est, m.blower_flow_kgs, sample_dt)
+    }
+
+    /// A rejected sample: the held command, or a stopped blower in the sensor failsafe.
+    fn hold_rejected(&mut self) -> ActuatorCommand {
+        if self.sensors.in_failsafe() && !self.sensor_failsafe {
+            self.sensor_failsafe = true;
+            self.event(
+                2,
+                format!(
+                    "Sensor data rejected {FAILSAFE_REJECTIONS}x in a row: failsafe, blower stopped"
+                ),
+            );
+        }
+        if self.sensor_failsafe {
+            self.command.blower_cmd_kgs = 0.0;
+        }
+        self.command
+    }
+
+    /// The first sample of a new sensor session at `time_s`; the old one ended at
+    /// `previous_s`. See the product rules for what is kept and what restarts.
+    fn begin_sensor_session(&mut self, time_s: f64, previous_s: f64) {
+        let offset_s = time_s - previous_s;
+        self.estimator.restart_session();
+        self.mission_started_s += offset_s;
+        if let Some(at) = &mut self.mission_paused_at_s {
+            *at += offset_s;
+        }
+        self.last_control_s = self.last_control_s.map(|t| t + offset_s);
+        self.last_sample_s = self.last_sample_s.map(|t| t + offset_s);
+        self.last_protection_event_s += offset_s;
+        self.reach.shift_time(offset_s);
+        self.now_s = time_s;
+        self.event(
+            4,
+            format!("Sensor clock restarted ({previous_s:.1} s -> {time_s:.1} s): new session"),
+        );
     }
 
     /// One control period: mission executor, then the controller (or the manual command).
@@ -765,6 +859,250 @@ mod tests {
 
     fn autopilot() -> Autopilot {
         Autopilot::new(VehicleParams::default(), Settings::default())
+    }
+
+    // ---- Sensor trust (issue "Trust", item 1) ----
+    use crate::sensor_check::{RejectReason, SESSION_SAMPLES};
+
+    /// Sample period of the sensor-trust flights, s (the simulator's 10 Hz).
+    const DT_S: f64 = 0.1;
+
+    /// Armed, released, holding 15 km, at 15 km.
+    fn flying_at_15_km() -> Autopilot {
+        let mut ap = autopilot();
+        ap.arm(true).unwrap();
+        ap.takeoff(15_000.0).unwrap();
+        ap
+    }
+
+    /// Samples `from..to` (sample numbers at `DT_S`) of a vehicle at `altitude_m`, with the
+    /// clock starting at `t0_s`; returns the commands. So that the command has something to
+    /// respond to, the envelope reads 490 Pa (at its limit) over samples 600..700.
+    fn fly(ap: &mut Autopilot, t0_s: f64, from: u32, to: u32, altitude_m: f64) -> Vec<f64> {
+        (from..to)
+            .map(|k| {
+                let mut m = readings(t0_s + f64::from(k) * DT_S, altitude_m);
+                if (600..700).contains(&k) {
+                    m.dp_pa = 490.0;
+                }
+                ap.on_measurements(&m).blower_cmd_kgs
+            })
+            .collect()
+    }
+
+    /// Flies `bad` in the middle of a flight and the same flight without it: everything
+    /// after it is the same, sample for sample, and the command responds to the new target.
+    fn a_bad_frame_changes_nothing(bad: Measurements, reason: RejectReason) {
+        let (mut with, mut without) = (flying_at_15_km(), flying_at_15_km());
+        let a = fly(&mut with, 0.0, 0, 300, 15_000.0);
+        let b = fly(&mut without, 0.0, 0, 300, 15_000.0);
+        assert_eq!(a, b);
+        let held = *with.command();
+        assert_eq!(with.on_measurements(&bad), held, "the held command");
+        assert_eq!(with.time_s(), 299.0 * DT_S, "the flight clock did not move");
+        assert_eq!(with.last_sample().map(|v| v.adopted()), Some(false));
+        assert_eq!(with.sensor_check().count(reason), 1, "{bad:?}");
+        assert!(!with.sensors_healthy());
+        let a = fly(&mut with, 0.0, 300, 1_200, 15_000.0);
+        let b = fly(&mut without, 0.0, 300, 1_200, 15_000.0);
+        assert_eq!(a, b, "the flight goes on as if the frame had never come");
+        assert_eq!(with.estimate(), without.estimate());
+        assert_eq!(with.time_s(), without.time_s());
+        assert_eq!(
+            (a[299], a[300], a[400]),
+            (0.5, -0.5, 0.5),
+            "the blower command responds to the envelope pressure"
+        );
+        assert!(with.sensors_healthy(), "healthy again 10 s later");
+        assert_eq!(with.sensor_check().total_rejected(), 1);
+        let events = |ap: &mut Autopilot| {
+            ap.take_events()
+                .into_iter()
+                .map(|e| (e.time_s, e.text))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(events(&mut with), events(&mut without));
+    }
+
+    #[test]
+    fn a_far_future_frame_mid_flight_is_rejected_and_the_flight_goes_on() {
+        // time_usec = now + 10^12 us.
+        a_bad_frame_changes_nothing(readings(30.0 + 1e6, 15_000.0), RejectReason::TimeJump);
+    }
+
+    #[test]
+    fn an_all_ones_time_usec_mid_flight_is_rejected_and_the_flight_goes_on() {
+        a_bad_frame_changes_nothing(
+            readings(u64::MAX as f64 / 1e6, 15_000.0),
+            RejectReason::TimeImplausible,
+        );
+    }
+
+    #[test]
+    fn a_single_backwards_spike_is_rejected_and_the_old_session_continues() {
+        a_bad_frame_changes_nothing(readings(0.0, 15_000.0), RejectReason::TimeBackwards);
+    }
+
+    #[test]
+    fn out_of_range_readings_are_rejected_and_counted() {
+        let spoilt = |f: fn(&mut Measurements)| {
+            let mut m = readings(30.0, 15_000.0);
+            f(&mut m);
+            m
+        };
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.static_pressure_pa = -5.0),
+            RejectReason::StaticPressureRange,
+        );
+        a_bad_frame_changes_nothing(spoilt(|m| m.dp_pa = 1e9), RejectReason::DpRange);
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.air_temperature_k = 0.0),
+            RejectReason::TemperatureRange,
+        );
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.gps_altitude_m = 2.1e6),
+            RejectReason::GnssAltitudeRange,
+        );
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.gps_velocity_down_mps = -327.68),
+            RejectReason::GnssVerticalSpeedRange,
+        );
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.blower_flow_kgs = f64::NAN),
+            RejectReason::BlowerFlowRange,
+        );
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.gps_altitude_m = 16_000.0),
+            RejectReason::GnssAltitudeJump,
+        );
+        a_bad_frame_changes_nothing(
+            spoilt(|m| m.static_pressure_pa *= 2.0),
+            RejectReason::StaticPressureJump,
+        );
+    }
+
+    #[test]
+    fn rejections_are_reported_once_per_reason_with_their_count() {
+        let mut ap = flying_at_15_km();
+        fly(&mut ap, 0.0, 0, 10, 15_000.0);
+        for _ in 0..3 {
+            ap.on_measurements(&readings(1e6, 15_000.0));
+        }
+        let mut m = readings(1.0, 15_000.0);
+        m.dp_pa = f64::INFINITY;
+        ap.on_measurements(&m);
+        let r = ap.take_sensor_rejections();
+        let got: Vec<_> = r.iter().map(|r| (r.reason, r.count)).collect();
+        assert_eq!(
+            got,
+            [(RejectReason::TimeJump, 3), (RejectReason::DpRange, 1)]
+        );
+        assert_eq!(
+            ap.sensor_check().last_rejection().map(|r| r.reason),
+            Some(RejectReason::DpRange)
+        );
+        assert!(ap.take_sensor_rejections().is_empty());
+    }
+
+    #[test]
+    fn a_clock_restarted_at_0_is_a_new_session_resumed_at_once() {
+        // Defect 2: a new simulator after 1000 s of flight; its clock starts at 0, and its
+        // balloon is at 14 km.
+        let mut ap = flying_at_15_km();
+        fly(&mut ap, 0.0, 0, 10_000, 15_000.0);
+        let old_s = 9_999.0 * DT_S;
+        assert_eq!(ap.time_s(), old_s);
+        ap.take_events();
+        let mut t = 0.0;
+        for k in 1..=SESSION_SAMPLES {
+            ap.on_measurements(&readings(t, 14_000.0));
+            if k < SESSION_SAMPLES {
+                assert_eq!(ap.time_s(), old_s, "sample {k} is not adopted yet");
+                t += DT_S;
+            }
+        }
+        assert_eq!(ap.time_s(), t, "adopted at sample {SESSION_SAMPLES}");
+        assert_eq!(ap.sensor_check().session(), 1);
+        let est = *ap.estimate().unwrap();
+        assert_eq!(est.time_s, t);
+        assert!(
+            (est.altitude_m - 14_000.0).abs() < 5.0,
+            "the filter restarted from the new fix: {}",
+            est.altitude_m
+        );
+        let events = ap.take_events();
+        assert!(
+            events
+                .iter()
+                .any(|e| e.text.contains("new session") && e.time_s == t),
+            "{events:?}"
+        );
+        // Kept: arming, release, mode and target; the controller runs on the new clock.
+        assert!(ap.is_armed() && ap.is_released());
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+        assert_eq!(ap.target_altitude_m(), Some(15_000.0));
+        let before = ap.control_output().commanded_vertical_speed_mps;
+        for k in 1..=20 {
+            ap.on_measurements(&readings(t + f64::from(k) * DT_S, 14_000.0));
+        }
+        assert!(ap.estimate().unwrap().time_s > t);
+        assert_ne!(
+            ap.control_output().commanded_vertical_speed_mps,
+            before,
+            "the controller works on the new estimate"
+        );
+        assert!(ap.command().blower_cmd_kgs.is_finite());
+    }
+
+    #[test]
+    fn mission_time_continues_across_a_new_sensor_session() {
+        let mut ap = autopilot();
+        ap.set_mission(timed()).unwrap();
+        ap.arm(true).unwrap();
+        ap.on_measurements(&readings(1_000.0, 10.0));
+        ap.set_mode(FlightMode::Mission).unwrap();
+        for k in 1..=50 {
+            ap.on_measurements(&readings(1_000.0 + f64::from(k), 10.0));
+        }
+        assert_eq!(ap.target_altitude_m(), Some(15_000.0));
+        // The clock restarts at 0 (1 Hz samples): adopted at the fifth sample, t = 4.
+        let restart = f64::from(SESSION_SAMPLES - 1);
+        for k in 0..=restart as u32 + 40 {
+            ap.on_measurements(&readings(f64::from(k), 10.0));
+        }
+        assert_eq!(ap.sensor_check().session(), 1);
+        // 50 s of the 100 s delay were flown; about 50 remain after the restart.
+        assert_eq!(
+            ap.target_altitude_m(),
+            Some(15_000.0),
+            "the delay is not over"
+        );
+        for k in restart as u32 + 41..=restart as u32 + 55 {
+            ap.on_measurements(&readings(f64::from(k), 10.0));
+        }
+        assert_eq!(ap.target_altitude_m(), Some(12_000.0));
+        assert_eq!(ap.mission_state(), MissionState::Complete);
+    }
+
+    #[test]
+    fn data_rejected_for_20_samples_stops_the_blower_until_good_data_returns() {
+        let mut ap = flying_at_15_km();
+        fly(&mut ap, 0.0, 0, 300, 15_000.0);
+        ap.take_events();
+        let mut m = readings(30.0, 15_000.0);
+        m.dp_pa = f64::NAN;
+        let mut last = 0.0;
+        for _ in 0..crate::sensor_check::FAILSAFE_REJECTIONS {
+            last = ap.on_measurements(&m).blower_cmd_kgs;
+        }
+        assert!(ap.sensor_failsafe());
+        assert_eq!(last, 0.0, "blower stopped");
+        let e = ap.take_events();
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!(e[0].severity, 2);
+        ap.on_measurements(&readings(30.0, 15_000.0));
+        assert!(!ap.sensor_failsafe());
+        assert!(ap.take_events()[0].text.contains("resuming"));
     }
 
     #[test]

@@ -23,6 +23,9 @@ use crate::vehicle::VehicleParams;
 pub const FULL_DP_THRESHOLD_PA: f64 = 15.0;
 /// Time constant of the pull of the integrated air mass toward the gas-law value, s.
 const AIR_MASS_CORRECTION_TIME_S: f64 = 60.0;
+/// Covariance of the altitude filter before its first measurement: 10 m and 1 m/s (1
+/// sigma), loose next to the GNSS noise, so that the first fix pulls the state to it.
+const INITIAL_COVARIANCE: [[f64; 2]; 2] = [[100.0, 0.0], [0.0, 1.0]];
 
 /// One set of sensor readings, SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -90,6 +93,9 @@ pub struct Estimator {
     air_kg: f64,
     last_time_s: Option<f64>,
     last: Option<Estimate>,
+    /// Set by [`Self::restart_session`]: the next update restarts the filter from its GNSS
+    /// readings.
+    restart_filter: bool,
     /// GNSS noise assumptions of the filter (1 sigma).
     pub gps_altitude_sigma_m: f64,
     pub gps_velocity_sigma_mps: f64,
@@ -102,10 +108,11 @@ impl Estimator {
         Self {
             params,
             x: [params.home_altitude_m, 0.0],
-            p: [[100.0, 0.0], [0.0, 1.0]],
+            p: INITIAL_COVARIANCE,
             air_kg: params.initial_ballonet_air_kg,
             last_time_s: None,
             last: None,
+            restart_filter: false,
             gps_altitude_sigma_m: 3.0,
             gps_velocity_sigma_mps: 0.1,
             accel_sigma_mps2: 0.02,
@@ -126,6 +133,17 @@ impl Estimator {
         self.last.as_ref()
     }
 
+    /// A new sensor session (the sensor clock restarted; `sensor_check`): the time base is
+    /// forgotten, and the next update restarts the altitude filter at its GNSS altitude and
+    /// vertical speed (the old state may belong to another flight, and a converged filter
+    /// would take minutes to believe the new fixes). The ballonet air mass is kept: the
+    /// vehicle's air does not change when its sensor clock restarts, and while the envelope
+    /// is full the gas law corrects it anyway.
+    pub fn restart_session(&mut self) {
+        self.last_time_s = None;
+        self.restart_filter = true;
+    }
+
     /// Updates with one set of readings. Non-finite readings are ignored (the previous
     /// estimate stays) and `None` is returned.
     pub fn update(&mut self, m: &Measurements) -> Option<Estimate> {
@@ -138,6 +156,10 @@ impl Estimator {
             None => 0.0,
         };
         self.last_time_s = Some(m.time_s);
+        if std::mem::take(&mut self.restart_filter) {
+            self.x = [m.gps_altitude_m, -m.gps_velocity_down_mps];
+            self.p = INITIAL_COVARIANCE;
+        }
         self.kalman(dt, m);
 
         let v = &self.params;
@@ -238,5 +260,34 @@ mod tests {
         };
         assert!(est.update(&m).is_none());
         assert!(est.estimate().is_none());
+    }
+
+    #[test]
+    fn a_restarted_session_restarts_the_filter_and_keeps_the_air() {
+        let mut est = Estimator::new(VehicleParams::default());
+        let at = |time_s: f64, altitude_m: f64| Measurements {
+            time_s,
+            static_pressure_pa: 90_000.0,
+            dp_pa: 0.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            ambient_temperature_k: 288.0,
+            gps_altitude_m: altitude_m,
+            gps_velocity_down_mps: -2.0,
+            blower_flow_kgs: 0.01,
+        };
+        for k in 0..100 {
+            est.update(&at(f64::from(k), 1_000.0));
+        }
+        let air_kg = est.estimate().unwrap().ballonet_air_kg;
+        // The new session's clock is behind the old one: without the restart it is ignored.
+        est.restart_session();
+        let e = est.update(&at(0.0, 15_000.0)).unwrap();
+        assert_eq!(e.time_s, 0.0);
+        assert!((e.altitude_m - 15_000.0).abs() < 1.0, "{}", e.altitude_m);
+        assert!((e.vertical_speed_mps - 2.0).abs() < 0.1);
+        assert_eq!(e.ballonet_air_kg, air_kg, "no time passed, the air is kept");
+        let e = est.update(&at(1.0, 15_002.0)).unwrap();
+        assert_eq!(e.time_s, 1.0);
     }
 }

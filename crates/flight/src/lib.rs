@@ -8,6 +8,8 @@
 //!
 //! ## Layout
 //! - [`vehicle`]: what the autopilot believes about its vehicle (masses, limits).
+//! - [`sensor_check`]: which sensor samples are trusted (clock, ranges, jumps, a restarted
+//!   sensor clock), with counts per reason for the operator.
 //! - [`estimator`]: sensor readings -> altitude, vertical speed, regime, air mass,
 //!   heaviness.
 //! - [`control`]: the paper's controller, the cascade controller, the minimum-time bound,
@@ -19,7 +21,7 @@
 //! - [`params`]: the parameter table (REAL32 on the wire), ranges, the file text.
 //! - [`flight_record`]: the autopilot's columns of a flight record (estimates, commands).
 //!
-//! The sensor -> estimator -> controller -> protection -> blower path is
+//! The sensor -> sensor check -> estimator -> controller -> protection -> blower path is
 //! [`autopilot::Autopilot::on_measurements`].
 
 pub mod autopilot;
@@ -28,4 +30,5 @@ pub mod estimator;
 pub mod flight_record;
 pub mod mission;
 pub mod params;
+pub mod sensor_check;
 pub mod vehicle;

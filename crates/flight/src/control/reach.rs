@@ -30,6 +30,13 @@ pub struct ReachMonitor {
 }
 
 impl ReachMonitor {
+    /// Moves the monitor's times by `offset_s` (a new sensor session rebased the clock).
+    pub fn shift_time(&mut self, offset_s: f64) {
+        if let Some(t) = &mut self.stalled_since_s {
+            *t += offset_s;
+        }
+    }
+
     /// Feeds one control period. `dp_ceiling_pa` is the highest pressure difference the
     /// controller will command; `acceptance_m` how close counts as reached. Returns the
     /// message to report, at most once per target.
