@@ -19,6 +19,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use balloon_autopilot::mav::Endpoint;
+use balloon_autopilot::mav::StatusSeverity;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
 use balloon_autopilot::storage::mission::{self as store, StoredMission};
 use balloon_autopilot::{storage, vehicle_file};
@@ -208,7 +209,7 @@ async fn run(cli: Cli) -> Result<()> {
         .context("starting the vehicle")?;
     for w in warnings {
         eprintln!("balloon-autopilot: warning: {w}");
-        v.notice(4, w);
+        v.notice(StatusSeverity::Warning, w);
     }
     eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
     v.run(shutdown_signal()).await

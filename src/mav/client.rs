@@ -84,7 +84,7 @@ impl Watch {
             MavMessage::STATUSTEXT(d) => self.events.push(format!(
                 "t~{:.0} s: {}",
                 self.time_s,
-                super::server::name_of(&d.text)
+                super::codec::name_of(&d.text)
             )),
             _ => {}
         }

@@ -37,12 +37,17 @@
 //! [`encode`] writes MAVLink 2 frames with the vehicle's [`Identity`] (1/1 by default, never
 //! the crate's `MavHeader::default()` 255/0, which is a ground station) and the sequence
 //! number the caller passes (the link keeps one counter per peer).
+//!
+//! # Text fields
+//! [`char_array`] and [`name_of`] convert between text and the fixed-size, NUL-padded
+//! character fields (`param_id`, `NAMED_VALUE_FLOAT.name`, `STATUSTEXT.text`).
 
 use mavlink::dialects::ardupilotmega::{
     COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_ITEM_INT_DATA, MavMessage,
     MavResult,
 };
 use mavlink::error::ParserError;
+use mavlink::types::CharArray;
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, MessageData};
 
 /// `MISSION_ITEM` (39), deprecated for `MISSION_ITEM_INT` but still to be accepted (mission
@@ -737,6 +742,21 @@ fn encode_raw_v2(
     let crc = mavlink::calculate_crc(&out[1..], extra_crc);
     out.extend_from_slice(&crc.to_le_bytes());
     out
+}
+
+/// `s` as a fixed-size character field, NUL-padded (cut at `N` bytes if longer).
+pub fn char_array<const N: usize>(s: &str) -> CharArray<N> {
+    CharArray::from(s)
+}
+
+/// A fixed-size character field (param_id, NAMED_VALUE_FLOAT name) as text, NULs stripped;
+/// empty if it is not UTF-8.
+pub fn name_of<const N: usize>(chars: &CharArray<N>) -> String {
+    chars
+        .to_str()
+        .unwrap_or("")
+        .trim_end_matches('\0')
+        .to_string()
 }
 
 #[cfg(test)]

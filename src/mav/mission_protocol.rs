@@ -54,6 +54,7 @@ use super::dialect::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
     MavFrame, MavMessage, MavMissionResult, MavMissionType, MavResult,
 };
+use super::statustext::StatusSeverity;
 use balloon_flight::autopilot::Autopilot;
 use balloon_flight::mission::item::{MissionItem, has_location};
 use balloon_flight::mission::validate::mav_mission_result as result;
@@ -306,8 +307,11 @@ pub enum Output<R> {
     MissionCurrent,
     /// The vehicle's mission was replaced or cleared: persist it.
     MissionChanged,
-    /// Tell the operator (STATUSTEXT); `severity` is a `MAV_SEVERITY` number.
-    Notice { severity: u8, text: String },
+    /// Tell the operator (STATUSTEXT).
+    Notice {
+        severity: StatusSeverity,
+        text: String,
+    },
 }
 
 /// The vehicle side of the mission: what the protocol reads and changes.
@@ -481,7 +485,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 Ok(()) => out.push(Output::MissionCurrent),
                 Err(e) => notice(
                     &mut out,
-                    3,
+                    StatusSeverity::Error,
                     format!("MISSION_SET_CURRENT {seq} refused: {e}"),
                 ),
             },
@@ -489,7 +493,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 ack(&mut out, from, result::UNSUPPORTED, mission_type, 0);
                 notice(
                     &mut out,
-                    4,
+                    StatusSeverity::Warning,
                     "partial mission lists are not supported: upload the whole mission",
                 );
             }
@@ -522,14 +526,18 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                     (MavResult::MAV_RESULT_ACCEPTED, out)
                 }
                 Err(e) => {
-                    notice(&mut out, 3, format!("DO_SET_MISSION_CURRENT refused: {e}"));
+                    notice(
+                        &mut out,
+                        StatusSeverity::Error,
+                        format!("DO_SET_MISSION_CURRENT refused: {e}"),
+                    );
                     (MavResult::MAV_RESULT_FAILED, out)
                 }
             },
             _ => {
                 notice(
                     &mut out,
-                    3,
+                    StatusSeverity::Error,
                     format!(
                         "DO_SET_MISSION_CURRENT {seq_param} refused: the mission has {count} items"
                     ),
@@ -560,7 +568,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 );
                 notice(
                     &mut out,
-                    4,
+                    StatusSeverity::Warning,
                     format!(
                         "mission upload timed out waiting for item {seq} of {count} \
                          ({MAX_RETRIES} re-requests); the previous mission stays"
@@ -602,7 +610,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                     ack(out, from, result::UNSUPPORTED, mission_type, 0);
                     notice(
                         out,
-                        4,
+                        StatusSeverity::Warning,
                         "geofence and rally points refused: a balloon cannot steer horizontally",
                     );
                 }
@@ -621,11 +629,15 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 from.system_id, from.component_id, up.partner.system_id, up.partner.component_id
             );
             ack(out, from, result::DENIED, mission_type, 0);
-            notice(out, 4, busy);
+            notice(out, StatusSeverity::Warning, busy);
             return;
         }
         if self.upload.take().is_some() {
-            notice(out, 5, "mission upload restarted by a new MISSION_COUNT");
+            notice(
+                out,
+                StatusSeverity::Notice,
+                "mission upload restarted by a new MISSION_COUNT",
+            );
         }
         self.finished = None;
         if count == 0 {
@@ -638,7 +650,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
             ack(out, from, result::NO_SPACE, mission_type, 0);
             notice(
                 out,
-                4,
+                StatusSeverity::Warning,
                 format!(
                     "mission of {count} items refused: at most {MAX_MISSION_ITEMS}; \
                      the previous mission stays"
@@ -691,7 +703,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
             ack(out, from, result::INVALID_SEQUENCE, mission_type, 0);
             notice(
                 out,
-                4,
+                StatusSeverity::Warning,
                 format!(
                     "mission upload refused: item seq {} but MISSION_COUNT said {count} items; \
                      the previous mission stays",
@@ -710,7 +722,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 ack(out, from, result::INVALID_SEQUENCE, mission_type, 0);
                 notice(
                     out,
-                    4,
+                    StatusSeverity::Warning,
                     format!(
                         "mission upload refused: items keep arriving out of order (got {}, \
                          expected {expected}); the previous mission stays",
@@ -745,7 +757,11 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 let id = mission_id(host.mission_items());
                 ack(out, from.clone(), result::ACCEPTED, mission_type, id);
                 out.push(Output::MissionChanged);
-                notice(out, 6, format!("mission upload of {n} items complete"));
+                notice(
+                    out,
+                    StatusSeverity::Info,
+                    format!("mission upload of {n} items complete"),
+                );
                 (result::ACCEPTED, id)
             }
             Err(e) => {
@@ -828,7 +844,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                     ack(out, from, result::ERROR, mission_type, 0);
                     notice(
                         out,
-                        3,
+                        StatusSeverity::Error,
                         format!("mission item {seq} cannot be encoded in this dialect"),
                     );
                 }
@@ -838,7 +854,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 ack(out, from, result::INVALID_SEQUENCE, mission_type, 0);
                 notice(
                     out,
-                    4,
+                    StatusSeverity::Warning,
                     format!("mission item {seq} requested: the mission has {n} items"),
                 );
             }
@@ -852,7 +868,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
             self.upload = None;
             notice(
                 out,
-                5,
+                StatusSeverity::Notice,
                 format!(
                     "mission upload cancelled by the ground station (MISSION_ACK {code}); \
                      the previous mission stays"
@@ -889,7 +905,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
     }
 }
 
-fn notice<R>(out: &mut Vec<Output<R>>, severity: u8, text: impl Into<String>) {
+fn notice<R>(out: &mut Vec<Output<R>>, severity: StatusSeverity, text: impl Into<String>) {
     out.push(Output::Notice {
         severity,
         text: text.into(),
@@ -901,7 +917,7 @@ fn refuse<R>(out: &mut Vec<Output<R>>, to: Peer<R>, e: &MissionError) {
     ack(out, to, e.to_mav_mission_result(), mission_type::MISSION, 0);
     notice(
         out,
-        4,
+        StatusSeverity::Warning,
         format!("mission upload refused: {e}; the previous mission stays"),
     );
 }

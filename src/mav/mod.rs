@@ -14,9 +14,23 @@
 //!   `mavlogdump.py`, MAVExplorer and QGroundControl read.
 //! - [`mission_protocol`]: the mission protocol (upload, download, clear, set current; fence
 //!   and rally refused) as a pure state machine with time passed in. Pure.
-//! - [`server`]: the vehicle process: the autopilot core behind ground-station links and the
-//!   simulator (HIL) link; heartbeat, telemetry, commands, parameters, and the routing of the
-//!   mission protocol and the mission store.
+//! - [`server`]: the vehicle process's event loop: sockets, timers, the routing of inbound
+//!   messages to the rooms below and the sending of what they answer. [`server::Vehicle`],
+//!   [`server::ServerConfig`], [`server::EVENT_PREFIX`].
+//! - [`commands`]: `COMMAND_LONG` / `COMMAND_INT` (and `SET_POSITION_TARGET_GLOBAL_INT`) as a
+//!   pure function: a command in, `MAV_RESULT` and effects out; every command altitude through
+//!   the one frame conversion of `balloon_flight::mission::frame`. Pure.
+//! - [`params`]: the parameter protocol (`PARAM_REQUEST_LIST` / `_READ` / `PARAM_SET`) on the
+//!   core's parameter table, `PARAM_VALUE`, saving the parameter file. Pure but for the save.
+//! - [`modes`]: the PX4 custom-mode encoding, the modes offered, HEARTBEAT base/custom mode,
+//!   `AVAILABLE_MODES` / `CURRENT_MODE`, decoding `DO_SET_MODE` / `DO_SET_STANDARD_MODE`. Pure.
+//! - [`streams`]: the periodic messages by the dialect's ids, the per-link scheduler, and the
+//!   builders of every message the vehicle reports about itself (SYS_STATUS, positions,
+//!   NAMED_VALUE_FLOAT, ...). Pure.
+//! - [`hil`]: the simulator (HIL) link on the vehicle side: HIL_SENSOR and friends in, the core
+//!   fed, HIL_ACTUATOR_CONTROLS out, the sensor-silence failsafe.
+//! - [`statustext`]: the one operator-severity scale ([`StatusSeverity`]) and STATUSTEXT
+//!   chunking. Pure.
 //! - [`client`]: [`GroundClient`](client::GroundClient), the ground-station side that
 //!   `balloon-sitl` drives an autopilot process with (find it, command it, watch progress).
 //! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
@@ -58,10 +72,16 @@
 
 pub mod client;
 pub mod codec;
+pub mod commands;
 pub mod endpoint;
+pub mod hil;
 pub mod link;
 pub mod mission_protocol;
+pub mod modes;
+pub mod params;
 pub mod server;
+pub mod statustext;
+pub mod streams;
 pub mod tlog;
 
 /// The dialect the vehicle speaks, re-exported so that conversion code elsewhere in this
@@ -72,3 +92,4 @@ pub use mavlink::{MavHeader, MavlinkVersion};
 pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 pub use endpoint::Endpoint;
 pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received};
+pub use statustext::StatusSeverity;

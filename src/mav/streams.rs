@@ -1,0 +1,639 @@
+//! Telemetry: the table of periodic messages ([`STREAMS`], keyed by the dialect's message ids),
+//! the per-link scheduler ([`Schedule`]), and the builders of every message the vehicle
+//! reports about itself ([`Telemetry`]), periodic or on request. Pure: the caller passes the
+//! time in and sends what comes out.
+//!
+//! Rates are wall-clock, whatever the simulation speed; `SET_MESSAGE_INTERVAL` changes them per
+//! link (as in PX4: a ground station on one link does not slow another's). The event loop ticks
+//! every [`super::server::TELEMETRY_PERIOD`] (100 ms), so no stream is faster than 10 Hz.
+//!
+//! What the messages say (docs/mavlink.md has the table):
+//! - `SYS_STATUS`: the sensors the simulator link delivers (absolute and differential pressure,
+//!   GPS) are present and enabled when there is such a link, and healthy only while it
+//!   delivers fresh sensor sets and the core has an estimate; the extended sensor fields are
+//!   empty (the generated bitflags' `Default` would be their first flag, a recovery system);
+//!   no battery (`voltage_battery` 65535, current and remaining -1).
+//! - Position, altitude, speeds: the core's estimate (the home altitude before the first
+//!   one); latitude/longitude and horizontal velocity from the simulator's `HIL_GPS` (home
+//!   before the first fix); attitude from `HIL_STATE_QUATERNION`.
+//! - The balloon's own quantities as a group of `NAMED_VALUE_FLOAT`
+//!   ([`Telemetry::named_values`]), requested and scheduled under that message's id.
+//!
+//! Known limitations: controllers (`Z_ALTITUDE_CONTROL`), the blower and the logs are not
+//! reported in `SYS_STATUS`; `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use mavlink::MessageData;
+
+use super::dialect::*;
+use super::hil::Hil;
+use super::mission_protocol;
+use super::modes;
+use balloon_flight::autopilot::{Autopilot, MissionState as CoreMissionState};
+
+/// A periodic message and its default rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stream {
+    pub message_id: u32,
+    pub default_rate_hz: f64,
+}
+
+/// The periodic messages. HEARTBEAT has its own 1 Hz timer; `NAMED_VALUE_FLOAT` stands for the
+/// whole group of the balloon's quantities.
+pub const STREAMS: &[Stream] = &[
+    stream(SYS_STATUS_DATA::ID, 1.0),
+    stream(GLOBAL_POSITION_INT_DATA::ID, 2.0),
+    stream(ALTITUDE_DATA::ID, 2.0),
+    stream(VFR_HUD_DATA::ID, 2.0),
+    stream(ATTITUDE_DATA::ID, 2.0),
+    stream(SCALED_PRESSURE_DATA::ID, 2.0),
+    stream(EXTENDED_SYS_STATE_DATA::ID, 1.0),
+    stream(MISSION_CURRENT_DATA::ID, 1.0),
+    stream(NAMED_VALUE_FLOAT_DATA::ID, 1.0),
+    stream(HOME_POSITION_DATA::ID, 0.2),
+    stream(CURRENT_MODE_DATA::ID, 0.5),
+];
+
+const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
+    Stream {
+        message_id,
+        default_rate_hz,
+    }
+}
+
+/// A message is sent this much before its interval is over, s: the scheduler ticks every
+/// 100 ms with some jitter, and without the allowance a 2 Hz stream that comes due just
+/// after a tick would wait for the next one and slip towards 1.7 Hz.
+pub const EARLY_S: f64 = 0.05;
+
+/// `HEARTBEAT.mavlink_version`: the dialect's minor MAVLink version (the field's fixed value).
+const HEARTBEAT_MAVLINK_VERSION: u8 = MINOR_MAVLINK_VERSION;
+/// `AUTOPILOT_VERSION.flight_sw_version` (the value every release so far has sent).
+const FLIGHT_SW_VERSION: u32 = 0x0001_0000;
+/// `AUTOPILOT_VERSION.uid`: this base plus the system id, so vehicles on one network differ.
+const UID_BASE: u64 = 0xBA11_0000;
+
+/// The default interval of a periodic message, s; `None` if it is not one.
+pub fn default_interval_s(message_id: u32) -> Option<f64> {
+    STREAMS
+        .iter()
+        .find(|s| s.message_id == message_id)
+        .map(|s| 1.0 / s.default_rate_hz)
+}
+
+/// Whether a message can be sent now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Availability {
+    /// [`Telemetry::messages`] builds it now (the `NAMED_VALUE_FLOAT` group may be empty
+    /// before the first estimate).
+    Now,
+    /// A message the vehicle produces, with nothing to report yet (`SCALED_PRESSURE` before
+    /// the first sensor data).
+    NotYet,
+    /// Not a message the vehicle produces on request or by interval.
+    Never,
+}
+
+/// Whether message `message_id` is available, given whether sensor data has arrived.
+pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
+    match message_id {
+        SCALED_PRESSURE_DATA::ID if !have_sensor_data => Availability::NotYet,
+        HEARTBEAT_DATA::ID | AUTOPILOT_VERSION_DATA::ID => Availability::Now,
+        id if default_interval_s(id).is_some() => Availability::Now,
+        _ => Availability::Never,
+    }
+}
+
+/// Whether the vehicle builds message `message_id` at all (on request or by interval), with
+/// or without something to report yet.
+pub fn produces(message_id: u32) -> bool {
+    availability(message_id, true) != Availability::Never
+}
+
+/// One link's message intervals and when each message was last sent.
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    /// Per message id: interval s (`None` = disabled) and last send.
+    entries: BTreeMap<u32, (Option<f64>, Option<Instant>)>,
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Schedule {
+    /// Every stream of [`STREAMS`] at its default rate, none sent yet.
+    pub fn new() -> Self {
+        Self {
+            entries: STREAMS
+                .iter()
+                .map(|s| (s.message_id, (Some(1.0 / s.default_rate_hz), None)))
+                .collect(),
+        }
+    }
+
+    /// Sets a message's interval (`None`: off); when it was last sent is kept.
+    pub fn set_interval(&mut self, message_id: u32, interval_s: Option<f64>) {
+        self.entries.entry(message_id).or_insert((None, None)).0 = interval_s;
+    }
+
+    /// The interval of a message, s (`None`: not sent periodically).
+    pub fn interval_s(&self, message_id: u32) -> Option<f64> {
+        self.entries.get(&message_id).and_then(|e| e.0)
+    }
+
+    /// The messages due at `now`, in message-id order, marked as sent.
+    pub fn due(&mut self, now: Instant) -> Vec<u32> {
+        let mut due = Vec::new();
+        for (id, (interval_s, last)) in &mut self.entries {
+            let Some(iv) = *interval_s else { continue };
+            if last.is_none_or(|t| now.duration_since(t).as_secs_f64() >= iv - EARLY_S) {
+                *last = Some(now);
+                due.push(*id);
+            }
+        }
+        due
+    }
+}
+
+/// What the vehicle reports about itself, read from the core and the simulator link.
+pub struct Telemetry<'a> {
+    pub ap: &'a Autopilot,
+    pub hil: &'a Hil,
+    pub system_id: u8,
+    pub home_lat_deg: f64,
+    pub home_lon_deg: f64,
+    /// The sensors come over a simulator link (HIL_ENABLED; the sensors are present).
+    pub hil_enabled: bool,
+    /// The simulator link delivered a sensor set recently (within the failsafe timeout).
+    pub sensors_fresh: bool,
+}
+
+impl Telemetry<'_> {
+    /// The messages for `message_id`: the `NAMED_VALUE_FLOAT` group for its id, else the one
+    /// message [`Telemetry::message`] builds (none if it builds none).
+    pub fn messages(&self, message_id: u32) -> Vec<MavMessage> {
+        if message_id == NAMED_VALUE_FLOAT_DATA::ID {
+            self.named_values()
+        } else {
+            self.message(message_id).into_iter().collect()
+        }
+    }
+
+    fn time_boot_ms(&self) -> u32 {
+        (self.ap.time_s() * 1000.0) as u32
+    }
+
+    /// The message with this id, built now (None if the vehicle does not produce it, or has
+    /// nothing to report yet).
+    pub fn message(&self, message_id: u32) -> Option<MavMessage> {
+        let ap = self.ap;
+        let est = ap.estimate();
+        let home = ap.params().home_altitude_m;
+        let alt = est.map_or(home, |e| e.altitude_m);
+        let vs = est.map_or(0.0, |e| e.vertical_speed_mps);
+        let x = &self.hil.extras;
+        let lat = if x.lat_e7 != 0 {
+            x.lat_e7
+        } else {
+            (self.home_lat_deg * 1e7) as i32
+        };
+        let lon = if x.lon_e7 != 0 {
+            x.lon_e7
+        } else {
+            (self.home_lon_deg * 1e7) as i32
+        };
+        Some(match message_id {
+            HEARTBEAT_DATA::ID => self.heartbeat(),
+            SYS_STATUS_DATA::ID => self.sys_status(),
+            GLOBAL_POSITION_INT_DATA::ID => {
+                MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                    time_boot_ms: self.time_boot_ms(),
+                    lat,
+                    lon,
+                    alt: (alt * 1000.0) as i32,
+                    relative_alt: ((alt - home) * 1000.0) as i32,
+                    vx: x.vn_cms,
+                    vy: x.ve_cms,
+                    vz: (-vs * 100.0) as i16,
+                    hdg: u16::MAX,
+                })
+            }
+            ALTITUDE_DATA::ID => MavMessage::ALTITUDE(ALTITUDE_DATA {
+                time_usec: (ap.time_s() * 1e6) as u64,
+                altitude_monotonic: est.map_or(f32::NAN, |e| e.baro_altitude_m as f32),
+                altitude_amsl: alt as f32,
+                altitude_local: (alt - home) as f32,
+                altitude_relative: (alt - home) as f32,
+                altitude_terrain: f32::NAN,
+                bottom_clearance: f32::NAN,
+            }),
+            VFR_HUD_DATA::ID => MavMessage::VFR_HUD(VFR_HUD_DATA {
+                airspeed: 0.0,
+                groundspeed: (f32::from(x.vn_cms).hypot(f32::from(x.ve_cms))) / 100.0,
+                alt: alt as f32,
+                climb: vs as f32,
+                heading: 0,
+                throttle: (ap.command().blower_cmd_kgs.abs() / ap.params().blower_max_flow_kgs
+                    * 100.0) as u16,
+            }),
+            ATTITUDE_DATA::ID => MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: self.time_boot_ms(),
+                roll: x.attitude[0],
+                pitch: x.attitude[1],
+                yaw: x.attitude[2],
+                rollspeed: x.rates[0],
+                pitchspeed: x.rates[1],
+                yawspeed: x.rates[2],
+            }),
+            SCALED_PRESSURE_DATA::ID => {
+                let r = self.hil.last_readings?;
+                MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA {
+                    time_boot_ms: self.time_boot_ms(),
+                    press_abs: (r.static_pressure_pa / 100.0) as f32,
+                    press_diff: (r.dp_pa / 100.0) as f32,
+                    temperature: ((r.ambient_temperature_k - 273.15) * 100.0) as i16,
+                    temperature_press_diff: 0,
+                })
+            }
+            EXTENDED_SYS_STATE_DATA::ID => {
+                MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                    vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                    landed_state: if ap.is_released() {
+                        MavLandedState::MAV_LANDED_STATE_IN_AIR
+                    } else {
+                        MavLandedState::MAV_LANDED_STATE_ON_GROUND
+                    },
+                })
+            }
+            CURRENT_MODE_DATA::ID => modes::current_mode(ap.mode()),
+            MISSION_CURRENT_DATA::ID => MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                seq: ap.mission_current(),
+                total: ap.mission_items().len() as u16,
+                mission_state: match ap.mission_state() {
+                    CoreMissionState::NoMission => MissionState::MISSION_STATE_NO_MISSION,
+                    CoreMissionState::NotStarted => MissionState::MISSION_STATE_NOT_STARTED,
+                    CoreMissionState::Active => MissionState::MISSION_STATE_ACTIVE,
+                    CoreMissionState::Paused => MissionState::MISSION_STATE_PAUSED,
+                    CoreMissionState::Complete => MissionState::MISSION_STATE_COMPLETE,
+                },
+                mission_id: mission_protocol::mission_id(ap.mission_items()),
+                ..Default::default()
+            }),
+            HOME_POSITION_DATA::ID => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude: (self.home_lat_deg * 1e7) as i32,
+                longitude: (self.home_lon_deg * 1e7) as i32,
+                altitude: (home * 1000.0) as i32,
+                q: [1.0, 0.0, 0.0, 0.0],
+                approach_x: f32::NAN,
+                approach_y: f32::NAN,
+                approach_z: f32::NAN,
+                ..Default::default()
+            }),
+            AUTOPILOT_VERSION_DATA::ID => self.autopilot_version(),
+            _ => return None,
+        })
+    }
+
+    pub fn heartbeat(&self) -> MavMessage {
+        let ap = self.ap;
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: modes::custom_mode(ap.mode()),
+            mavtype: MavType::MAV_TYPE_FREE_BALLOON,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+            base_mode: modes::base_mode(ap.is_armed(), self.hil_enabled),
+            system_status: if ap.link_lost() {
+                MavState::MAV_STATE_CRITICAL
+            } else if ap.is_released() {
+                MavState::MAV_STATE_ACTIVE
+            } else {
+                MavState::MAV_STATE_STANDBY
+            },
+            mavlink_version: HEARTBEAT_MAVLINK_VERSION,
+        })
+    }
+
+    /// SYS_STATUS: the sensors as they are (see the module docs).
+    pub fn sys_status(&self) -> MavMessage {
+        let sensors = if self.hil_enabled {
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+        } else {
+            MavSysStatusSensor::empty()
+        };
+        let healthy = self.sensors_fresh && !self.ap.link_lost() && self.ap.estimate().is_some();
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: sensors,
+            onboard_control_sensors_enabled: sensors,
+            onboard_control_sensors_health: if healthy {
+                sensors
+            } else {
+                MavSysStatusSensor::empty()
+            },
+            voltage_battery: u16::MAX,
+            current_battery: -1,
+            battery_remaining: -1,
+            // Said explicitly: the generated bitflags' Default is their first flag
+            // (MAV_SYS_STATUS_RECOVERY_SYSTEM), which MAVSDK and QGC would read as present.
+            onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+            ..Default::default()
+        })
+    }
+
+    pub fn autopilot_version(&self) -> MavMessage {
+        let caps = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2;
+        MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+            capabilities: caps,
+            flight_sw_version: FLIGHT_SW_VERSION,
+            uid: UID_BASE + u64::from(self.system_id),
+            ..Default::default()
+        })
+    }
+
+    /// The balloon's own quantities as NAMED_VALUE_FLOAT (none before the first estimate).
+    pub fn named_values(&self) -> Vec<MavMessage> {
+        let ap = self.ap;
+        let Some(e) = ap.estimate() else {
+            return Vec::new();
+        };
+        let c = ap.control_output();
+        let x = &self.hil.extras;
+        [
+            ("AIR_KG", e.ballonet_air_kg),
+            ("BLOW_CMD", ap.command().blower_cmd_kgs),
+            (
+                "BLOW_FLOW",
+                self.hil
+                    .last_readings
+                    .map_or(f64::NAN, |r| r.blower_flow_kgs),
+            ),
+            ("T_HE", e.helium_temperature_k),
+            ("T_AIR", e.air_temperature_k),
+            ("HEAVY_KG", e.heaviness_kg),
+            ("DP_PA", e.dp_pa),
+            ("DP_CMD", c.commanded_dp_pa),
+            ("TGT_ALT", ap.target_altitude_m().unwrap_or(f64::NAN)),
+            ("CABLE_N", x.cable_tension_n.unwrap_or(f64::NAN)),
+            (
+                "POD_TH_DEG",
+                x.pod_theta_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
+            (
+                "POD_PH_DEG",
+                x.pod_phi_rad.map_or(f64::NAN, f64::to_degrees),
+            ),
+        ]
+        .iter()
+        .map(|(n, v)| {
+            MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+                time_boot_ms: self.time_boot_ms(),
+                value: *v as f32,
+                name: super::codec::char_array(n),
+            })
+        })
+        .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use balloon_flight::autopilot::Settings;
+    use balloon_flight::estimator::Measurements;
+    use balloon_flight::vehicle::VehicleParams;
+    use std::time::Duration;
+
+    fn autopilot() -> Autopilot {
+        let v = VehicleParams::from_description(
+            &balloon_physics::vehicle::VehicleDescription::default(),
+        );
+        Autopilot::new(v, Settings::default())
+    }
+
+    fn view<'a>(ap: &'a Autopilot, hil: &'a Hil, hil_enabled: bool, fresh: bool) -> Telemetry<'a> {
+        Telemetry {
+            ap,
+            hil,
+            system_id: 1,
+            home_lat_deg: 47.0,
+            home_lon_deg: 8.0,
+            hil_enabled,
+            sensors_fresh: fresh,
+        }
+    }
+
+    /// A plausible sensor set at the ground, fed to the core.
+    fn fly_one_sample(ap: &mut Autopilot, hil: &mut Hil) {
+        let m = Measurements {
+            time_s: 1.0,
+            static_pressure_pa: 101_000.0,
+            dp_pa: 50.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            ambient_temperature_k: 288.0,
+            gps_altitude_m: 10.0,
+            gps_velocity_down_mps: 0.0,
+            blower_flow_kgs: 0.0,
+        };
+        ap.on_measurements(&m);
+        hil.last_readings = Some(m);
+        assert!(ap.estimate().is_some());
+    }
+
+    fn sys_status(t: &Telemetry) -> SYS_STATUS_DATA {
+        match t.sys_status() {
+            MavMessage::SYS_STATUS(d) => d,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    const SENSORS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
+        .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+
+    #[test]
+    fn sys_status_reports_no_recovery_system_or_other_extended_sensor() {
+        // Regression: the extended fields came from the bitflags' Default, their first flag
+        // (MAV_SYS_STATUS_RECOVERY_SYSTEM): a recovery system present, enabled and healthy.
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        let d = sys_status(&view(&ap, &hil, true, true));
+        assert_eq!(
+            d.onboard_control_sensors_present_extended,
+            MavSysStatusSensorExtended::empty()
+        );
+        assert_eq!(
+            d.onboard_control_sensors_enabled_extended,
+            MavSysStatusSensorExtended::empty()
+        );
+        assert_eq!(
+            d.onboard_control_sensors_health_extended,
+            MavSysStatusSensorExtended::empty()
+        );
+        assert!(
+            !d.onboard_control_sensors_present
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_EXTENSION_USED)
+        );
+    }
+
+    #[test]
+    fn sys_status_sensors_are_healthy_only_while_fresh_data_arrives() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        // Before any data: present and enabled, not healthy.
+        let d = sys_status(&view(&ap, &hil, true, false));
+        assert_eq!(
+            (
+                d.onboard_control_sensors_present,
+                d.onboard_control_sensors_enabled,
+                d.onboard_control_sensors_health
+            ),
+            (SENSORS, SENSORS, MavSysStatusSensor::empty())
+        );
+        fly_one_sample(&mut ap, &mut hil);
+        let d = sys_status(&view(&ap, &hil, true, true));
+        assert_eq!(d.onboard_control_sensors_health, SENSORS);
+        // Stale data: not healthy, even before the failsafe has engaged.
+        let d = sys_status(&view(&ap, &hil, true, false));
+        assert_eq!(
+            d.onboard_control_sensors_health,
+            MavSysStatusSensor::empty()
+        );
+        // The failsafe engaged: not healthy.
+        ap.set_link_lost(true);
+        let d = sys_status(&view(&ap, &hil, true, true));
+        assert_eq!(
+            d.onboard_control_sensors_health,
+            MavSysStatusSensor::empty()
+        );
+        // No battery.
+        assert_eq!(
+            (d.voltage_battery, d.current_battery, d.battery_remaining),
+            (u16::MAX, -1, -1)
+        );
+    }
+
+    #[test]
+    fn sys_status_without_a_sensor_link_has_no_sensors() {
+        let (ap, hil) = (autopilot(), Hil::default());
+        let d = sys_status(&view(&ap, &hil, false, false));
+        assert_eq!(
+            d.onboard_control_sensors_present,
+            MavSysStatusSensor::empty()
+        );
+        assert_eq!(
+            d.onboard_control_sensors_health,
+            MavSysStatusSensor::empty()
+        );
+    }
+
+    #[test]
+    fn streams_are_keyed_by_the_dialect_ids() {
+        let ids: Vec<u32> = STREAMS.iter().map(|s| s.message_id).collect();
+        // The numbers the table had before it was keyed by the dialect: nothing moved.
+        assert_eq!(ids, [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436]);
+        assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
+        assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);
+    }
+
+    #[test]
+    fn availability_agrees_with_what_the_builders_build() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        for with_data in [false, true] {
+            if with_data {
+                fly_one_sample(&mut ap, &mut hil);
+            }
+            let t = view(&ap, &hil, true, with_data);
+            for id in 0..=u32::from(u16::MAX) {
+                let built = !t.messages(id).is_empty();
+                let group = id == NAMED_VALUE_FLOAT_DATA::ID;
+                match availability(id, hil.last_readings.is_some()) {
+                    // The group is empty before the first estimate and still answered.
+                    Availability::Now => assert!(built || (group && !with_data), "{id}"),
+                    Availability::NotYet => {
+                        assert!(!built && default_interval_s(id).is_some(), "{id}")
+                    }
+                    Availability::Never => assert!(!built, "{id}"),
+                }
+            }
+        }
+        assert_eq!(
+            availability(SCALED_PRESSURE_DATA::ID, false),
+            Availability::NotYet
+        );
+        assert_eq!(
+            availability(AUTOPILOT_VERSION_DATA::ID, false),
+            Availability::Now
+        );
+        assert_eq!(availability(STATUSTEXT_DATA::ID, true), Availability::Never);
+    }
+
+    #[test]
+    fn schedule_sends_each_stream_at_its_interval() {
+        let t0 = Instant::now();
+        let mut s = Schedule::new();
+        let all = s.due(t0);
+        assert_eq!(all.len(), STREAMS.len());
+        assert!(all.windows(2).all(|w| w[0] < w[1]), "id order");
+        assert!(s.due(t0 + Duration::from_millis(100)).is_empty());
+        // 0.5 s later the 2 Hz streams are due (within the early allowance), the 1 Hz not.
+        let half = s.due(t0 + Duration::from_millis(460));
+        assert!(half.contains(&GLOBAL_POSITION_INT_DATA::ID), "{half:?}");
+        assert!(!half.contains(&SYS_STATUS_DATA::ID), "{half:?}");
+        assert!(
+            s.due(t0 + Duration::from_millis(960))
+                .contains(&SYS_STATUS_DATA::ID)
+        );
+    }
+
+    #[test]
+    fn schedule_intervals_change_and_switch_off() {
+        let t0 = Instant::now();
+        let mut s = Schedule::new();
+        s.due(t0);
+        s.set_interval(ALTITUDE_DATA::ID, Some(0.1));
+        assert!(
+            s.due(t0 + Duration::from_millis(100))
+                .contains(&ALTITUDE_DATA::ID)
+        );
+        s.set_interval(ALTITUDE_DATA::ID, None);
+        assert_eq!(s.interval_s(ALTITUDE_DATA::ID), None);
+        assert!(
+            !s.due(t0 + Duration::from_secs(10))
+                .contains(&ALTITUDE_DATA::ID)
+        );
+        // A message outside the table can be scheduled too.
+        s.set_interval(HEARTBEAT_DATA::ID, Some(1.0));
+        assert!(
+            s.due(t0 + Duration::from_secs(11))
+                .contains(&HEARTBEAT_DATA::ID)
+        );
+    }
+
+    #[test]
+    fn named_values_wait_for_the_first_estimate() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        assert!(view(&ap, &hil, true, false).named_values().is_empty());
+        fly_one_sample(&mut ap, &mut hil);
+        let names: Vec<String> = view(&ap, &hil, true, true)
+            .named_values()
+            .iter()
+            .map(|m| match m {
+                MavMessage::NAMED_VALUE_FLOAT(d) => super::super::codec::name_of(&d.name),
+                _ => unreachable!(),
+            })
+            .collect();
+        assert_eq!(names.len(), 12);
+        assert_eq!(names[0], "AIR_KG");
+    }
+}
