@@ -53,6 +53,12 @@ impl FlightLog {
         Ok(true)
     }
 
+    /// A new sensor session began (its clock restarted): the next sample writes a row
+    /// whatever its time, and the rows go on from the new clock.
+    pub fn restart_session(&mut self) {
+        self.last_second = None;
+    }
+
     /// Flushes the rows written so far to the file.
     pub fn flush(&mut self) -> Result<(), ReportError> {
         self.out.flush()

@@ -457,12 +457,19 @@ impl MavLink {
         }
     }
 
-    /// Flushes the tlog now (also done on drop).
+    /// Flushes the tlog now (also done on drop). The error is the first write or flush
+    /// failure since the last report (records lost then are not recovered by this flush),
+    /// or this flush's own.
     pub fn flush_tlog(&self) -> Result<(), LinkError> {
         let mut state = self.lock();
-        match state.tlog.as_mut() {
-            Some(tlog) => Ok(tlog.flush()?),
+        let earlier = state.tlog_error.take();
+        let now = match state.tlog.as_mut() {
+            Some(tlog) => tlog.flush(),
             None => Ok(()),
+        };
+        match (earlier, now) {
+            (Some(e), _) | (None, Err(e)) => Err(e.into()),
+            (None, Ok(())) => Ok(()),
         }
     }
 

@@ -47,6 +47,7 @@ use crate::flight_log::FlightLog;
 use crate::storage::mission::{self as store, StoredMission};
 use balloon_flight::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState};
 use balloon_flight::params::ParamStore;
+use balloon_flight::sensor_check::Verdict;
 use mavlink::MessageData;
 
 /// Start of every event line the vehicle writes to stderr: `event t=123.4 s: text`.
@@ -78,6 +79,12 @@ pub struct ServerConfig {
 pub const REACHED_REPEATS: u8 = 5;
 /// The wall-clock period of those repeats.
 const REACHED_REPEAT_PERIOD: Duration = Duration::from_secs(1);
+
+/// How long shutdown waits for the receive tasks to end before aborting them (they end at
+/// once unless a socket call hangs).
+const SHUTDOWN_JOIN_TIMEOUT: Duration = Duration::from_secs(2);
+/// Refused sensor samples are reported at most this often (one line per reason, counted).
+const SENSOR_REPORT_PERIOD: Duration = Duration::from_secs(10);
 
 /// HEARTBEAT period (MAVSDK's heartbeat timeout is 3 s); the sensor-silence check runs with it.
 const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
@@ -122,6 +129,8 @@ pub struct Vehicle {
     last_reached_repeat: Option<Instant>,
     /// Operator notices waiting for a ground station to hear them (startup problems).
     pending_notices: Vec<(StatusSeverity, String)>,
+    /// When refused sensor samples were last reported.
+    last_sensor_report: Option<Instant>,
 }
 
 impl Vehicle {
@@ -174,6 +183,7 @@ impl Vehicle {
             reached_repeat: None,
             last_reached_repeat: None,
             pending_notices: Vec::new(),
+            last_sensor_report: None,
             cfg,
             ap,
             params,
@@ -209,8 +219,11 @@ impl Vehicle {
         mut self,
         shutdown: impl std::future::Future<Output = ()>,
     ) -> anyhow::Result<()> {
-        use anyhow::Context;
         let (tx, mut rx) = mpsc::channel::<Incoming>(INBOUND_QUEUE);
+        // Shutdown of the receive tasks: the loop below says so on `stop`, then waits for
+        // every task to end (each holds its link; the sockets close when they have).
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let mut receivers = tokio::task::JoinSet::new();
         // The simulator link is read in this loop itself (the lockstep hot path: one hop
         // fewer per step than a receive task and the channel); ground links by their tasks.
         let sim = self.sim_link.map(|i| (i, self.links[i].clone()));
@@ -220,9 +233,15 @@ impl Vehicle {
             }
             let link = link.clone();
             let tx = tx.clone();
-            tokio::spawn(async move {
+            let mut stopped = stopped.clone();
+            receivers.spawn(async move {
                 loop {
-                    match link.recv().await {
+                    let received = tokio::select! {
+                        // A closed channel (the loop is gone) means stop as well.
+                        _ = stopped.wait_for(|stop| *stop) => break,
+                        r = link.recv() => r,
+                    };
+                    match received {
                         Ok(received) => {
                             if tx.send(Incoming { link: i, received }).await.is_err() {
                                 break;
@@ -236,6 +255,7 @@ impl Vehicle {
                 }
             });
         }
+        drop(tx);
         let mut heartbeat = tokio::time::interval(HEARTBEAT_PERIOD);
         let mut telemetry = tokio::time::interval(TELEMETRY_PERIOD);
         tokio::pin!(shutdown);
@@ -259,17 +279,87 @@ impl Vehicle {
                     self.check_sim_link();
                     let hb = self.view().heartbeat();
                     self.broadcast(&hb).await;
+                    self.report_sensor_rejections().await;
                 }
                 _ = telemetry.tick() => self.telemetry().await,
             }
         }
-        for l in &self.links {
-            let _ = l.flush_tlog();
+        self.shut_down(stop, receivers, rx).await
+    }
+
+    /// The end of [`Self::run`]: the receive tasks stopped and joined (so every socket is
+    /// closed when this returns), then every log flushed. Every failure is reported: the
+    /// first one is the error, the others go to the log.
+    async fn shut_down(
+        mut self,
+        stop: tokio::sync::watch::Sender<bool>,
+        mut receivers: tokio::task::JoinSet<()>,
+        rx: mpsc::Receiver<Incoming>,
+    ) -> anyhow::Result<()> {
+        let _ = stop.send(true);
+        // A task blocked on a full queue ends when the queue goes away.
+        drop(rx);
+        let mut errors: Vec<anyhow::Error> = Vec::new();
+        let joined = tokio::time::timeout(SHUTDOWN_JOIN_TIMEOUT, async {
+            while let Some(r) = receivers.join_next().await {
+                if let Err(e) = r {
+                    tracing::error!("a receive task failed: {e}");
+                }
+            }
+        })
+        .await;
+        if joined.is_err() {
+            receivers.abort_all();
+            errors.push(anyhow::anyhow!(
+                "{} receive task(s) did not stop within {:?}",
+                receivers.len(),
+                SHUTDOWN_JOIN_TIMEOUT
+            ));
+            while receivers.join_next().await.is_some() {}
         }
-        if let Some(log) = &mut self.flight_log {
-            log.flush().context("flushing the flight log")?;
+        for (i, l) in self.links.iter().enumerate() {
+            if let Err(e) = l.flush_tlog() {
+                errors
+                    .push(anyhow::Error::new(e).context(format!("flushing the tlog of link {i}")));
+            }
         }
-        Ok(())
+        if let Some(log) = &mut self.flight_log
+            && let Err(e) = log.flush()
+        {
+            errors.push(anyhow::Error::new(e).context("flushing the flight log"));
+        }
+        let mut errors = errors.into_iter();
+        match errors.next() {
+            None => Ok(()),
+            Some(first) => {
+                for e in errors {
+                    tracing::error!("{e:#}");
+                }
+                Err(first)
+            }
+        }
+    }
+
+    /// Sensor samples the core refused since the last report, one STATUSTEXT per reason with
+    /// its count, at most every [`SENSOR_REPORT_PERIOD`] (a flood of bad frames is one line
+    /// per reason, not one per frame).
+    async fn report_sensor_rejections(&mut self) {
+        let now = Instant::now();
+        if self
+            .last_sensor_report
+            .is_some_and(|t| now.saturating_duration_since(t) < SENSOR_REPORT_PERIOD)
+        {
+            return;
+        }
+        let reports = self.ap.take_sensor_rejections();
+        if reports.is_empty() {
+            return;
+        }
+        self.last_sensor_report = Some(now);
+        for r in reports {
+            self.statustext(StatusSeverity::Warning, &r.to_string())
+                .await;
+        }
     }
 
     /// What telemetry reads, now.
@@ -462,7 +552,18 @@ impl Vehicle {
             return;
         };
         self.reply(link, peer, &step.reply).await;
-        self.record_flight_log(step.time_usec, step.dp_pa).await;
+        // Only samples the core adopted are logged: a refused one (a time far in the future,
+        // say) must not move the log's clock; a new sensor session restarts it.
+        match self.ap.last_sample() {
+            Some(Verdict::NewSession { .. }) => {
+                if let Some(log) = &mut self.flight_log {
+                    log.restart_session();
+                }
+                self.record_flight_log(step.time_usec, step.dp_pa).await;
+            }
+            Some(Verdict::Adopted) => self.record_flight_log(step.time_usec, step.dp_pa).await,
+            _ => {}
+        }
         self.flush_events().await;
     }
 

@@ -32,6 +32,7 @@ use super::hil::Hil;
 use super::mission_protocol;
 use super::modes;
 use balloon_flight::autopilot::{Autopilot, MissionState as CoreMissionState};
+use balloon_flight::sensor_check::Sensor;
 
 /// A periodic message and its default rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -196,7 +197,7 @@ impl Telemetry<'_> {
         let home = ap.params().home_altitude_m;
         let alt = est.map_or(home, |e| e.altitude_m);
         let vs = est.map_or(0.0, |e| e.vertical_speed_mps);
-        let x = &self.hil.extras;
+        let x = &self.hil.extras();
         let lat = if x.lat_e7 != 0 {
             x.lat_e7
         } else {
@@ -326,15 +327,32 @@ impl Telemetry<'_> {
         } else {
             MavSysStatusSensor::empty()
         };
-        let healthy = self.sensors_fresh && !self.ap.link_lost() && self.ap.estimate().is_some();
+        // A sensor is healthy while fresh sets arrive, the core has an estimate, and the
+        // core's sensor check has not rejected its readings (or the clock) lately.
+        let link_ok = self.sensors_fresh && !self.ap.link_lost() && self.ap.estimate().is_some();
+        let check = self.ap.sensor_check();
+        let mut health = MavSysStatusSensor::empty();
+        if link_ok {
+            for (bit, sensor) in [
+                (
+                    MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+                    Sensor::StaticPressure,
+                ),
+                (
+                    MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE,
+                    Sensor::DiffPressure,
+                ),
+                (MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS, Sensor::Gnss),
+            ] {
+                if check.healthy(sensor) {
+                    health |= bit;
+                }
+            }
+        }
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: sensors,
             onboard_control_sensors_enabled: sensors,
-            onboard_control_sensors_health: if healthy {
-                sensors
-            } else {
-                MavSysStatusSensor::empty()
-            },
+            onboard_control_sensors_health: health & sensors,
             voltage_battery: u16::MAX,
             current_battery: -1,
             battery_remaining: -1,
@@ -368,7 +386,7 @@ impl Telemetry<'_> {
             return Vec::new();
         };
         let c = ap.control_output();
-        let x = &self.hil.extras;
+        let x = &self.hil.extras();
         [
             ("AIR_KG", e.ballonet_air_kg),
             ("BLOW_CMD", ap.command().blower_cmd_kgs),
