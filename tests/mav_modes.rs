@@ -5,12 +5,14 @@
 //! pymavlink 2.4.50's dialects predate AVAILABLE_MODES / CURRENT_MODE (ids 435 / 436), so
 //! the client here is the crate's own codec on a UDP socket; QGroundControl asks for both.
 
+mod common;
+
 use std::net::SocketAddr;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
-use balloon_autopilot::mav::{Endpoint, Identity, Inbound, LinkConfig, MavLink};
+use balloon_autopilot::mav::{Inbound, MavLink};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::params::ParamStore;
 use balloon_flight::vehicle::VehicleParams;
@@ -48,19 +50,7 @@ async fn vehicle_with_links(n: usize) -> Vec<SocketAddr> {
 }
 
 async fn client(vehicle: SocketAddr) -> MavLink {
-    let endpoint = Endpoint::UdpOut {
-        host: vehicle.ip().to_string(),
-        port: vehicle.port(),
-    };
-    MavLink::open(
-        &endpoint,
-        LinkConfig {
-            identity: Identity::new(255, 190).unwrap(),
-            ..LinkConfig::default()
-        },
-    )
-    .await
-    .unwrap()
+    common::link_to(vehicle, 255, 190).await
 }
 
 fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {

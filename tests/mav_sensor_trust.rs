@@ -12,8 +12,7 @@ mod common;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
-use common::{link_to, open_vehicle, sim_step, wait_for};
-use tokio::sync::oneshot;
+use common::{Running, link_to, open_vehicle, sim_step, wait_for};
 
 /// Flight-log times (first column) of `path`.
 fn logged_times_s(path: &std::path::Path) -> Vec<f64> {
@@ -30,10 +29,7 @@ async fn a_far_future_frame_is_refused_reported_and_the_log_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("flight.csv");
     let (v, gcs_addr, sim_addr) = open_vehicle(Duration::from_secs(2), Some(log.clone())).await;
-    let (stop, stopped) = oneshot::channel::<()>();
-    let run = tokio::spawn(v.run(async {
-        let _ = stopped.await;
-    }));
+    let running = Running::start(v);
     let gcs = link_to(gcs_addr, 255, 190).await;
     let sim = link_to(sim_addr, 1, 51).await;
     // The ground station says hello so that it is a peer of the udpin link.
@@ -63,8 +59,7 @@ async fn a_far_future_frame_is_refused_reported_and_the_log_goes_on() {
     for k in 31..=52 {
         sim_step(&sim, k * 100_000).await; // 3.1 .. 5.2 s
     }
-    stop.send(()).unwrap();
-    run.await.unwrap().unwrap();
+    running.stop().await.unwrap();
     // One row per second of flight time, before and after the bogus frame.
     assert_eq!(logged_times_s(&log), [1.0, 2.0, 3.0, 4.0, 5.0]);
 }
@@ -74,10 +69,7 @@ async fn a_restarted_simulator_clock_is_a_new_session_and_the_log_follows_it() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("flight.csv");
     let (v, _gcs, sim_addr) = open_vehicle(Duration::from_secs(2), Some(log.clone())).await;
-    let (stop, stopped) = oneshot::channel::<()>();
-    let run = tokio::spawn(v.run(async {
-        let _ = stopped.await;
-    }));
+    let running = Running::start(v);
     let sim = link_to(sim_addr, 1, 51).await;
     for k in 0..=50 {
         sim_step(&sim, 1_000_000 + k * 100_000).await; // 1.0 .. 6.0 s
@@ -87,8 +79,7 @@ async fn a_restarted_simulator_clock_is_a_new_session_and_the_log_follows_it() {
     for k in 0..=25 {
         sim_step(&new_sim, k * 100_000).await; // 0.0 .. 2.5 s
     }
-    stop.send(()).unwrap();
-    run.await.unwrap().unwrap();
+    running.stop().await.unwrap();
     let times = logged_times_s(&log);
     let restart = times
         .windows(2)

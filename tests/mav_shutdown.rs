@@ -2,17 +2,18 @@
 //! it returns (so every socket is closed), and a log it cannot flush is an error, not a
 //! silent loss.
 
+mod common;
+
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
 use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
-use balloon_autopilot::mav::{Endpoint, Identity, LinkConfig, MavLink};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::params::ParamStore;
 use balloon_flight::vehicle::VehicleParams;
-use tokio::sync::oneshot;
+use common::Running;
 
 async fn vehicle(tlog: Option<PathBuf>) -> (Vehicle, SocketAddr) {
     let params = VehicleParams::default();
@@ -39,18 +40,7 @@ async fn vehicle(tlog: Option<PathBuf>) -> (Vehicle, SocketAddr) {
 
 /// A ground station that says hello to `addr` and waits for the vehicle's heartbeat.
 async fn greet(addr: SocketAddr) {
-    let gcs = MavLink::open(
-        &Endpoint::UdpOut {
-            host: addr.ip().to_string(),
-            port: addr.port(),
-        },
-        LinkConfig {
-            identity: Identity::new(255, 190).unwrap(),
-            ..LinkConfig::default()
-        },
-    )
-    .await
-    .unwrap();
+    let gcs = common::link_to(addr, 255, 190).await;
     let hello = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_GCS,
         autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
@@ -79,16 +69,9 @@ async fn run_returns_with_every_receive_task_joined_and_its_socket_closed() {
     // Regression: the receive tasks were never signalled or joined; each kept its link (and
     // its socket) alive after `run` returned, for as long as the runtime lived.
     let (v, addr) = vehicle(None).await;
-    let (stop, stopped) = oneshot::channel::<()>();
-    let run = tokio::spawn(v.run(async {
-        let _ = stopped.await;
-    }));
+    let running = Running::start(v);
     greet(addr).await;
-    stop.send(()).unwrap();
-    let result = tokio::time::timeout(Duration::from_secs(5), run)
-        .await
-        .expect("run returns after shutdown")
-        .unwrap();
+    let result = running.stop().await;
     assert!(result.is_ok(), "{result:?}");
     // The port is free again: nothing holds the vehicle's socket any more.
     let rebound = std::net::UdpSocket::bind(addr);
@@ -105,16 +88,9 @@ async fn a_tlog_that_cannot_be_flushed_is_an_error_at_shutdown() {
     // full disk lost the end of the log without a word. /dev/full accepts the open and fails
     // every write with ENOSPC.
     let (v, addr) = vehicle(Some(PathBuf::from("/dev/full"))).await;
-    let (stop, stopped) = oneshot::channel::<()>();
-    let run = tokio::spawn(v.run(async {
-        let _ = stopped.await;
-    }));
+    let running = Running::start(v);
     greet(addr).await;
-    stop.send(()).unwrap();
-    let result = tokio::time::timeout(Duration::from_secs(5), run)
-        .await
-        .expect("run returns after shutdown")
-        .unwrap();
+    let result = running.stop().await;
     let error = format!("{:#}", result.expect_err("the lost tlog is reported"));
     assert!(error.contains("tlog"), "{error}");
 }

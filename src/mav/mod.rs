@@ -37,7 +37,8 @@
 //!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
 //!
 //! The crate's own `udpin` connection is not used: it answers only the most recent sender and
-//! sends nothing before it has heard one (see `shared/notes/mavlink-interop.md`). The crate is
+//! sends nothing before it has heard one, so a second ground station or a listen-only one
+//! would get nothing (measured with the crate's 0.21 `udpin`). The crate is
 //! used for what it is good at: the dialect's message types, their CRC extras, payload parsing
 //! and MAVLink 2 serialisation.
 //!

@@ -411,8 +411,7 @@ impl Vehicle {
         for e in self.ap.take_events() {
             // The flight's event log, in flight time (stderr; balloon-sitl keeps it).
             eprintln!("{EVENT_PREFIX}{:.1} s: {}", e.time_s, e.text);
-            self.statustext(StatusSeverity::from_mav_number(e.severity), &e.text)
-                .await;
+            self.statustext(e.severity, &e.text).await;
         }
         for seq in self.ap.take_reached() {
             let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq });

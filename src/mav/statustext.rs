@@ -17,54 +17,20 @@ use super::dialect::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 /// Characters per STATUSTEXT: the size of its `text` field.
 pub const CHUNK_CHARS: usize = 50;
 
-/// How much an operator notice matters, on MAVLink's `MAV_SEVERITY` scale (most severe first).
-/// `DEBUG` is left out: the vehicle sends nothing at that level.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum StatusSeverity {
-    /// The system is unusable.
-    Emergency,
-    /// Act at once.
-    Alert,
-    /// A failure of a primary system (the sensor link lost).
-    Critical,
-    /// A failure of a secondary system (a file not saved, a command refused by the mission).
-    Error,
-    /// A refusal or a condition the operator should know (a command denied, a forced disarm).
-    Warning,
-    /// Unusual but not an error (the link restored, an upload restarted).
-    Notice,
-    /// Normal operation (mode changes, mission progress).
-    Info,
-}
+/// The one severity scale of the vehicle: the flight core's (its events and the vehicle's own
+/// notices share it), under the name the MAVLink layer has always used.
+pub use balloon_flight::autopilot::Severity as StatusSeverity;
 
-impl StatusSeverity {
-    /// The severity of a flight-core event. The core has no MAVLink types and numbers its
-    /// events on the `MAV_SEVERITY` scale (0 emergency .. 6 info); 7 (debug) and anything
-    /// else are sent as INFO, as they always were.
-    pub fn from_mav_number(n: u8) -> Self {
-        match n {
-            0 => Self::Emergency,
-            1 => Self::Alert,
-            2 => Self::Critical,
-            3 => Self::Error,
-            4 => Self::Warning,
-            5 => Self::Notice,
-            _ => Self::Info,
-        }
-    }
-}
-
-impl From<StatusSeverity> for MavSeverity {
-    fn from(s: StatusSeverity) -> Self {
-        match s {
-            StatusSeverity::Emergency => MavSeverity::MAV_SEVERITY_EMERGENCY,
-            StatusSeverity::Alert => MavSeverity::MAV_SEVERITY_ALERT,
-            StatusSeverity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
-            StatusSeverity::Error => MavSeverity::MAV_SEVERITY_ERROR,
-            StatusSeverity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
-            StatusSeverity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
-            StatusSeverity::Info => MavSeverity::MAV_SEVERITY_INFO,
-        }
+/// `MAV_SEVERITY` of a severity (the boundary's one conversion).
+pub fn mav_severity(s: StatusSeverity) -> MavSeverity {
+    match s {
+        StatusSeverity::Emergency => MavSeverity::MAV_SEVERITY_EMERGENCY,
+        StatusSeverity::Alert => MavSeverity::MAV_SEVERITY_ALERT,
+        StatusSeverity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+        StatusSeverity::Error => MavSeverity::MAV_SEVERITY_ERROR,
+        StatusSeverity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+        StatusSeverity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+        StatusSeverity::Info => MavSeverity::MAV_SEVERITY_INFO,
     }
 }
 
@@ -94,7 +60,7 @@ impl StatusTexts {
             .enumerate()
             .map(|(i, chunk)| {
                 MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-                    severity: severity.into(),
+                    severity: mav_severity(severity),
                     text: super::codec::char_array(chunk),
                     id,
                     chunk_seq: i as u8,
@@ -135,16 +101,13 @@ mod tests {
             (StatusSeverity::Info, MavSeverity::MAV_SEVERITY_INFO),
         ];
         for (s, mav) in all {
-            assert_eq!(MavSeverity::from(s), mav);
-            // The core's numbers are the MAV_SEVERITY values.
-            assert_eq!(StatusSeverity::from_mav_number(mav as u32 as u8), s);
+            assert_eq!(mav_severity(s), mav);
         }
-    }
-
-    #[test]
-    fn core_debug_and_unknown_numbers_are_info() {
-        assert_eq!(StatusSeverity::from_mav_number(7), StatusSeverity::Info);
-        assert_eq!(StatusSeverity::from_mav_number(200), StatusSeverity::Info);
+        // Most severe first on both scales.
+        assert!(
+            all.windows(2)
+                .all(|w| w[0].0 < w[1].0 && (w[0].1 as u32) < (w[1].1 as u32))
+        );
     }
 
     #[test]

@@ -45,6 +45,31 @@ pub async fn open_vehicle(
     (v, gcs, sim)
 }
 
+/// A vehicle running until [`Running::stop`], which returns what `run` returned.
+pub struct Running {
+    stop: tokio::sync::oneshot::Sender<()>,
+    run: tokio::task::JoinHandle<anyhow::Result<()>>,
+}
+
+impl Running {
+    pub fn start(v: Vehicle) -> Self {
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let run = tokio::spawn(v.run(async {
+            let _ = stopped.await;
+        }));
+        Self { stop, run }
+    }
+
+    /// Asks for shutdown and waits (at most 5 s) for `run` to return.
+    pub async fn stop(self) -> anyhow::Result<()> {
+        let _ = self.stop.send(());
+        tokio::time::timeout(Duration::from_secs(5), self.run)
+            .await
+            .expect("run returns after shutdown")
+            .expect("run did not panic")
+    }
+}
+
 /// A running vehicle: (ground address, simulator address).
 pub async fn vehicle(sim_timeout: Duration) -> (SocketAddr, SocketAddr) {
     let (v, gcs, sim) = open_vehicle(sim_timeout, None).await;

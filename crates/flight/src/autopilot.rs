@@ -88,12 +88,32 @@ pub enum Refusal {
     NotManual,
 }
 
+/// How much an operator event matters, most severe first (the `MAV_SEVERITY` scale without
+/// DEBUG: the core reports nothing at that level). One scale for the core's events and the
+/// vehicle's own notices; the MAVLink boundary maps it to `MAV_SEVERITY`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub enum Severity {
+    /// The system is unusable.
+    Emergency,
+    /// Act at once.
+    Alert,
+    /// A failure of a primary system (the sensor link lost).
+    Critical,
+    /// A failure of a secondary system (a file not saved, a command refused by the mission).
+    Error,
+    /// A refusal or a condition the operator should know (a command denied, a forced disarm).
+    Warning,
+    /// Unusual but not an error (the link restored, an upload restarted).
+    Notice,
+    /// Normal operation (mode changes, mission progress).
+    Info,
+}
+
 /// Events for the operator (STATUSTEXT on MAVLink).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Event {
     pub time_s: f64,
-    /// MAV_SEVERITY-like: 0 emergency .. 6 info.
-    pub severity: u8,
+    pub severity: Severity,
     pub text: String,
 }
 
@@ -302,7 +322,7 @@ impl Autopilot {
         self.sensor_failsafe
     }
 
-    fn event(&mut self, severity: u8, text: impl Into<String>) {
+    fn event(&mut self, severity: Severity, text: impl Into<String>) {
         self.events.push(Event {
             time_s: self.now_s,
             severity,
@@ -367,7 +387,7 @@ impl Autopilot {
             return Err(Refusal::InFlight);
         }
         self.armed = arm;
-        self.event(6, if arm { "Armed" } else { "Disarmed" });
+        self.event(Severity::Info, if arm { "Armed" } else { "Disarmed" });
         if arm && self.mode == FlightMode::Mission {
             self.begin_or_resume_mission();
         }
@@ -377,7 +397,7 @@ impl Autopilot {
     /// Forced disarm (MAVLink magic 21196): allowed in flight, the blower stops.
     pub fn force_disarm(&mut self) {
         self.armed = false;
-        self.event(4, "Disarmed by force: blower stopped");
+        self.event(Severity::Warning, "Disarmed by force: blower stopped");
     }
 
     /// NAV_TAKEOFF: release and climb to `altitude_m` (AMSL).
@@ -390,7 +410,10 @@ impl Autopilot {
         self.mode = FlightMode::AltitudeHold;
         if !self.released {
             self.released = true;
-            self.event(6, format!("Takeoff: released, climbing to {alt:.0} m"));
+            self.event(
+                Severity::Info,
+                format!("Takeoff: released, climbing to {alt:.0} m"),
+            );
         }
         Ok(())
     }
@@ -427,7 +450,10 @@ impl Autopilot {
                 self.manual_blower_kgs = 0.0;
             }
         }
-        self.event(6, format!("Mode {} -> {}", self.mode.name(), mode.name()));
+        self.event(
+            Severity::Info,
+            format!("Mode {} -> {}", self.mode.name(), mode.name()),
+        );
         self.mode = mode;
         if mode == FlightMode::Mission && self.armed {
             self.begin_or_resume_mission();
@@ -440,7 +466,7 @@ impl Autopilot {
             self.mission_state = MissionState::Paused;
             self.mission_paused_at_s = Some(self.now_s);
             self.event(
-                6,
+                Severity::Info,
                 format!("Mission paused at item {}", self.mission_current),
             );
         }
@@ -456,7 +482,7 @@ impl Autopilot {
                 self.mission_state = MissionState::Active;
                 let from = self.mission_current;
                 self.release_for_mission();
-                self.event(6, format!("Mission started at item {from}"));
+                self.event(Severity::Info, format!("Mission started at item {from}"));
             }
             MissionState::Paused => {
                 if let Some(at) = self.mission_paused_at_s.take() {
@@ -465,7 +491,7 @@ impl Autopilot {
                 self.mission_state = MissionState::Active;
                 self.release_for_mission();
                 self.event(
-                    6,
+                    Severity::Info,
                     format!("Mission resumed at item {}", self.mission_current),
                 );
             }
@@ -476,7 +502,7 @@ impl Autopilot {
     fn release_for_mission(&mut self) {
         if !self.released {
             self.released = true;
-            self.event(6, "Mission start: released");
+            self.event(Severity::Info, "Mission start: released");
         }
     }
 
@@ -525,7 +551,10 @@ impl Autopilot {
         // `Settings::executor` was validated when the settings were made; should it ever be
         // invalid, fall back to the defaults rather than lose the mission.
         let exec = Executor::new(plan.clone(), self.settings.executor).unwrap_or_else(|e| {
-            self.event(3, format!("{e}: mission uses the default acceptance"));
+            self.event(
+                Severity::Error,
+                format!("{e}: mission uses the default acceptance"),
+            );
             Executor::new(plan, ExecutorConfig::default())
                 .expect("the default executor config is valid")
         });
@@ -537,7 +566,7 @@ impl Autopilot {
         self.mission_state = MissionState::NotStarted;
         self.mission_paused_at_s = None;
         self.event(
-            6,
+            Severity::Info,
             if replacing {
                 format!("Mission of {n} items accepted, replacing the previous one")
             } else {
@@ -559,11 +588,11 @@ impl Autopilot {
         self.mission_current = 0;
         self.mission_paused_at_s = None;
         if self.mode == FlightMode::Mission {
-            self.event(6, "Mode MISSION -> ALTHOLD (mission cleared)");
+            self.event(Severity::Info, "Mode MISSION -> ALTHOLD (mission cleared)");
             self.mode = FlightMode::AltitudeHold;
         }
         if had {
-            self.event(6, "Mission cleared");
+            self.event(Severity::Info, "Mission cleared");
         }
     }
 
@@ -587,10 +616,13 @@ impl Autopilot {
         self.mission_state = MissionState::Active;
         if !self.released {
             self.released = true;
-            self.event(6, "Mission start: released");
+            self.event(Severity::Info, "Mission start: released");
         }
         if self.mode != FlightMode::Mission {
-            self.event(6, format!("Mode {} -> MISSION", self.mode.name()));
+            self.event(
+                Severity::Info,
+                format!("Mode {} -> MISSION", self.mode.name()),
+            );
             self.mode = FlightMode::Mission;
         }
         Ok(())
@@ -620,9 +652,12 @@ impl Autopilot {
         if lost != self.link_lost {
             self.link_lost = lost;
             if lost {
-                self.event(2, "Sensor link lost: failsafe, blower stopped");
+                self.event(
+                    Severity::Critical,
+                    "Sensor link lost: failsafe, blower stopped",
+                );
             } else {
-                self.event(5, "Sensor link restored: resuming");
+                self.event(Severity::Notice, "Sensor link restored: resuming");
             }
         }
     }
@@ -644,7 +679,7 @@ impl Autopilot {
         self.now_s = m.time_s;
         if self.sensor_failsafe {
             self.sensor_failsafe = false;
-            self.event(5, "Sensor data valid again: resuming");
+            self.event(Severity::Notice, "Sensor data valid again: resuming");
         }
         let Some(est) = self.estimator.update(m) else {
             return self.command;
@@ -668,7 +703,7 @@ impl Autopilot {
         if self.sensors.in_failsafe() && !self.sensor_failsafe {
             self.sensor_failsafe = true;
             self.event(
-                2,
+                Severity::Critical,
                 format!(
                     "Sensor data rejected {FAILSAFE_REJECTIONS}x in a row: failsafe, blower stopped"
                 ),
@@ -695,7 +730,7 @@ impl Autopilot {
         self.reach.shift_time(offset_s);
         self.now_s = time_s;
         self.event(
-            4,
+            Severity::Warning,
             format!("Sensor clock restarted ({previous_s:.1} s -> {time_s:.1} s): new session"),
         );
     }
@@ -724,7 +759,7 @@ impl Autopilot {
                 for seq in &out.reached {
                     self.events.push(Event {
                         time_s: self.now_s,
-                        severity: 6,
+                        severity: Severity::Info,
                         text: format!("Mission item {seq} reached"),
                     });
                 }
@@ -734,7 +769,7 @@ impl Autopilot {
                 }
                 if out.finished {
                     self.mission_state = MissionState::Complete;
-                    self.event(6, "Mission complete");
+                    self.event(Severity::Info, "Mission complete");
                 }
             }
         }
@@ -760,7 +795,7 @@ impl Autopilot {
                 self.reach
                     .update(est, target, ceiling, self.settings.executor.acceptance_m)
             {
-                self.event(4, msg);
+                self.event(Severity::Warning, msg);
             }
         }
     }
@@ -789,9 +824,9 @@ impl Autopilot {
         {
             self.last_protection_event_s = est.time_s;
             let sev = if action == ProtectionAction::Deflate {
-                3
+                Severity::Error
             } else {
-                4
+                Severity::Warning
             };
             self.event(sev, format!("Envelope protection: {}", action.describe()));
         }
@@ -1099,7 +1134,7 @@ mod tests {
         assert_eq!(last, 0.0, "blower stopped");
         let e = ap.take_events();
         assert_eq!(e.len(), 1, "{e:?}");
-        assert_eq!(e[0].severity, 2);
+        assert_eq!(e[0].severity, Severity::Critical);
         ap.on_measurements(&readings(30.0, 15_000.0));
         assert!(!ap.sensor_failsafe());
         assert!(ap.take_events()[0].text.contains("resuming"));
