@@ -62,7 +62,7 @@ const BRAKING_SUPERHEAT_K: f64 = -10.0;
 /// relaxations would not favour the vehicle: the pod's drag (~1 % of the balloon's) and a
 /// horizontal wind relative to the balloon (which raises `|v_rel|` above `|w|`) both help
 /// to stop. 1.5 covers the pod and a relative wind up to ~1.1 times the vertical speed.
-/// (In the runs of `crates/sitl/tests/control_cascade.rs` the braking caps do not bind at
+/// (In the runs of `sitl/tests/control_cascade.rs` the braking caps do not bind at
 /// all.)
 const BRAKING_DRAG_FACTOR: f64 = 1.5;
 

@@ -6,7 +6,7 @@ use std::process::Command;
 /// below are relative to it).
 fn sitl() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"));
-    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     c
 }
 
