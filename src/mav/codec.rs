@@ -123,6 +123,15 @@ impl Identity {
         self.component_id
     }
 
+    /// Whether a message addressed to (`target_system`, `target_component`) is for us: each id
+    /// 0 (broadcast) or ours. Others are ignored without an answer, as PX4 and ArduPilot do (a
+    /// command for system 2 is not ours to refuse). MAVSDK addresses component 1, pymavlink and
+    /// MAVProxy 0 or the heartbeat's component (1): all pass.
+    pub fn is_addressed_by(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.system_id)
+            && (target_component == 0 || target_component == self.component_id)
+    }
+
     /// The header of a frame we send with sequence number `sequence`.
     pub fn header(&self, sequence: u8) -> MavHeader {
         MavHeader {
@@ -1159,6 +1168,20 @@ mod tests {
         );
         assert_eq!(Identity::new(42, 1).unwrap().system_id(), 42);
         assert_eq!(Identity::default(), Identity::new(1, 1).unwrap());
+    }
+
+    #[test]
+    fn only_broadcast_or_our_ids_address_us() {
+        let us = Identity::new(1, 1).unwrap();
+        // What MAVSDK (1/1), pymavlink and MAVProxy (0 or 1) send.
+        for (s, c) in [(1, 1), (0, 0), (1, 0), (0, 1)] {
+            assert!(us.is_addressed_by(s, c), "{s}/{c}");
+        }
+        for (s, c) in [(2, 1), (2, 0), (255, 1), (1, 2), (1, 190), (0, 190)] {
+            assert!(!us.is_addressed_by(s, c), "{s}/{c}");
+        }
+        assert!(Identity::new(42, 1).unwrap().is_addressed_by(42, 1));
+        assert!(!Identity::new(42, 1).unwrap().is_addressed_by(1, 1));
     }
 
     #[test]

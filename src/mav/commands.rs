@@ -38,6 +38,7 @@ use std::fmt::Display;
 
 use num_traits::FromPrimitive;
 
+use super::codec::Identity;
 use super::dialect::*;
 use super::modes;
 use super::statustext::StatusSeverity;
@@ -379,6 +380,17 @@ pub fn fields(m: &MavMessage) -> Option<(MavCmd, [f32; 7], Option<u8>)> {
             Some(d.frame as u32 as u8),
         )),
         _ => None,
+    }
+}
+
+/// Whether a command message is for the vehicle `us` ([`Identity::is_addressed_by`]); a
+/// command for another system or component is ignored: no effect, no ack. `true` for
+/// messages that are not commands.
+pub fn for_us(m: &MavMessage, us: Identity) -> bool {
+    match m {
+        MavMessage::COMMAND_LONG(d) => us.is_addressed_by(d.target_system, d.target_component),
+        MavMessage::COMMAND_INT(d) => us.is_addressed_by(d.target_system, d.target_component),
+        _ => true,
     }
 }
 
@@ -1097,5 +1109,34 @@ mod tests {
         let (_, p, f) = fields(&long).unwrap();
         assert_eq!((p[6], f), (15_000.0, None));
         assert!(fields(&MavMessage::HEARTBEAT(Default::default())).is_none());
+    }
+
+    #[test]
+    fn commands_for_another_system_or_component_are_not_for_us() {
+        let us = Identity::new(1, 1).unwrap();
+        let long = |s: u8, c: u8| {
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                target_system: s,
+                target_component: c,
+                ..Default::default()
+            })
+        };
+        let int = |s: u8, c: u8| {
+            MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                command: MavCmd::MAV_CMD_DO_REPOSITION,
+                target_system: s,
+                target_component: c,
+                ..Default::default()
+            })
+        };
+        for m in [long(1, 1), long(0, 0), long(1, 0), int(1, 1), int(0, 1)] {
+            assert!(for_us(&m, us), "{m:?}");
+        }
+        for m in [long(2, 1), long(2, 0), long(1, 2), int(2, 1), int(1, 191)] {
+            assert!(!for_us(&m, us), "{m:?}");
+        }
+        // Not a command: not this room's to filter.
+        assert!(for_us(&MavMessage::HEARTBEAT(Default::default()), us));
     }
 }

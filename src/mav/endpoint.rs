@@ -37,7 +37,7 @@ pub const DEFAULT_PEER_TIMEOUT: Duration = Duration::from_secs(10);
 /// Every live peer receives every broadcast, so the table is also a fan-out bound. A handful of
 /// ground stations and companion programs is normal; 32 leaves room while keeping a flood of
 /// spoofed source addresses from turning each broadcast into thousands of sends. When the table
-/// is full the peer heard least recently is dropped.
+/// is full a peer that only sends heartbeats goes first ([`PeerTable::heard`]).
 pub const MAX_PEERS: usize = 32;
 
 /// The ground-station endpoints a vehicle sends to when none are given, as PX4 SITL does:
@@ -269,6 +269,9 @@ pub struct Peer {
     pub addr: SocketAddr,
     /// When its last valid frame arrived.
     pub last_heard: Instant,
+    /// When it last sent something other than a HEARTBEAT (a command, a parameter or mission
+    /// request, a PING...); `None`: heartbeats only so far.
+    pub last_talked: Option<Instant>,
     /// Sequence number of the next frame we send to it.
     pub next_sequence: u8,
 }
@@ -296,26 +299,63 @@ impl PeerTable {
         }
     }
 
-    /// Records a valid frame from `addr` at `now`. Returns `true` if the peer is new.
-    pub fn heard(&mut self, addr: SocketAddr, now: Instant) -> bool {
+    /// Records valid frames from `addr` at `now`; `talked`: one of them was not a HEARTBEAT.
+    /// Returns `true` if the peer was added.
+    ///
+    /// A full table makes room by these rules, in order:
+    /// 1. A peer that has only sent heartbeats within the timeout goes first, the one heard
+    ///    least recently of them.
+    /// 2. If every peer has talked within the timeout, a newcomer that talks replaces the one
+    ///    of them heard least recently; a heartbeat-only newcomer is not added.
+    ///
+    /// Why: a heartbeat costs nothing to send from many sockets, and eviction by silence
+    /// alone let 40 heartbeat senders push out the ground station (which heartbeats once a
+    /// second) and cut its telemetry. A ground station that works the vehicle also sends
+    /// commands, parameter or mission requests or PINGs (MAVSDK pings every 5 s, within the
+    /// 10 s timeout), so it keeps its place. A listen-only ground station that sends nothing
+    /// but heartbeats competes with strangers under rule 1; give it a `udpout` link.
+    pub fn heard(&mut self, addr: SocketAddr, now: Instant, talked: bool) -> bool {
         self.expire(now);
+        let timeout = self.timeout;
         if let Some(peer) = self.peers.iter_mut().find(|p| p.addr == addr) {
             peer.last_heard = peer.last_heard.max(now);
+            if talked {
+                peer.last_talked = Some(peer.last_talked.map_or(now, |t| t.max(now)));
+            }
             return false;
         }
-        if self.peers.len() >= self.capacity
-            && let Some(oldest) = self
+        if self.peers.len() >= self.capacity {
+            let talking = |p: &Peer| {
+                p.last_talked
+                    .is_some_and(|t| now.saturating_duration_since(t) < timeout)
+            };
+            let quiet = self
                 .peers
                 .iter()
                 .enumerate()
+                .filter(|(_, p)| !talking(p))
                 .min_by_key(|(_, p)| p.last_heard)
-                .map(|(i, _)| i)
-        {
-            self.peers.swap_remove(oldest);
+                .map(|(i, _)| i);
+            let victim = match quiet {
+                Some(i) => i,
+                None if talked => match self
+                    .peers
+                    .iter()
+                    .enumerate()
+                    .min_by_key(|(_, p)| p.last_heard)
+                    .map(|(i, _)| i)
+                {
+                    Some(i) => i,
+                    None => return false,
+                },
+                None => return false,
+            };
+            self.peers.swap_remove(victim);
         }
         self.peers.push(Peer {
             addr,
             last_heard: now,
+            last_talked: talked.then_some(now),
             next_sequence: 0,
         });
         true
@@ -492,9 +532,9 @@ mod tests {
     fn peers_expire_after_timeout_of_silence() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(Duration::from_secs(10), MAX_PEERS);
-        assert!(table.heard(addr(1), t0));
-        assert!(table.heard(addr(2), t0 + Duration::from_secs(5)));
-        assert!(!table.heard(addr(1), t0 + Duration::from_secs(1)));
+        assert!(table.heard(addr(1), t0, false));
+        assert!(table.heard(addr(2), t0 + Duration::from_secs(5), false));
+        assert!(!table.heard(addr(1), t0 + Duration::from_secs(1), true));
         assert_eq!(
             table.live(t0 + Duration::from_secs(11)),
             vec![addr(2)],
@@ -511,8 +551,8 @@ mod tests {
     fn each_peer_has_its_own_sequence() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, MAX_PEERS);
-        table.heard(addr(1), t0);
-        table.heard(addr(2), t0);
+        table.heard(addr(1), t0, true);
+        table.heard(addr(2), t0, false);
         assert_eq!(table.take_sequence(addr(1)), Some(0));
         assert_eq!(table.take_sequence(addr(1)), Some(1));
         assert_eq!(table.take_sequence(addr(2)), Some(0));
@@ -527,12 +567,67 @@ mod tests {
     fn full_table_drops_least_recently_heard() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, 2);
-        table.heard(addr(1), t0);
-        table.heard(addr(2), t0 + Duration::from_millis(1));
-        table.heard(addr(1), t0 + Duration::from_millis(2));
-        table.heard(addr(3), t0 + Duration::from_millis(3));
+        table.heard(addr(1), t0, false);
+        table.heard(addr(2), t0 + Duration::from_millis(1), false);
+        table.heard(addr(1), t0 + Duration::from_millis(2), false);
+        table.heard(addr(3), t0 + Duration::from_millis(3), false);
         let mut live = table.live(t0 + Duration::from_millis(3));
         live.sort();
         assert_eq!(live, vec![addr(1), addr(3)]);
+    }
+
+    #[test]
+    fn heartbeat_strangers_never_push_out_a_ground_station_that_talks() {
+        let t0 = Instant::now();
+        let ms = |n: u64| t0 + Duration::from_millis(n);
+        let gcs = addr(1);
+        let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, MAX_PEERS);
+        assert!(table.heard(gcs, ms(0), true));
+        // 40 strangers, each a heartbeat every 100 ms for 5 s; the ground station a
+        // heartbeat a second (the last thing it sent is long older than the strangers').
+        for round in 0..50u64 {
+            for s in 0..40u16 {
+                table.heard(addr(100 + s), ms(round * 100 + u64::from(s)), false);
+            }
+            if round % 10 == 9 {
+                table.heard(gcs, ms(round * 100 + 50), false);
+            }
+            assert!(table.get(gcs).is_some(), "evicted in round {round}");
+            assert_eq!(table.len(), MAX_PEERS);
+        }
+        assert!(table.live(ms(5000)).contains(&gcs));
+    }
+
+    #[test]
+    fn silent_ones_go_first_and_a_table_of_talkers_refuses_heartbeat_only_newcomers() {
+        let t0 = Instant::now();
+        let ms = |n: u64| t0 + Duration::from_millis(n);
+        let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, 3);
+        table.heard(addr(1), ms(0), true);
+        table.heard(addr(2), ms(1), false);
+        table.heard(addr(3), ms(2), false);
+        // Full: the heartbeat-only peer heard least recently (2) goes, not the older talker.
+        table.heard(addr(3), ms(3), false);
+        assert!(table.heard(addr(4), ms(4), false));
+        let mut live = table.live(ms(4));
+        live.sort();
+        assert_eq!(live, vec![addr(1), addr(3), addr(4)]);
+        // Everyone talks: a heartbeat-only newcomer is not added...
+        table.heard(addr(3), ms(5), true);
+        table.heard(addr(4), ms(6), true);
+        assert!(!table.heard(addr(5), ms(7), false));
+        assert!(table.get(addr(5)).is_none());
+        // ...a talking one replaces the talker heard least recently (1).
+        assert!(table.heard(addr(6), ms(8), true));
+        let mut live = table.live(ms(8));
+        live.sort();
+        assert_eq!(live, vec![addr(3), addr(4), addr(6)]);
+        // Talk older than the timeout no longer protects: 3 talked at 5 ms only.
+        let later = ms(5) + DEFAULT_PEER_TIMEOUT;
+        table.heard(addr(4), later, true);
+        table.heard(addr(6), later, true);
+        table.heard(addr(3), later, false);
+        assert!(table.heard(addr(7), later, false));
+        assert!(table.get(addr(3)).is_none());
     }
 }

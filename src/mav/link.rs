@@ -322,10 +322,12 @@ impl MavLink {
         let state = &mut *state;
         state.stats.datagrams_in += 1;
         let mut in_frames = 0usize;
+        let mut talked = false;
         for item in codec::frames(datagram) {
             match item {
                 Ok(frame) => {
                     in_frames += frame.bytes.len();
+                    talked |= !matches!(frame.message, Inbound::Message(MavMessage::HEARTBEAT(_)));
                     state.stats.frames_in += 1;
                     if frame.version == MavlinkVersion::V1 {
                         state.stats.frames_in_v1 += 1;
@@ -348,18 +350,18 @@ impl MavLink {
                 }
                 Err(err) => {
                     state.stats.count(&err);
-                    match codec::classify(&err) {
-                        Severity::Silent => {
-                            tracing::debug!(%peer, error = %err, "MAVLink frame dropped")
-                        }
-                        _ => tracing::warn!(%peer, error = %err, "MAVLink frame dropped"),
-                    }
+                    // Per frame at debug only: a flood would be a log line per frame; the
+                    // vehicle reports the counts, rate-limited ([`super::refusals`]).
+                    tracing::debug!(
+                        %peer, error = %err, severity = ?codec::classify(&err),
+                        "MAVLink frame dropped"
+                    );
                 }
             }
         }
         state.stats.bytes_skipped += (datagram.len() - in_frames) as u64;
         // Only a sender of valid MAVLink becomes a peer: a port scanner gets no telemetry.
-        if in_frames > 0 && state.peers.heard(peer, now) {
+        if in_frames > 0 && state.peers.heard(peer, now, talked) {
             tracing::info!(%peer, local = %self.local, "new MAVLink peer");
         }
         for gone in state.peers.expire(now) {

@@ -27,7 +27,13 @@
 //!   mix two missions in one download. `current` is set on the vehicle's current item.
 //! - `MISSION_CLEAR_ALL` (MISSION or ALL), `MISSION_SET_CURRENT` and the command
 //!   `MAV_CMD_DO_SET_MISSION_CURRENT` ([`MissionProtocol::set_current_command`]); success is
-//!   announced by an immediate `MISSION_CURRENT` ([`Output::MissionCurrent`]).
+//!   announced by an immediate `MISSION_CURRENT` ([`Output::MissionCurrent`]). While one
+//!   partner uploads, a clear or set-current from another is refused (`MAV_MISSION_DENIED`,
+//!   `MAV_RESULT_DENIED` for the command, and a STATUSTEXT) until the upload completes, fails
+//!   or times out; the uploading partner's own clear cancels its upload.
+//! - **Store before ack**: a change of the mission ([`Output::MissionChanged`]) always comes
+//!   before the `MISSION_ACK` that accepts it, so a caller that carries out outputs in order
+//!   has written the mission store when the ground station hears "accepted".
 //! - Fence and rally types: downloads are empty (`MISSION_COUNT` 0), uploads of items are
 //!   `MAV_MISSION_UNSUPPORTED` (a balloon cannot steer to stay inside a fence), empty uploads
 //!   and clears are accepted. QGroundControl only asks for them when the vehicle advertises
@@ -440,6 +446,31 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         self.upload.is_some()
     }
 
+    /// Whether another partner's upload is in progress, refusing `what` from `from` if so:
+    /// `MAV_MISSION_DENIED` (when `mission_type` is given) and a STATUSTEXT. One upload at a
+    /// time across ground stations: a clear, a new upload or a set-current from B must not
+    /// change the mission under A's upload, which would then replace it anyway.
+    fn busy_for(
+        &self,
+        from: &Peer<R>,
+        what: &str,
+        mission_type: Option<u8>,
+        out: &mut Vec<Output<R>>,
+    ) -> bool {
+        let Some(up) = self.upload.as_ref().filter(|u| u.partner != *from) else {
+            return false;
+        };
+        let text = format!(
+            "{what} from {}/{} refused: an upload from {}/{} is in progress",
+            from.system_id, from.component_id, up.partner.system_id, up.partner.component_id
+        );
+        if let Some(t) = mission_type {
+            ack(out, from.clone(), result::DENIED, t, 0);
+        }
+        notice(out, StatusSeverity::Warning, text);
+        true
+    }
+
     fn for_us(&self, t: Target) -> bool {
         (t.system_id == 0 || t.system_id == self.system_id)
             && (t.component_id == 0
@@ -481,14 +512,19 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
             Request::ClearAll { mission_type } => {
                 self.on_clear_all(from, mission_type, host, &mut out)
             }
-            Request::SetCurrent { seq } => match host.set_mission_current(seq) {
-                Ok(()) => out.push(Output::MissionCurrent),
-                Err(e) => notice(
-                    &mut out,
-                    StatusSeverity::Error,
-                    format!("MISSION_SET_CURRENT {seq} refused: {e}"),
-                ),
-            },
+            Request::SetCurrent { seq } => {
+                if self.busy_for(&from, "MISSION_SET_CURRENT", None, &mut out) {
+                    return out;
+                }
+                match host.set_mission_current(seq) {
+                    Ok(()) => out.push(Output::MissionCurrent),
+                    Err(e) => notice(
+                        &mut out,
+                        StatusSeverity::Error,
+                        format!("MISSION_SET_CURRENT {seq} refused: {e}"),
+                    ),
+                }
+            }
             Request::Partial { mission_type } => {
                 ack(&mut out, from, result::UNSUPPORTED, mission_type, 0);
                 notice(
@@ -504,13 +540,18 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
     /// `MAV_CMD_DO_SET_MISSION_CURRENT`: param1 the item (-1 or NaN: keep the current one),
     /// param2 "reset" (jump counters restart and a complete mission becomes active or paused
     /// on every set here, so it changes nothing). FAILED if the item does not exist.
+    /// DENIED while another partner's upload is in progress.
     pub fn set_current_command<H: MissionHost>(
         &mut self,
+        from: &Peer<R>,
         seq_param: f32,
         _reset_param: f32,
         host: &mut H,
     ) -> (MavResult, Vec<Output<R>>) {
         let mut out = Vec::new();
+        if self.busy_for(from, "DO_SET_MISSION_CURRENT", None, &mut out) {
+            return (MavResult::MAV_RESULT_DENIED, out);
+        }
         let count = host.mission_items().len();
         let seq = if seq_param.is_nan() || seq_param == -1.0 {
             Some(host.mission_current())
@@ -621,15 +662,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 return;
             }
         }
-        if let Some(up) = &self.upload
-            && up.partner != from
-        {
-            let busy = format!(
-                "mission upload from {}/{} refused: an upload from {}/{} is in progress",
-                from.system_id, from.component_id, up.partner.system_id, up.partner.component_id
-            );
-            ack(out, from, result::DENIED, mission_type, 0);
-            notice(out, StatusSeverity::Warning, busy);
+        if self.busy_for(&from, "mission upload", Some(mission_type), out) {
             return;
         }
         if self.upload.take().is_some() {
@@ -642,8 +675,9 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         self.finished = None;
         if count == 0 {
             host.clear_mission();
-            ack(out, from, result::ACCEPTED, mission_type, 0);
+            // Stored before it is acknowledged: an ack promises the mission survives a crash.
             out.push(Output::MissionChanged);
+            ack(out, from, result::ACCEPTED, mission_type, 0);
             return;
         }
         if count > MAX_MISSION_ITEMS {
@@ -755,8 +789,11 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         let (code, opaque_id) = match host.replace_mission(up.items) {
             Ok(()) => {
                 let id = mission_id(host.mission_items());
-                ack(out, from.clone(), result::ACCEPTED, mission_type, id);
+                // Stored before it is acknowledged: an ack promises the mission survives a
+                // crash (if the store cannot be written the vehicle flies the mission anyway
+                // and says so; the caller's MissionChanged handling sends that notice).
                 out.push(Output::MissionChanged);
+                ack(out, from.clone(), result::ACCEPTED, mission_type, id);
                 notice(
                     out,
                     StatusSeverity::Info,
@@ -889,13 +926,15 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
     ) {
         match mission_type {
             mission_type::MISSION | mission_type::ALL => {
-                if self.upload.as_ref().is_some_and(|u| u.partner == from) {
-                    self.upload = None;
+                if self.busy_for(&from, "mission clear", Some(mission_type), out) {
+                    return;
                 }
+                // The uploading partner's own clear cancels its upload.
+                self.upload = None;
                 host.clear_mission();
                 self.finished = None;
+                out.push(Output::MissionChanged); // stored before it is acknowledged
                 ack(out, from, result::ACCEPTED, mission_type, 0);
-                out.push(Output::MissionChanged);
             }
             mission_type::FENCE | mission_type::RALLY => {
                 ack(out, from, result::ACCEPTED, mission_type, 0)
@@ -1560,6 +1599,113 @@ mod tests {
         assert!(ap.mission_items().is_empty());
     }
 
+    /// Index of the first MissionChanged and of the first accepting MISSION_ACK in `out`.
+    fn store_and_ack_positions(out: &[Out]) -> (usize, usize) {
+        let stored = out
+            .iter()
+            .position(|o| *o == Output::MissionChanged)
+            .expect("MissionChanged");
+        let acked = out
+            .iter()
+            .position(|o| {
+                matches!(o, Output::Reply { message: MavMessage::MISSION_ACK(a), .. }
+                    if a.mavtype == ACCEPTED)
+            })
+            .expect("ACCEPTED");
+        (stored, acked)
+    }
+
+    #[test]
+    fn the_mission_is_stored_before_it_is_acknowledged() {
+        let (mut p, mut ap) = vehicle();
+        // A complete upload, an empty upload (MISSION_COUNT 0) and a clear: each accepted
+        // change asks for the store write before the ack that accepts it.
+        let (stored, acked) = store_and_ack_positions(&upload(&mut p, &mut ap, &mission(2)));
+        assert!(stored < acked, "upload: store {stored}, ack {acked}");
+        let (stored, acked) = store_and_ack_positions(&upload(&mut p, &mut ap, &[]));
+        assert!(stored < acked, "empty upload: store {stored}, ack {acked}");
+        upload(&mut p, &mut ap, &mission(2));
+        let clear = Request::ClearAll {
+            mission_type: mission_type::MISSION,
+        };
+        let (stored, acked) = store_and_ack_positions(&p.handle(0.0, gcs(0), US, clear, &mut ap));
+        assert!(stored < acked, "clear: store {stored}, ack {acked}");
+    }
+
+    #[test]
+    fn another_partners_clear_or_set_current_is_denied_during_an_upload() {
+        let (mut p, mut ap) = vehicle();
+        upload(&mut p, &mut ap, &mission(2));
+        let m = mission(3);
+        let _ = p.handle(1.0, gcs(0), US, count(3), &mut ap);
+        let _ = p.handle(1.0, gcs(0), US, item(m[0]), &mut ap);
+        let clear = Request::ClearAll {
+            mission_type: mission_type::MISSION,
+        };
+        // B's clear: denied with a notice, nothing changed, A's upload goes on.
+        let out = p.handle(1.1, gcs(1), US, clear.clone(), &mut ap);
+        let [(1, MavMessage::MISSION_ACK(a))] = &replies(&out)[..] else {
+            panic!("{out:?}")
+        };
+        assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_DENIED);
+        assert!(!out.contains(&Output::MissionChanged));
+        assert!(notices(&out)[0].contains("in progress"), "{out:?}");
+        assert_eq!(ap.mission_items(), &mission(2)[..]);
+        assert!(p.uploading());
+        // B's MISSION_SET_CURRENT and DO_SET_MISSION_CURRENT: refused, current unchanged.
+        let out = p.handle(1.1, gcs(1), US, Request::SetCurrent { seq: 1 }, &mut ap);
+        assert!(!out.contains(&Output::MissionCurrent));
+        assert!(notices(&out)[0].contains("in progress"), "{out:?}");
+        let (r, out) = p.set_current_command(&gcs(1), 1.0, 0.0, &mut ap);
+        assert_eq!(r, MavResult::MAV_RESULT_DENIED);
+        assert!(notices(&out)[0].contains("in progress"), "{out:?}");
+        assert_eq!(ap.mission_current(), 0);
+        // A completes undisturbed.
+        assert_eq!(
+            requested(&p.handle(1.2, gcs(0), US, item(m[1]), &mut ap), 0),
+            2
+        );
+        let out = p.handle(1.3, gcs(0), US, item(m[2]), &mut ap);
+        assert_eq!(acked(&out).0, ACCEPTED);
+        assert_eq!(ap.mission_items(), &m[..]);
+        // Afterwards B may clear.
+        let out = p.handle(1.4, gcs(1), US, clear, &mut ap);
+        assert_eq!(acked(&out).0, ACCEPTED);
+        assert!(ap.mission_items().is_empty());
+    }
+
+    #[test]
+    fn another_partners_clear_is_accepted_once_the_upload_timed_out() {
+        let (mut p, mut ap) = vehicle();
+        let _ = p.handle(0.0, gcs(0), US, count(2), &mut ap);
+        let mut now = 0.0;
+        while p.uploading() {
+            now += ITEM_TIMEOUT_S;
+            let _ = p.tick(now);
+        }
+        let clear = Request::ClearAll {
+            mission_type: mission_type::MISSION,
+        };
+        assert_eq!(
+            acked(&p.handle(now, gcs(1), US, clear, &mut ap)).0,
+            ACCEPTED
+        );
+    }
+
+    #[test]
+    fn the_uploading_partners_own_clear_cancels_its_upload() {
+        let (mut p, mut ap) = vehicle();
+        upload(&mut p, &mut ap, &mission(2));
+        let _ = p.handle(1.0, gcs(0), US, count(3), &mut ap);
+        let clear = Request::ClearAll {
+            mission_type: mission_type::MISSION,
+        };
+        let out = p.handle(1.1, gcs(0), US, clear, &mut ap);
+        assert_eq!(acked(&out).0, ACCEPTED);
+        assert!(!p.uploading());
+        assert!(ap.mission_items().is_empty());
+    }
+
     #[test]
     fn clear_all_clears_the_mission() {
         let (mut p, mut ap) = vehicle();
@@ -1583,18 +1729,18 @@ mod tests {
         let out = p.handle(0.0, gcs(0), US, Request::SetCurrent { seq: 3 }, &mut ap);
         assert!(notices(&out)[0].contains("refused"));
         assert_eq!(ap.mission_current(), 2);
-        let (r, out) = p.set_current_command(1.0, 0.0, &mut ap);
+        let (r, out) = p.set_current_command(&gcs(0), 1.0, 0.0, &mut ap);
         assert_eq!(
             (r, out),
             (MavResult::MAV_RESULT_ACCEPTED, vec![Output::MissionCurrent])
         );
         assert_eq!(ap.mission_current(), 1);
-        let (r, _) = p.set_current_command(-1.0, 1.0, &mut ap);
+        let (r, _) = p.set_current_command(&gcs(0), -1.0, 1.0, &mut ap);
         assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
         assert_eq!(ap.mission_current(), 1);
         for bad in [3.0, 1.5, -2.0, f32::INFINITY] {
             assert_eq!(
-                p.set_current_command(bad, 0.0, &mut ap).0,
+                p.set_current_command(&gcs(0), bad, 0.0, &mut ap).0,
                 MavResult::MAV_RESULT_FAILED
             );
         }

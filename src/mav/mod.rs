@@ -29,6 +29,8 @@
 //!   NAMED_VALUE_FLOAT, ...). Pure.
 //! - [`hil`]: the simulator (HIL) link on the vehicle side: HIL_SENSOR and friends in, the core
 //!   fed, HIL_ACTUATOR_CONTROLS out, the sensor-silence failsafe.
+//! - [`refusals`]: refused inbound frames counted per reason and reported at most once per
+//!   reason per 10 s (a rate limiter with time passed in). Pure.
 //! - [`statustext`]: the one operator-severity scale ([`StatusSeverity`]) and STATUSTEXT
 //!   chunking. Pure.
 //! - [`client`]: [`GroundClient`](client::GroundClient), the ground-station side that
@@ -60,16 +62,24 @@
 //!   decoder that keeps partial frames between reads (the codec works per datagram).
 //! - **One dialect.** Messages outside ardupilotmega are counted as `unknown_message` and
 //!   dropped; their CRC cannot be checked, so they cannot be forwarded either (no routing).
-//! - **No target filtering.** Frames addressed to other systems are handed up like any other;
-//!   the vehicle decides what is for it (the mission protocol ignores requests for another
-//!   system or component).
 //! - **Signed or 32-bit-system-id frames are never sent**; frames with the crate's
 //!   non-standard 32-bit system id flag are rejected on input.
 //! - **Peers are source addresses.** A ground station that sends from one port and listens on
 //!   another is not supported on `udpin`; use a `udpout` link to its listening port.
 //! - **`udpout` broadcasts go to the configured remote only**, not to other addresses that
 //!   answered on the same socket (they still get replies through `send_to`).
-//! - A `udpin` socket tracks at most [`endpoint::MAX_PEERS`] peers.
+//! - A `udpin` socket tracks at most [`endpoint::MAX_PEERS`] peers; when full, heartbeat-only
+//!   peers go first ([`endpoint::PeerTable::heard`]), so a listen-only ground station that
+//!   only heartbeats can be pushed out by a crowd of strangers (give it a `udpout` link).
+//!
+//! # Boundary rules
+//! - Commands and parameter requests for another system or component are ignored, no ack
+//!   ([`codec::Identity::is_addressed_by`]); mission requests likewise (the protocol also
+//!   accepts component 190).
+//! - Refused frames are reported as counts, at most one STATUSTEXT per reason per 10 s
+//!   ([`refusals`]).
+//! - The mission store is written before `MISSION_ACK` ACCEPTED; one mission upload at a time
+//!   across ground stations ([`mission_protocol`]).
 
 pub mod client;
 pub mod codec;
@@ -80,6 +90,7 @@ pub mod link;
 pub mod mission_protocol;
 pub mod modes;
 pub mod params;
+pub mod refusals;
 pub mod server;
 pub mod statustext;
 pub mod streams;

@@ -12,12 +12,14 @@
 //!   (unknown name, out of range) is said in a STATUSTEXT and the unchanged value echoed to
 //!   the requester, so it sees the refusal.
 //!
+//! Requests addressed to another system or component are ignored (no answer), as PX4 does.
+//!
 //! All values are REAL32 on the wire (see `balloon_flight::params`). Known limitation: no
 //! `PARAM_EXT_*`, no parameter cache hash (`_HASH_CHECK`).
 
 use std::path::Path;
 
-use super::codec::name_of;
+use super::codec::{Identity, name_of};
 use super::dialect::{MavMessage, MavParamType, PARAM_VALUE_DATA};
 use super::statustext::StatusSeverity;
 use balloon_flight::params::{PARAMS, ParamStore};
@@ -55,8 +57,19 @@ pub fn param_value(store: &ParamStore, index: usize) -> Option<MavMessage> {
     }))
 }
 
-/// Handles a parameter message; `None` if `m` is not one.
-pub fn handle(m: &MavMessage, store: &mut ParamStore) -> Option<Vec<Output>> {
+/// Handles a parameter message for the vehicle `us`; `None` if `m` is not one. A request
+/// addressed to another system or component ([`Identity::is_addressed_by`]) is ignored:
+/// nothing changes and nothing is answered (no outputs).
+pub fn handle(m: &MavMessage, store: &mut ParamStore, us: Identity) -> Option<Vec<Output>> {
+    let (target_system, target_component) = match m {
+        MavMessage::PARAM_REQUEST_LIST(d) => (d.target_system, d.target_component),
+        MavMessage::PARAM_REQUEST_READ(d) => (d.target_system, d.target_component),
+        MavMessage::PARAM_SET(d) => (d.target_system, d.target_component),
+        _ => return None,
+    };
+    if !us.is_addressed_by(target_system, target_component) {
+        return Some(Vec::new());
+    }
     Some(match m {
         MavMessage::PARAM_REQUEST_LIST(_) => (0..store.len())
             .filter_map(|i| param_value(store, i))
@@ -122,6 +135,8 @@ mod tests {
     use balloon_flight::autopilot::Settings;
     use balloon_flight::vehicle::VehicleParams;
 
+    const US: Identity = Identity::DEFAULT;
+
     fn store() -> ParamStore {
         let v = VehicleParams::from_description(
             &balloon_physics::vehicle::VehicleDescription::default(),
@@ -170,6 +185,7 @@ mod tests {
         let out = handle(
             &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default()),
             &mut s,
+            US,
         )
         .unwrap();
         assert_eq!(out.len(), PARAMS.len());
@@ -186,18 +202,18 @@ mod tests {
     #[test]
     fn read_by_name_by_index_and_unknown() {
         let mut s = store();
-        let by_name = handle(&read("BLOW_MAX", -1), &mut s).unwrap();
+        let by_name = handle(&read("BLOW_MAX", -1), &mut s, US).unwrap();
         assert_eq!(value(&by_name[0]).0, "BLOW_MAX");
-        let by_index = handle(&read("", 0), &mut s).unwrap();
+        let by_index = handle(&read("", 0), &mut s, US).unwrap();
         assert_eq!(value(&by_index[0]).0, PARAMS[0].name);
-        assert!(handle(&read("NO_SUCH", -1), &mut s).unwrap().is_empty());
-        assert!(handle(&read("", 999), &mut s).unwrap().is_empty());
+        assert!(handle(&read("NO_SUCH", -1), &mut s, US).unwrap().is_empty());
+        assert!(handle(&read("", 999), &mut s, US).unwrap().is_empty());
     }
 
     #[test]
     fn a_good_set_changes_the_store_then_broadcasts_the_value() {
         let mut s = store();
-        let out = handle(&set("BLOW_MAX", 0.5), &mut s).unwrap();
+        let out = handle(&set("BLOW_MAX", 0.5), &mut s, US).unwrap();
         assert_eq!(out[0], Output::Changed);
         assert!(matches!(out[1], Output::Broadcast(_)));
         assert_eq!(value(&out[1]).1, 0.5);
@@ -207,8 +223,8 @@ mod tests {
     #[test]
     fn an_out_of_range_set_is_said_and_the_old_value_echoed() {
         let mut s = store();
-        let before = value(&handle(&read("BLOW_MAX", -1), &mut s).unwrap()[0]).1;
-        let out = handle(&set("BLOW_MAX", 99.0), &mut s).unwrap();
+        let before = value(&handle(&read("BLOW_MAX", -1), &mut s, US).unwrap()[0]).1;
+        let out = handle(&set("BLOW_MAX", 99.0), &mut s, US).unwrap();
         match &out[0] {
             Output::Notice { severity, text } => {
                 assert_eq!(*severity, StatusSeverity::Warning);
@@ -223,15 +239,48 @@ mod tests {
     #[test]
     fn an_unknown_set_is_said_and_nothing_echoed() {
         let mut s = store();
-        let out = handle(&set("NO_SUCH", 1.0), &mut s).unwrap();
+        let out = handle(&set("NO_SUCH", 1.0), &mut s, US).unwrap();
         assert_eq!(out.len(), 1);
         assert!(matches!(&out[0], Output::Notice { text, .. } if text.contains("NO_SUCH")));
     }
 
     #[test]
+    fn requests_for_another_system_or_component_are_ignored() {
+        let mut s = store();
+        let before = value(&handle(&read("BLOW_MAX", -1), &mut s, US).unwrap()[0]).1;
+        let other = |m: MavMessage, sys: u8, comp: u8| match m {
+            MavMessage::PARAM_SET(mut d) => {
+                (d.target_system, d.target_component) = (sys, comp);
+                MavMessage::PARAM_SET(d)
+            }
+            MavMessage::PARAM_REQUEST_READ(mut d) => {
+                (d.target_system, d.target_component) = (sys, comp);
+                MavMessage::PARAM_REQUEST_READ(d)
+            }
+            m => m,
+        };
+        for (sys, comp) in [(2, 1), (2, 0), (1, 2), (1, 190)] {
+            let out = handle(&other(set("BLOW_MAX", 0.5), sys, comp), &mut s, US).unwrap();
+            assert!(out.is_empty(), "set for {sys}/{comp}: {out:?}");
+            let out = handle(&other(read("BLOW_MAX", -1), sys, comp), &mut s, US).unwrap();
+            assert!(out.is_empty(), "read for {sys}/{comp}: {out:?}");
+            let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                target_system: sys,
+                target_component: comp,
+            });
+            assert!(handle(&list, &mut s, US).unwrap().is_empty());
+        }
+        let after = value(&handle(&read("BLOW_MAX", -1), &mut s, US).unwrap()[0]).1;
+        assert_eq!(before, after);
+        // Broadcast ids (pymavlink / MAVProxy before a heartbeat) are ours.
+        let out = handle(&other(set("BLOW_MAX", 0.5), 0, 0), &mut s, US).unwrap();
+        assert_eq!(out[0], Output::Changed);
+    }
+
+    #[test]
     fn other_messages_are_not_parameter_messages() {
         let hb = MavMessage::HEARTBEAT(Default::default());
-        assert!(handle(&hb, &mut store()).is_none());
+        assert!(handle(&hb, &mut store(), US).is_none());
     }
 
     #[test]

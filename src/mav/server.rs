@@ -14,7 +14,8 @@
 //! Outbound: HEARTBEAT on a 1 s timer; the periodic messages of [`super::streams`] on a 100 ms
 //! timer, per link at that link's rates ([`super::streams::Schedule`]); CURRENT_MODE
 //! ([`super::modes`]) at once on a mode change; the core's events as STATUSTEXT
-//! ([`super::statustext`]) and on stderr ([`EVENT_PREFIX`]); MISSION_ITEM_REACHED on arrival
+//! ([`super::statustext`]) and on stderr ([`EVENT_PREFIX`]); refused inbound frames as a
+//! counted STATUSTEXT per reason at most every 10 s ([`super::refusals`]); MISSION_ITEM_REACHED on arrival
 //! and repeated [`REACHED_REPEATS`] times at 1 Hz.
 //!
 //! One task owns the core; every ground link has a receive task that forwards messages into
@@ -26,7 +27,14 @@
 //! Missions: the mission protocol is [`super::mission_protocol`] (pure); this file only routes
 //! its requests and outputs, ticks its timeouts on the telemetry timer, broadcasts
 //! `MISSION_CURRENT` when the current item or the mission state changes, and keeps the mission
-//! store (`ServerConfig::mission_store`) in step with the mission and its current item.
+//! store (`ServerConfig::mission_store`) in step with the mission and its current item. The
+//! protocol puts a mission change before the ack that accepts it and the outputs are carried
+//! out in order, so the store is written (atomically) before MISSION_ACK ACCEPTED leaves; a
+//! failed write is a STATUSTEXT and the mission is flown from memory.
+//!
+//! Addressing: commands and parameter requests for another system or component are ignored
+//! without an answer ([`super::Identity::is_addressed_by`]); the mission protocol filters its
+//! own requests.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -40,6 +48,7 @@ use super::commands::{self, Decision, Effect, Requested};
 use super::dialect::*;
 use super::hil::Hil;
 use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Peer, Target};
+use super::refusals::{self, RefusalReports};
 use super::statustext::{StatusSeverity, StatusTexts};
 use super::streams::{Schedule, Telemetry};
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received, modes, params};
@@ -105,6 +114,8 @@ struct Incoming {
 /// The vehicle process state.
 pub struct Vehicle {
     cfg: ServerConfig,
+    /// Our ids (component 1): what inbound commands and parameter requests must address.
+    identity: super::Identity,
     ap: Autopilot,
     params: ParamStore,
     links: Vec<Arc<MavLink>>,
@@ -131,6 +142,8 @@ pub struct Vehicle {
     pending_notices: Vec<(StatusSeverity, String)>,
     /// When refused sensor samples were last reported.
     last_sensor_report: Option<Instant>,
+    /// The rate limiter of the refused-frame reports.
+    refused_frames: RefusalReports,
 }
 
 impl Vehicle {
@@ -177,6 +190,7 @@ impl Vehicle {
         let schedules = vec![Schedule::new(); links.len()];
         let stored_current = ap.mission_current();
         Ok(Self {
+            identity,
             missions: MissionProtocol::new(cfg.system_id, 1),
             mission_announced: None,
             stored_current,
@@ -184,6 +198,7 @@ impl Vehicle {
             last_reached_repeat: None,
             pending_notices: Vec::new(),
             last_sensor_report: None,
+            refused_frames: RefusalReports::new(Instant::now(), refusals::REPORT_PERIOD),
             cfg,
             ap,
             params,
@@ -280,6 +295,7 @@ impl Vehicle {
                     let hb = self.view().heartbeat();
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
+                    self.report_refused_frames().await;
                 }
                 _ = telemetry.tick() => self.telemetry().await,
             }
@@ -359,6 +375,20 @@ impl Vehicle {
         for r in reports {
             self.statustext(StatusSeverity::Warning, &r.to_string())
                 .await;
+        }
+    }
+
+    /// Frames the links refused (bad CRC, malformed, ...), counted per reason and told to the
+    /// operator at most once per reason per [`refusals::REPORT_PERIOD`] ([`super::refusals`]):
+    /// a flood is a line every 10 s with its count, not a STATUSTEXT per frame.
+    async fn report_refused_frames(&mut self) {
+        let stats: Vec<super::LinkStats> = self.links.iter().map(|l| l.stats()).collect();
+        let lines = self
+            .refused_frames
+            .poll(Instant::now(), refusals::totals(&stats));
+        for line in lines {
+            tracing::warn!("{line}");
+            self.statustext(StatusSeverity::Warning, &line).await;
         }
     }
 
@@ -530,6 +560,12 @@ impl Vehicle {
         }
         match received.message {
             Inbound::Command(raw) => {
+                if !self
+                    .identity
+                    .is_addressed_by(raw.target_system, raw.target_component)
+                {
+                    return; // not for us: no answer
+                }
                 // A command the dialect could not parse (its id, or COMMAND_INT's frame,
                 // unknown to it): nothing the vehicle handles.
                 let ack = raw.ack(MavResult::MAV_RESULT_UNSUPPORTED, &header);
@@ -574,12 +610,17 @@ impl Vehicle {
         m: MavMessage,
     ) {
         if let Some((command, p, frame)) = commands::fields(&m) {
-            let result = self.command(link, peer, command as u16, p, frame).await;
+            if !commands::for_us(&m, self.identity) {
+                return; // for another system or component: no effect, no ack
+            }
+            let result = self
+                .command(link, peer, header, command as u16, p, frame)
+                .await;
             self.reply(link, peer, &commands::ack(command, result, header))
                 .await;
             return;
         }
-        if let Some(outputs) = params::handle(&m, &mut self.params) {
+        if let Some(outputs) = params::handle(&m, &mut self.params, self.identity) {
             self.param_outputs(link, peer, outputs).await;
             return;
         }
@@ -639,6 +680,7 @@ impl Vehicle {
         &mut self,
         link: usize,
         peer: SocketAddr,
+        header: &mavlink::MavHeader,
         id: u16,
         p: [f32; 7],
         frame: Option<u8>,
@@ -653,9 +695,14 @@ impl Vehicle {
                 seq_param,
                 reset_param,
             } => {
+                let from = Peer {
+                    system_id: header.system_id as u8,
+                    component_id: header.component_id,
+                    route: (link, peer),
+                };
                 let (result, outputs) =
                     self.missions
-                        .set_current_command(seq_param, reset_param, &mut self.ap);
+                        .set_current_command(&from, seq_param, reset_param, &mut self.ap);
                 self.mission_outputs(outputs).await;
                 (result, Vec::new())
             }
