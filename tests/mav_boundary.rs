@@ -251,3 +251,102 @@ async fn fifty_heartbeat_strangers_do_not_cut_the_ground_station_off() {
     assert!(heartbeats >= 2, "{heartbeats} HEARTBEAT in 3 s");
     assert!(sys_status >= 2, "{sys_status} SYS_STATUS in 3 s");
 }
+
+#[tokio::test]
+#[allow(deprecated)] // the _INT frames: what MAVSDK, QGroundControl and MAVProxy send
+async fn the_mission_store_holds_the_new_mission_when_the_accepted_ack_arrives() {
+    use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
+    use balloon_autopilot::storage::mission as store;
+    use balloon_flight::autopilot::{Autopilot, Settings};
+    use balloon_flight::params::ParamStore;
+    use balloon_flight::vehicle::VehicleParams;
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mission.store");
+    let cfg = balloon_physics::vehicle::VehicleDescription::default();
+    let params = VehicleParams::from_description(&cfg);
+    let settings = Settings::default();
+    let server = ServerConfig {
+        system_id: 1,
+        gcs: vec!["udpin:127.0.0.1:0".parse().unwrap()],
+        sim: None,
+        param_file: None,
+        tlog: None,
+        sim_timeout: Duration::from_secs(30),
+        home_lat_deg: cfg.launch.latitude_deg,
+        home_lon_deg: cfg.launch.longitude_deg,
+        flight_log: None,
+        mission_store: Some(path.clone()),
+    };
+    let store_params = ParamStore::from_settings(&params, &settings);
+    let v = Vehicle::open(server, Autopilot::new(params, settings), store_params)
+        .await
+        .unwrap();
+    let addr = v.local_addr(0);
+    let running = common::Running::start(v);
+    let gcs = common::link_to(addr, 255, 190).await;
+
+    let item = |seq: u16| {
+        let (command, frame, x, y, z) = if seq == 0 {
+            (
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                MavFrame::MAV_FRAME_GLOBAL_INT,
+                0,
+                0,
+                15_000.0,
+            )
+        } else {
+            (
+                MavCmd::MAV_CMD_NAV_LOITER_TIME,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                473_977_418,
+                85_455_939,
+                10_000.0 + f32::from(seq),
+            )
+        };
+        MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: if seq == 0 { 0.0 } else { 60.0 },
+            x,
+            y,
+            z,
+            seq,
+            command,
+            target_system: 1,
+            target_component: 1,
+            frame,
+            autocontinue: 1,
+            ..Default::default()
+        })
+    };
+    let n = 3u16;
+    gcs.broadcast(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: n,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }))
+    .await
+    .unwrap();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+    let stored_at_ack = loop {
+        let r = tokio::time::timeout_at(deadline, gcs.recv())
+            .await
+            .expect("the upload ends within 5 s")
+            .unwrap();
+        match r.message {
+            Inbound::Message(MavMessage::MISSION_REQUEST_INT(q)) => {
+                gcs.broadcast(&item(q.seq)).await.unwrap();
+            }
+            Inbound::Message(MavMessage::MISSION_ACK(a)) => {
+                assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+                // Read at once: the ack must not have gone out before the write.
+                break store::load(&path).unwrap();
+            }
+            _ => {}
+        }
+    };
+    let stored = stored_at_ack.expect("a store exists when the ack arrives");
+    assert_eq!(stored.items.len(), usize::from(n));
+    assert_eq!(stored.items[2].z, 10_002.0);
+    running.stop().await.unwrap();
+}
