@@ -99,7 +99,7 @@ fn mission_store(bytes: &[u8]) -> u64 {
         assert_eq!(store::to_text(&back), out, "store text does not round-trip");
     }
     // The file reader, on the bytes as they are (not lossily decoded), now and then.
-    if fnv(bytes) % 64 == 0 {
+    if fnv(bytes).is_multiple_of(64) {
         let dir = tempfile::tempdir().expect("a temporary directory");
         let path = dir.path().join("mission.store");
         std::fs::write(&path, bytes).expect("writing the store");
