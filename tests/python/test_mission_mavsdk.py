@@ -27,11 +27,10 @@ from mission_client import MAV, start_autopilot, start_sim, wait_for
 HOME_AMSL_M = 10.0
 
 
-@pytest.fixture
-def vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
+def _vehicle(balloon_bin, spawn, free_udp_port, tmp_path, speed):
     gcs, sim = free_udp_port(), free_udp_port()
     ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path, "--mission-store", tmp_path / "mission.store")
-    sm = start_sim(spawn, balloon_bin, sim, tmp_path)
+    sm = start_sim(spawn, balloon_bin, sim, tmp_path, speed=speed)
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         assert mavsdk.add_any_connection(f"udpout://127.0.0.1:{gcs}") == ConnectionResult.SUCCESS
@@ -40,6 +39,22 @@ def vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
         yield system, ap, sm
     finally:
         mavsdk.destroy()
+
+
+@pytest.fixture
+def vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
+    yield from _vehicle(balloon_bin, spawn, free_udp_port, tmp_path, "max")
+
+
+# The timed plan's items last ~1 s of wall time at full lockstep speed (10 000 s of mission
+# in ~6 s), so a 0.1 s poll of MAVSDK's mission_progress could miss one (it did, once in
+# CI). At 400x real time every item lasts several seconds; the flight is the same (lockstep).
+PACED_SPEED = 400
+
+
+@pytest.fixture
+def paced_vehicle(balloon_bin, spawn, free_udp_port, tmp_path):
+    yield from _vehicle(balloon_bin, spawn, free_udp_port, tmp_path, PACED_SPEED)
 
 
 def raw_key(it):
@@ -63,8 +78,8 @@ def hand_made():
 
 
 @pytest.mark.timeout(1800)
-def test_mission_raw_upload_download_and_the_timed_plan_flown_to_completion(vehicle, repo_root):
-    system, ap, sm = vehicle
+def test_mission_raw_upload_download_and_the_timed_plan_flown_to_completion(paced_vehicle, repo_root):
+    system, ap, sm = paced_vehicle
     raw, action, telemetry = MissionRaw(system), Action(system), Telemetry(system)
 
     items = hand_made()
