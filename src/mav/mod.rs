@@ -92,6 +92,7 @@ pub mod modes;
 pub mod params;
 pub mod refusals;
 pub mod server;
+pub mod signing;
 pub mod statustext;
 pub mod streams;
 pub mod tlog;
