@@ -5,12 +5,16 @@
 //!   file beside the target, are flushed to the disk (`fsync`), the temporary file is renamed
 //!   over the target, and the directory is synced so that the rename itself survives a power
 //!   loss. A crash at any point leaves the old file or the new one, never half of one.
+//!   [`write_atomic_private`] is the same write for secrets: the temporary file is made
+//!   owner-only (mode 0600) before a byte is written, so the renamed file is too.
 //! - [`mission`]: the mission store (`--mission-store`): the items exactly as the vehicle
 //!   holds them and the current item.
 //! - [`params`]: the parameter file (`--params`): `NAME value` lines.
+//! - [`signing`]: the MAVLink signing key file (`--signing-key`) and its timestamp file.
 
 pub mod mission;
 pub mod params;
+pub mod signing;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -27,8 +31,32 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 /// directory fsync). The directory sync is best effort: not every platform can open a
 /// directory; the file's own data is always synced before the rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, bytes, false)
+}
+
+/// [`write_atomic`] for a secret: the file is readable and writable by its owner only (mode
+/// 0600 on Unix), from its creation on, so the secret is never in a file others can read.
+pub fn write_atomic_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, bytes, true)
+}
+
+fn write_atomic_with(path: &Path, bytes: &[u8], owner_only: bool) -> std::io::Result<()> {
     let tmp = temporary_path(path);
-    let mut file = std::fs::File::create(&tmp)?;
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    if owner_only {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut file = options.open(&tmp)?;
+    // `mode` applies only to a file that did not exist: a stale temporary file keeps its own
+    // permissions unless they are set here, before the secret is written.
+    #[cfg(unix)]
+    if owner_only {
+        use std::os::unix::fs::PermissionsExt;
+        file.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+    }
     file.write_all(bytes)?;
     file.sync_all()?;
     drop(file);
@@ -62,6 +90,21 @@ mod tests {
         std::fs::write(temporary_path(&path), b"half a file").unwrap();
         write_atomic(&path, b"whole").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"whole");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_private_write_is_owner_only_even_over_a_readable_stale_temporary() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("signing.key");
+        let tmp = temporary_path(&path);
+        std::fs::write(&tmp, b"stale").unwrap();
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644)).unwrap();
+        write_atomic_private(&path, b"secret").unwrap();
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600);
+        assert_eq!(std::fs::read(&path).unwrap(), b"secret");
     }
 
     #[test]
