@@ -100,14 +100,11 @@ enum MissionCommand {
 
 fn offset(e: &str, n: u16) -> Result<Endpoint> {
     let mut ep: Endpoint = e.parse().map_err(|err| usage(format!("{e}: {err}")))?;
-    match &mut ep {
-        Endpoint::UdpOut { port, .. } | Endpoint::UdpIn { port, .. } => {
-            if *port != 0 {
-                *port = port
-                    .checked_add(n)
-                    .ok_or_else(|| usage(format!("{e}: port + instance > 65535")))?;
-            }
-        }
+    let port = ep.port_mut();
+    if *port != 0 {
+        *port = port
+            .checked_add(n)
+            .ok_or_else(|| usage(format!("{e}: port + instance > 65535")))?;
     }
     Ok(ep)
 }

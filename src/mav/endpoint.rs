@@ -9,13 +9,25 @@
 //!
 //! The two modes differ on purpose:
 //! - `udpout` has a fixed remote. We send to it from the first tick on (the `mavlink` crate's
-//!   `udpin` sends nothing until it has heard a packet) and accept replies from anyone who
-//!   answers; broadcasts go to the fixed remote only.
+//!   `udpin` sends nothing until it has heard a packet) and answer only it: datagrams from any
+//!   other source are dropped and counted (`LinkStats::foreign_source`). The socket is bound
+//!   to the loopback address when the remote is a loopback address, to `bind=ADDR` when the
+//!   URL gives one (`udpout:HOST:PORT?bind=ADDR`), else to the unspecified address (every
+//!   interface) with a warning ([`BoundEndpoint::warning`]). The filter is in user space, not
+//!   a `connect`ed socket: a connected UDP socket turns the ICMP "port unreachable" of a
+//!   ground station that is not running yet into an error on the next send, which would
+//!   drop a frame; an unconnected one ignores it.
 //! - `udpin` binds and serves any number of peers. A peer is created by the first valid
 //!   MAVLink frame it sends and expires after [`DEFAULT_PEER_TIMEOUT`] of silence; broadcasts go
 //!   to every live peer and replies go to the peer that asked. The `mavlink` crate's `udpin`
 //!   only knows the most recent sender, which breaks parameter and mission transactions as soon
 //!   as a second ground station is on the same port.
+//!
+//! URL options, after `?`, `&`-separated: `bind=ADDR` (udpout only: the local IP address to
+//! send from) and `signing-setup` (either mode: this link may set the first signing key with
+//! an unsigned SETUP_SIGNING; see `super::signing`). Unknown options are refused by name.
+//! Binding to a named interface (SO_BINDTODEVICE) is not offered: it needs privileges; bind
+//! to the interface's address instead.
 
 use std::fmt;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
@@ -63,6 +75,11 @@ pub enum Endpoint {
         host: String,
         /// Remote UDP port, 1..=65535.
         port: u16,
+        /// `?bind=ADDR`: the local address to send from; `None`: loopback for a loopback
+        /// remote, else every interface.
+        bind: Option<IpAddr>,
+        /// `?signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
+        signing_setup: bool,
     },
     /// `udpin:ADDR:PORT`: bind `ADDR:PORT` and serve every peer that sends to it.
     UdpIn {
@@ -72,6 +89,8 @@ pub enum Endpoint {
         ///
         /// [`MavLink::local_addr`]: crate::mav::link::MavLink::local_addr
         port: u16,
+        /// `?signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
+        signing_setup: bool,
     },
 }
 
@@ -120,6 +139,17 @@ pub enum EndpointParseError {
         /// The URL as given.
         url: String,
     },
+    /// An option after `?` that is unknown, misspelt, or not for this mode.
+    #[error(
+        "endpoint {url:?}: option {option:?} not understood (udpout: bind=ADDR, \
+         signing-setup; udpin: signing-setup)"
+    )]
+    BadOption {
+        /// The URL as given.
+        url: String,
+        /// The option as given.
+        option: String,
+    },
 }
 
 impl FromStr for Endpoint {
@@ -127,7 +157,8 @@ impl FromStr for Endpoint {
 
     fn from_str(url: &str) -> Result<Self, Self::Err> {
         let owned = || url.to_string();
-        let (scheme, rest) = url
+        let (address, options) = url.split_once('?').unwrap_or((url, ""));
+        let (scheme, rest) = address
             .split_once(':')
             .ok_or_else(|| EndpointParseError::MissingScheme { url: owned() })?;
         // MAVSDK writes `udpin://0.0.0.0:14540`, pymavlink `udpin:0.0.0.0:14550`.
@@ -156,11 +187,64 @@ impl FromStr for Endpoint {
                 allowed: if is_out { "1..=65535" } else { "0..=65535" },
             })?;
         let host = host.to_string();
+        let mut bind = None;
+        let mut signing_setup = false;
+        for option in options.split('&').filter(|o| !o.is_empty()) {
+            let bad = || EndpointParseError::BadOption {
+                url: owned(),
+                option: option.to_string(),
+            };
+            match option.split_once('=') {
+                None if option == "signing-setup" => signing_setup = true,
+                Some(("bind", addr)) if is_out => {
+                    let addr = addr.trim_start_matches('[').trim_end_matches(']');
+                    bind = Some(addr.parse::<IpAddr>().map_err(|_| bad())?);
+                }
+                _ => return Err(bad()),
+            }
+        }
         Ok(if is_out {
-            Endpoint::UdpOut { host, port }
+            Endpoint::UdpOut {
+                host,
+                port,
+                bind,
+                signing_setup,
+            }
         } else {
-            Endpoint::UdpIn { host, port }
+            Endpoint::UdpIn {
+                host,
+                port,
+                signing_setup,
+            }
         })
+    }
+}
+
+impl Endpoint {
+    /// The remote port (`udpout`) or the local one (`udpin`).
+    pub fn port_mut(&mut self) -> &mut u16 {
+        match self {
+            Endpoint::UdpOut { port, .. } | Endpoint::UdpIn { port, .. } => port,
+        }
+    }
+
+    /// Whether the operator marked this link `signing-setup`.
+    pub fn signing_setup(&self) -> bool {
+        match self {
+            Endpoint::UdpOut { signing_setup, .. } | Endpoint::UdpIn { signing_setup, .. } => {
+                *signing_setup
+            }
+        }
+    }
+
+    /// A `udpout` endpoint to `addr` with no options.
+    pub fn udpout(addr: SocketAddr) -> Self {
+        Endpoint::UdpOut {
+            host: addr.ip().to_string(),
+            port: addr.port(),
+            bind: None,
+            signing_setup: false,
+        }
     }
 }
 
@@ -195,52 +279,89 @@ fn split_host_port<'a>(url: &str, rest: &'a str) -> Result<(&'a str, &'a str), E
 
 impl fmt::Display for Endpoint {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let (scheme, host, port) = match self {
-            Endpoint::UdpOut { host, port } => ("udpout", host, port),
-            Endpoint::UdpIn { host, port } => ("udpin", host, port),
+        let (scheme, host, port, bind) = match self {
+            Endpoint::UdpOut {
+                host, port, bind, ..
+            } => ("udpout", host, port, *bind),
+            Endpoint::UdpIn { host, port, .. } => ("udpin", host, port, None),
         };
         if host.contains(':') {
-            write!(f, "{scheme}:[{host}]:{port}")
+            write!(f, "{scheme}:[{host}]:{port}")?;
         } else {
-            write!(f, "{scheme}:{host}:{port}")
+            write!(f, "{scheme}:{host}:{port}")?;
         }
+        let mut options = Vec::new();
+        if let Some(b) = bind {
+            options.push(format!("bind={b}"));
+        }
+        if self.signing_setup() {
+            options.push("signing-setup".to_string());
+        }
+        if !options.is_empty() {
+            write!(f, "?{}", options.join("&"))?;
+        }
+        Ok(())
     }
 }
 
 /// A bound socket for an endpoint, and the fixed remote of a `udpout` endpoint.
 #[derive(Debug)]
 pub struct BoundEndpoint {
-    /// The socket, unconnected: a `udpout` socket still accepts datagrams from any source.
+    /// The socket, unconnected (see the module doc): the link drops what a `udpout` socket
+    /// receives from anyone but the remote.
     pub socket: UdpSocket,
     /// `Some(remote)` for `udpout`, `None` for `udpin`.
     pub remote: Option<SocketAddr>,
+    /// For the operator: a `udpout` socket bound to every interface (no `bind=` for a remote
+    /// that is not a loopback address).
+    pub warning: Option<String>,
+}
+
+/// The local address a `udpout` socket sends from: `bind` if given, the loopback address of
+/// the remote's family for a loopback remote, else the unspecified address. `true` in the
+/// second place when that is every interface.
+pub fn udpout_local(remote: SocketAddr, bind: Option<IpAddr>) -> (IpAddr, bool) {
+    match (bind, remote) {
+        (Some(b), _) => (b, b.is_unspecified()),
+        (None, SocketAddr::V4(r)) if r.ip().is_loopback() => (Ipv4Addr::LOCALHOST.into(), false),
+        (None, SocketAddr::V6(r)) if r.ip().is_loopback() => (Ipv6Addr::LOCALHOST.into(), false),
+        (None, SocketAddr::V4(_)) => (Ipv4Addr::UNSPECIFIED.into(), true),
+        (None, SocketAddr::V6(_)) => (Ipv6Addr::UNSPECIFIED.into(), true),
+    }
 }
 
 impl Endpoint {
     /// Resolves the host and binds a socket.
     ///
-    /// `udpout` binds the unspecified address of the remote's family on an ephemeral port;
-    /// `udpin` binds the given address and port (port 0 picks a free one).
+    /// `udpout` binds [`udpout_local`] on an ephemeral port; `udpin` binds the given address
+    /// and port (port 0 picks a free one).
     pub async fn bind(&self) -> std::io::Result<BoundEndpoint> {
         match self {
-            Endpoint::UdpOut { host, port } => {
+            Endpoint::UdpOut {
+                host, port, bind, ..
+            } => {
                 let remote = resolve(host, *port).await?;
-                let local: IpAddr = match remote {
-                    SocketAddr::V4(_) => Ipv4Addr::UNSPECIFIED.into(),
-                    SocketAddr::V6(_) => Ipv6Addr::UNSPECIFIED.into(),
-                };
+                let (local, everywhere) = udpout_local(remote, *bind);
                 let socket = UdpSocket::bind(SocketAddr::new(local, 0)).await?;
+                let warning = everywhere.then(|| {
+                    format!(
+                        "{self}: sending from every interface ({local}); add ?bind=ADDR to \
+                         send from one address"
+                    )
+                });
                 Ok(BoundEndpoint {
                     socket,
                     remote: Some(remote),
+                    warning,
                 })
             }
-            Endpoint::UdpIn { host, port } => {
+            Endpoint::UdpIn { host, port, .. } => {
                 let local = resolve(host, *port).await?;
                 let socket = UdpSocket::bind(local).await?;
                 Ok(BoundEndpoint {
                     socket,
                     remote: None,
+                    warning: None,
                 })
             }
         }
@@ -274,6 +395,19 @@ pub struct Peer {
     pub last_talked: Option<Instant>,
     /// Sequence number of the next frame we send to it.
     pub next_sequence: u8,
+    /// It has sent a frame with a correct MAVLink 2 signature (signing on) since it joined.
+    pub authenticated: bool,
+}
+
+impl Peer {
+    /// How hard the peer is to evict: authenticated above not, then talking (within
+    /// `timeout` of `now`) above heartbeats only.
+    fn rank(&self, now: Instant, timeout: Duration) -> u8 {
+        let talking = self
+            .last_talked
+            .is_some_and(|t| now.saturating_duration_since(t) < timeout);
+        2 * u8::from(self.authenticated) + u8::from(talking)
+    }
 }
 
 /// The peers of one socket, each with its last-heard time and its own outgoing sequence.
@@ -299,22 +433,34 @@ impl PeerTable {
         }
     }
 
-    /// Records valid frames from `addr` at `now`; `talked`: one of them was not a HEARTBEAT.
-    /// Returns `true` if the peer was added.
+    /// Records valid frames from `addr` at `now`; `talked`: one of them was not a HEARTBEAT;
+    /// `authenticated`: one of them carried a correct signature (signing on). Returns `true`
+    /// if the peer was added.
     ///
-    /// A full table makes room by these rules, in order:
-    /// 1. A peer that has only sent heartbeats within the timeout goes first, the one heard
-    ///    least recently of them.
-    /// 2. If every peer has talked within the timeout, a newcomer that talks replaces the one
-    ///    of them heard least recently; a heartbeat-only newcomer is not added.
+    /// A full table makes room by rank: authenticated peers above the others, and among each,
+    /// peers that talked within the timeout above heartbeat-only ones. The victim is the
+    /// lowest-ranked peer, the one heard least recently among equals:
+    /// 1. A heartbeat-only, unauthenticated peer goes for any newcomer.
+    /// 2. Any other victim goes only for a newcomer of at least its rank: a talking newcomer
+    ///    replaces a talker, a heartbeat-only newcomer is not added to a table of talkers, and
+    ///    an unauthenticated newcomer never replaces an authenticated peer.
     ///
     /// Why: a heartbeat costs nothing to send from many sockets, and eviction by silence
     /// alone let 40 heartbeat senders push out the ground station (which heartbeats once a
     /// second) and cut its telemetry. A ground station that works the vehicle also sends
     /// commands, parameter or mission requests or PINGs (MAVSDK pings every 5 s, within the
-    /// 10 s timeout), so it keeps its place. A listen-only ground station that sends nothing
-    /// but heartbeats competes with strangers under rule 1; give it a `udpout` link.
-    pub fn heard(&mut self, addr: SocketAddr, now: Instant, talked: bool) -> bool {
+    /// 10 s timeout), so it keeps its place. With signing on, only key holders can talk at
+    /// all (unsigned frames other than HEARTBEAT and RADIO_STATUS are dropped before they get
+    /// here), and a peer that proved it holds the key keeps its place against any stranger.
+    /// A listen-only ground station that sends nothing but unsigned heartbeats competes with
+    /// strangers under rule 1; give it a `udpout` link.
+    pub fn heard(
+        &mut self,
+        addr: SocketAddr,
+        now: Instant,
+        talked: bool,
+        authenticated: bool,
+    ) -> bool {
         self.expire(now);
         let timeout = self.timeout;
         if let Some(peer) = self.peers.iter_mut().find(|p| p.addr == addr) {
@@ -322,42 +468,34 @@ impl PeerTable {
             if talked {
                 peer.last_talked = Some(peer.last_talked.map_or(now, |t| t.max(now)));
             }
+            peer.authenticated |= authenticated;
             return false;
         }
-        if self.peers.len() >= self.capacity {
-            let talking = |p: &Peer| {
-                p.last_talked
-                    .is_some_and(|t| now.saturating_duration_since(t) < timeout)
-            };
-            let quiet = self
-                .peers
-                .iter()
-                .enumerate()
-                .filter(|(_, p)| !talking(p))
-                .min_by_key(|(_, p)| p.last_heard)
-                .map(|(i, _)| i);
-            let victim = match quiet {
-                Some(i) => i,
-                None if talked => match self
-                    .peers
-                    .iter()
-                    .enumerate()
-                    .min_by_key(|(_, p)| p.last_heard)
-                    .map(|(i, _)| i)
-                {
-                    Some(i) => i,
-                    None => return false,
-                },
-                None => return false,
-            };
-            self.peers.swap_remove(victim);
-        }
-        self.peers.push(Peer {
+        let newcomer = Peer {
             addr,
             last_heard: now,
             last_talked: talked.then_some(now),
             next_sequence: 0,
-        });
+            authenticated,
+        };
+        if self.peers.len() >= self.capacity {
+            let victim = self
+                .peers
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, p)| (p.rank(now, timeout), p.last_heard))
+                .map(|(i, p)| (i, p.rank(now, timeout)));
+            match victim {
+                Some((i, 0)) => {
+                    self.peers.swap_remove(i);
+                }
+                Some((i, rank)) if newcomer.rank(now, timeout) >= rank => {
+                    self.peers.swap_remove(i);
+                }
+                _ => return false,
+            }
+        }
+        self.peers.push(newcomer);
         true
     }
 
@@ -422,21 +560,26 @@ mod tests {
             parse("udpout:127.0.0.1:14550").unwrap(),
             Endpoint::UdpOut {
                 host: "127.0.0.1".into(),
-                port: 14550
+                port: 14550,
+                bind: None,
+                signing_setup: false,
             }
         );
         assert_eq!(
             parse("udpin:0.0.0.0:14540").unwrap(),
             Endpoint::UdpIn {
                 host: "0.0.0.0".into(),
-                port: 14540
+                port: 14540,
+                signing_setup: false,
             }
         );
         assert_eq!(
             parse("udpout:gcs.local:14550").unwrap(),
             Endpoint::UdpOut {
                 host: "gcs.local".into(),
-                port: 14550
+                port: 14550,
+                bind: None,
+                signing_setup: false,
             }
         );
     }
@@ -466,6 +609,7 @@ mod tests {
         let want = Endpoint::UdpIn {
             host: "::1".into(),
             port: 14550,
+            signing_setup: false,
         };
         assert_eq!(parse("udpin:[::1]:14550").unwrap(), want);
         assert_eq!(parse("udpin:::1:14550").unwrap(), want);
@@ -478,6 +622,9 @@ mod tests {
             "udpout:10.1.2.3:14550",
             "udpin:0.0.0.0:0",
             "udpin:[::]:14540",
+            "udpout:10.1.2.3:14550?bind=10.1.2.4",
+            "udpout:10.1.2.3:14550?bind=10.1.2.4&signing-setup",
+            "udpin:127.0.0.1:14550?signing-setup",
         ] {
             assert_eq!(parse(s).unwrap().to_string(), s);
         }
@@ -524,6 +671,53 @@ mod tests {
         );
     }
 
+    #[test]
+    fn options_bind_and_signing_setup_and_unknown_ones_refused_by_name() {
+        assert_eq!(
+            parse("udpout:10.0.0.1:14550?bind=10.0.0.2").unwrap(),
+            Endpoint::UdpOut {
+                host: "10.0.0.1".into(),
+                port: 14550,
+                bind: Some("10.0.0.2".parse().unwrap()),
+                signing_setup: false,
+            }
+        );
+        assert!(
+            parse("udpin:127.0.0.1:5?signing-setup")
+                .unwrap()
+                .signing_setup()
+        );
+        assert!(!parse("udpin:127.0.0.1:5").unwrap().signing_setup());
+        for bad in [
+            "udpin:0.0.0.0:5?bind=127.0.0.1",
+            "udpout:1.2.3.4:5?bind=eth0",
+            "udpout:1.2.3.4:5?signing_setup",
+            "udpout:1.2.3.4:5?signing-setup=1",
+        ] {
+            let err = parse(bad).unwrap_err();
+            assert!(
+                matches!(err, EndpointParseError::BadOption { .. }),
+                "{bad}: {err}"
+            );
+            assert!(err.to_string().contains("bind=ADDR"), "{err}");
+        }
+    }
+
+    #[test]
+    fn udpout_binds_loopback_for_a_loopback_remote_else_what_it_is_told() {
+        let v4: SocketAddr = "127.0.0.1:14550".parse().unwrap();
+        let v6: SocketAddr = "[::1]:14550".parse().unwrap();
+        let lan: SocketAddr = "192.168.1.20:14550".parse().unwrap();
+        assert_eq!(
+            udpout_local(v4, None),
+            ("127.0.0.1".parse().unwrap(), false)
+        );
+        assert_eq!(udpout_local(v6, None), ("::1".parse().unwrap(), false));
+        assert_eq!(udpout_local(lan, None), ("0.0.0.0".parse().unwrap(), true));
+        let wlan: IpAddr = "192.168.1.5".parse().unwrap();
+        assert_eq!(udpout_local(lan, Some(wlan)), (wlan, false));
+    }
+
     fn addr(port: u16) -> SocketAddr {
         SocketAddr::from(([127, 0, 0, 1], port))
     }
@@ -532,9 +726,9 @@ mod tests {
     fn peers_expire_after_timeout_of_silence() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(Duration::from_secs(10), MAX_PEERS);
-        assert!(table.heard(addr(1), t0, false));
-        assert!(table.heard(addr(2), t0 + Duration::from_secs(5), false));
-        assert!(!table.heard(addr(1), t0 + Duration::from_secs(1), true));
+        assert!(table.heard(addr(1), t0, false, false));
+        assert!(table.heard(addr(2), t0 + Duration::from_secs(5), false, false));
+        assert!(!table.heard(addr(1), t0 + Duration::from_secs(1), true, false));
         assert_eq!(
             table.live(t0 + Duration::from_secs(11)),
             vec![addr(2)],
@@ -551,8 +745,8 @@ mod tests {
     fn each_peer_has_its_own_sequence() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, MAX_PEERS);
-        table.heard(addr(1), t0, true);
-        table.heard(addr(2), t0, false);
+        table.heard(addr(1), t0, true, false);
+        table.heard(addr(2), t0, false, false);
         assert_eq!(table.take_sequence(addr(1)), Some(0));
         assert_eq!(table.take_sequence(addr(1)), Some(1));
         assert_eq!(table.take_sequence(addr(2)), Some(0));
@@ -567,10 +761,10 @@ mod tests {
     fn full_table_drops_least_recently_heard() {
         let t0 = Instant::now();
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, 2);
-        table.heard(addr(1), t0, false);
-        table.heard(addr(2), t0 + Duration::from_millis(1), false);
-        table.heard(addr(1), t0 + Duration::from_millis(2), false);
-        table.heard(addr(3), t0 + Duration::from_millis(3), false);
+        table.heard(addr(1), t0, false, false);
+        table.heard(addr(2), t0 + Duration::from_millis(1), false, false);
+        table.heard(addr(1), t0 + Duration::from_millis(2), false, false);
+        table.heard(addr(3), t0 + Duration::from_millis(3), false, false);
         let mut live = table.live(t0 + Duration::from_millis(3));
         live.sort();
         assert_eq!(live, vec![addr(1), addr(3)]);
@@ -582,15 +776,15 @@ mod tests {
         let ms = |n: u64| t0 + Duration::from_millis(n);
         let gcs = addr(1);
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, MAX_PEERS);
-        assert!(table.heard(gcs, ms(0), true));
+        assert!(table.heard(gcs, ms(0), true, false));
         // 40 strangers, each a heartbeat every 100 ms for 5 s; the ground station a
         // heartbeat a second (the last thing it sent is long older than the strangers').
         for round in 0..50u64 {
             for s in 0..40u16 {
-                table.heard(addr(100 + s), ms(round * 100 + u64::from(s)), false);
+                table.heard(addr(100 + s), ms(round * 100 + u64::from(s)), false, false);
             }
             if round % 10 == 9 {
-                table.heard(gcs, ms(round * 100 + 50), false);
+                table.heard(gcs, ms(round * 100 + 50), false, false);
             }
             assert!(table.get(gcs).is_some(), "evicted in round {round}");
             assert_eq!(table.len(), MAX_PEERS);
@@ -599,35 +793,61 @@ mod tests {
     }
 
     #[test]
+    fn an_authenticated_peer_is_never_evicted_for_an_unauthenticated_one() {
+        let t0 = Instant::now();
+        let ms = |n: u64| t0 + Duration::from_millis(n);
+        let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, 2);
+        // The signed ground station last talked long ago and only heartbeats now.
+        assert!(table.heard(addr(1), ms(0), true, true));
+        let quiet = ms(0) + DEFAULT_PEER_TIMEOUT - Duration::from_millis(1);
+        assert!(table.heard(addr(2), ms(1), true, false));
+        // Strangers: heartbeats, talking (as far as the table knows), many of them.
+        for s in 0..50u16 {
+            let at = quiet + Duration::from_millis(u64::from(s));
+            table.heard(addr(1), at, false, false);
+            table.heard(addr(100 + s), at, s % 2 == 0, false);
+            assert!(table.get(addr(1)).is_some(), "evicted by stranger {s}");
+        }
+        // Another key holder may take the stranger's place, and an authenticated newcomer
+        // replaces an authenticated peer only if it ranks as high (talks, like it does).
+        let later = quiet + Duration::from_millis(100);
+        assert!(table.heard(addr(7), later, true, true));
+        let mut live = table.live(later);
+        live.sort();
+        assert_eq!(live, vec![addr(1), addr(7)]);
+        assert!(!table.heard(addr(8), later, false, false));
+    }
+
+    #[test]
     fn silent_ones_go_first_and_a_table_of_talkers_refuses_heartbeat_only_newcomers() {
         let t0 = Instant::now();
         let ms = |n: u64| t0 + Duration::from_millis(n);
         let mut table = PeerTable::new(DEFAULT_PEER_TIMEOUT, 3);
-        table.heard(addr(1), ms(0), true);
-        table.heard(addr(2), ms(1), false);
-        table.heard(addr(3), ms(2), false);
+        table.heard(addr(1), ms(0), true, false);
+        table.heard(addr(2), ms(1), false, false);
+        table.heard(addr(3), ms(2), false, false);
         // Full: the heartbeat-only peer heard least recently (2) goes, not the older talker.
-        table.heard(addr(3), ms(3), false);
-        assert!(table.heard(addr(4), ms(4), false));
+        table.heard(addr(3), ms(3), false, false);
+        assert!(table.heard(addr(4), ms(4), false, false));
         let mut live = table.live(ms(4));
         live.sort();
         assert_eq!(live, vec![addr(1), addr(3), addr(4)]);
         // Everyone talks: a heartbeat-only newcomer is not added...
-        table.heard(addr(3), ms(5), true);
-        table.heard(addr(4), ms(6), true);
-        assert!(!table.heard(addr(5), ms(7), false));
+        table.heard(addr(3), ms(5), true, false);
+        table.heard(addr(4), ms(6), true, false);
+        assert!(!table.heard(addr(5), ms(7), false, false));
         assert!(table.get(addr(5)).is_none());
         // ...a talking one replaces the talker heard least recently (1).
-        assert!(table.heard(addr(6), ms(8), true));
+        assert!(table.heard(addr(6), ms(8), true, false));
         let mut live = table.live(ms(8));
         live.sort();
         assert_eq!(live, vec![addr(3), addr(4), addr(6)]);
         // Talk older than the timeout no longer protects: 3 talked at 5 ms only.
         let later = ms(5) + DEFAULT_PEER_TIMEOUT;
-        table.heard(addr(4), later, true);
-        table.heard(addr(6), later, true);
-        table.heard(addr(3), later, false);
-        assert!(table.heard(addr(7), later, false));
+        table.heard(addr(4), later, true, false);
+        table.heard(addr(6), later, true, false);
+        table.heard(addr(3), later, false, false);
+        assert!(table.heard(addr(7), later, false, false));
         assert!(table.get(addr(3)).is_none());
     }
 }

@@ -361,7 +361,7 @@ impl MavLink {
         }
         state.stats.bytes_skipped += (datagram.len() - in_frames) as u64;
         // Only a sender of valid MAVLink becomes a peer: a port scanner gets no telemetry.
-        if in_frames > 0 && state.peers.heard(peer, now, talked) {
+        if in_frames > 0 && state.peers.heard(peer, now, talked, false) {
             tracing::info!(%peer, local = %self.local, "new MAVLink peer");
         }
         for gone in state.peers.expire(now) {

@@ -501,7 +501,10 @@ mod tests {
 
     #[test]
     fn timestamps_count_10_us_since_2015() {
-        assert_eq!(timestamp_from_unix(Duration::from_secs(EPOCH_2015_UNIX_S)), 0);
+        assert_eq!(
+            timestamp_from_unix(Duration::from_secs(EPOCH_2015_UNIX_S)),
+            0
+        );
         assert_eq!(
             timestamp_from_unix(Duration::from_secs(EPOCH_2015_UNIX_S + 1)),
             100_000
@@ -510,7 +513,11 @@ mod tests {
             timestamp_from_unix(Duration::from_micros(EPOCH_2015_UNIX_S * 1_000_000 + 25)),
             2
         );
-        assert_eq!(timestamp_from_unix(Duration::from_secs(5)), 0, "before 2015");
+        assert_eq!(
+            timestamp_from_unix(Duration::from_secs(5)),
+            0,
+            "before 2015"
+        );
     }
 
     #[test]
@@ -703,7 +710,10 @@ mod tests {
         let mut vehicle = Signing::new(None, 0, T0);
         vehicle.set_key(key(7), T0 + 500, T0);
         assert!(vehicle.active());
-        assert!(vehicle.timestamp() >= T0 + 500, "initial_timestamp honoured");
+        assert!(
+            vehicle.timestamp() >= T0 + 500,
+            "initial_timestamp honoured"
+        );
         assert_eq!(
             vehicle.check(&signed(&command(), &key(7), 0, T0 + 600), T0),
             authenticated()
@@ -745,8 +755,14 @@ mod tests {
         use SetupDecision::*;
         assert_eq!(setup_decision(false, false, true, true), Apply);
         assert_eq!(setup_decision(true, true, false, true), Apply);
-        assert!(matches!(setup_decision(false, false, false, true), Refuse(r) if r.contains("signing-setup")));
-        assert!(matches!(setup_decision(true, false, true, true), Refuse(r) if r.contains("signed")));
-        assert!(matches!(setup_decision(false, false, true, false), Refuse(r) if r.contains("--signing-key")));
+        assert!(
+            matches!(setup_decision(false, false, false, true), Refuse(r) if r.contains("signing-setup"))
+        );
+        assert!(
+            matches!(setup_decision(true, false, true, true), Refuse(r) if r.contains("signed"))
+        );
+        assert!(
+            matches!(setup_decision(false, false, true, false), Refuse(r) if r.contains("--signing-key"))
+        );
     }
 }

@@ -61,10 +61,12 @@ pub struct Loaded {
 pub fn load(path: &Path) -> Result<Loaded, KeyFileError> {
     let mut warnings = Vec::new();
     let key = match std::fs::read_to_string(path) {
-        Ok(text) => Some(SigningKey::from_hex(&text).map_err(|source| KeyFileError::Format {
-            path: path.to_owned(),
-            source,
-        })?),
+        Ok(text) => Some(
+            SigningKey::from_hex(&text).map_err(|source| KeyFileError::Format {
+                path: path.to_owned(),
+                source,
+            })?,
+        ),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(source) => {
             return Err(KeyFileError::Read {
@@ -150,7 +152,10 @@ mod tests {
         let path = dir.path().join("signing.key");
         std::fs::write(&path, "hunter2-secret-passphrase\n").unwrap();
         let text = load(&path).unwrap_err().to_string();
-        assert!(text.contains("signing.key") && text.contains("64 hexadecimal"), "{text}");
+        assert!(
+            text.contains("signing.key") && text.contains("64 hexadecimal"),
+            "{text}"
+        );
         assert!(!text.contains("hunter2"), "{text}");
     }
 

@@ -78,10 +78,7 @@ pub async fn vehicle(sim_timeout: Duration) -> (SocketAddr, SocketAddr) {
 }
 
 pub async fn link_to(addr: SocketAddr, system_id: u8, component_id: u8) -> MavLink {
-    let endpoint = Endpoint::UdpOut {
-        host: addr.ip().to_string(),
-        port: addr.port(),
-    };
+    let endpoint = Endpoint::udpout(addr);
     MavLink::open(
         &endpoint,
         LinkConfig {
