@@ -9,12 +9,21 @@
 //! fatal (garbage, bad CRCs, unknown ids, ICMP "port unreachable" from a closed ground
 //! station) are counted in [`LinkStats`] and logged, never returned: `recv` only returns a
 //! message or a fatal error.
+//!
+//! Signing ([`super::signing`]): a link opened with [`LinkConfig::signing`] checks every
+//! received frame with the shared [`Signing`] state before it is queued (refused frames are
+//! counted per reason and never reach the vehicle, the tlog or the peer table) and signs every
+//! frame it sends. The tlog holds what was accepted and sent, never SETUP_SIGNING (it carries
+//! the key in clear).
+//!
+//! `udpout` links answer only their remote: a datagram from any other source is dropped whole
+//! and counted in [`LinkStats::foreign_source`].
 
 use std::collections::VecDeque;
 use std::io;
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::{Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -26,7 +35,20 @@ use super::codec::{
     self, CodecError, Identity, Inbound, RawCommandAck, Severity, encode, encode_command_ack,
 };
 use super::endpoint::{DEFAULT_PEER_TIMEOUT, Endpoint, MAX_PEERS, PeerTable};
+use super::signing::{self, Refusal, SETUP_SIGNING_ID, Signing, Verdict};
 use super::tlog::{TlogError, TlogWriter};
+
+/// The vehicle's one signing state, shared by its ground links.
+pub type SharedSigning = Arc<Mutex<Signing>>;
+
+/// The signing timestamp of the wall clock now.
+pub fn signing_now() -> u64 {
+    signing::timestamp_from_unix(
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default(),
+    )
+}
 
 /// Receive buffer size: the largest UDP payload, so no datagram is ever cut short.
 const RECV_BUFFER_LEN: usize = 65_536;
@@ -47,6 +69,11 @@ pub struct LinkConfig {
     pub peer_timeout: Duration,
     /// Record every frame received and sent to this `.tlog` file.
     pub tlog: Option<PathBuf>,
+    /// Check received frames and sign sent ones with this state (`None`: no signing at all,
+    /// as on the simulator link).
+    pub signing: Option<SharedSigning>,
+    /// The link id in the signature of the frames this link sends.
+    pub signing_link_id: u8,
 }
 
 impl Default for LinkConfig {
@@ -55,6 +82,8 @@ impl Default for LinkConfig {
             identity: Identity::DEFAULT,
             peer_timeout: DEFAULT_PEER_TIMEOUT,
             tlog: None,
+            signing: None,
+            signing_link_id: 0,
         }
     }
 }
@@ -68,8 +97,10 @@ pub struct Received {
     pub header: MavHeader,
     /// MAVLink 1 or 2.
     pub version: MavlinkVersion,
-    /// `true` if it carried a (NOT verified) MAVLink 2 signature.
+    /// `true` if it carried a MAVLink 2 signature (verified only if `authenticated`).
     pub signed: bool,
+    /// Signing is on and the frame carried a correct, fresh signature.
+    pub authenticated: bool,
     /// The message, or a command the dialect cannot represent.
     pub message: Inbound,
 }
@@ -84,8 +115,21 @@ pub struct LinkStats {
     pub frames_in: u64,
     /// Of those, MAVLink 1 frames.
     pub frames_in_v1: u64,
-    /// Of those, signed frames accepted without verification.
+    /// Of those, frames with a signature trailer (checked only while signing is on).
     pub frames_in_signed: u64,
+    /// Frames accepted with a correct signature (signing on).
+    pub frames_in_authenticated: u64,
+    /// Signing on: frames dropped for having no signature (MAVLink 1 included).
+    pub unsigned: u64,
+    /// Signing on: frames dropped for a signature that does not match the key.
+    pub bad_signature: u64,
+    /// Signing on: frames dropped as replays (an old timestamp).
+    pub replay: u64,
+    /// Signing on: correctly signed frames of a new stream dropped while the stream table was
+    /// full.
+    pub signing_streams_full: u64,
+    /// `udpout`: datagrams dropped because they came from another address than the remote.
+    pub foreign_source: u64,
     /// Received bytes that were not part of a valid frame.
     pub bytes_skipped: u64,
     /// Runs of bytes without a frame marker.
@@ -117,6 +161,16 @@ impl LinkStats {
             CodecError::UnknownMessage { .. } => &mut self.unknown_message,
             CodecError::BadCrc { .. } => &mut self.bad_crc,
             CodecError::Malformed { .. } => &mut self.malformed,
+        };
+        *counter += 1;
+    }
+
+    fn count_refusal(&mut self, refusal: Refusal) {
+        let counter = match refusal {
+            Refusal::Unsigned => &mut self.unsigned,
+            Refusal::BadSignature => &mut self.bad_signature,
+            Refusal::Replay => &mut self.replay,
+            Refusal::StreamsFull => &mut self.signing_streams_full,
         };
         *counter += 1;
     }
@@ -201,6 +255,10 @@ pub struct MavLink {
     /// `Some` for `udpout`: broadcasts go here, heard or not.
     remote: Option<SocketAddr>,
     identity: Identity,
+    signing: Option<SharedSigning>,
+    signing_link_id: u8,
+    /// For the operator, from binding (a `udpout` socket on every interface).
+    warning: Option<String>,
     state: Mutex<State>,
 }
 
@@ -226,12 +284,18 @@ impl MavLink {
         let local = bound.socket.local_addr().map_err(bind_error)?;
         let tlog = config.tlog.as_ref().map(TlogWriter::create).transpose()?;
         tracing::info!(%endpoint, %local, remote = ?bound.remote, "MAVLink link open");
+        if let Some(w) = &bound.warning {
+            tracing::warn!("{w}");
+        }
         Ok(Self {
             socket: bound.socket,
             local,
             endpoint: endpoint.clone(),
             remote: bound.remote,
             identity: config.identity,
+            signing: config.signing,
+            signing_link_id: config.signing_link_id,
+            warning: bound.warning,
             state: Mutex::new(State {
                 peers: PeerTable::new(config.peer_timeout, MAX_PEERS),
                 pending: VecDeque::new(),
@@ -257,6 +321,12 @@ impl MavLink {
     /// Our ids on the wire.
     pub fn identity(&self) -> Identity {
         self.identity
+    }
+
+    /// A problem with how the link was opened that the operator should hear of (a `udpout`
+    /// socket bound to every interface).
+    pub fn warning(&self) -> Option<&str> {
+        self.warning.as_deref()
     }
 
     /// Peers heard within the peer timeout, in the order first heard.
@@ -321,13 +391,26 @@ impl MavLink {
         let mut state = self.lock();
         let state = &mut *state;
         state.stats.datagrams_in += 1;
+        if self.remote.is_some_and(|remote| remote != peer) {
+            // udpout answers its remote only: not parsed, not a peer, not logged.
+            state.stats.foreign_source += 1;
+            state.stats.bytes_skipped += datagram.len() as u64;
+            tracing::debug!(%peer, remote = ?self.remote, "datagram from a foreign source dropped");
+            return;
+        }
+        let mut signing = self
+            .signing
+            .as_ref()
+            .map(|s| s.lock().unwrap_or_else(|e| e.into_inner()));
+        let signing_now = signing.as_ref().map_or(0, |_| signing_now());
         let mut in_frames = 0usize;
+        let mut accepted = 0usize;
         let mut talked = false;
+        let mut authenticated_any = false;
         for item in codec::frames(datagram) {
             match item {
                 Ok(frame) => {
                     in_frames += frame.bytes.len();
-                    talked |= !matches!(frame.message, Inbound::Message(MavMessage::HEARTBEAT(_)));
                     state.stats.frames_in += 1;
                     if frame.version == MavlinkVersion::V1 {
                         state.stats.frames_in_v1 += 1;
@@ -335,7 +418,32 @@ impl MavLink {
                     if frame.signed {
                         state.stats.frames_in_signed += 1;
                     }
-                    if let Some(tlog) = state.tlog.as_mut()
+                    let verdict = match signing.as_mut() {
+                        Some(s) => s.check(&frame.bytes, signing_now),
+                        None => Verdict::Accept {
+                            authenticated: false,
+                        },
+                    };
+                    let authenticated = match verdict {
+                        Verdict::Accept { authenticated } => authenticated,
+                        Verdict::Refuse(refusal) => {
+                            state.stats.count_refusal(refusal);
+                            tracing::debug!(
+                                %peer, ?refusal, id = frame.message.message_id(),
+                                "MAVLink frame refused by signing"
+                            );
+                            continue;
+                        }
+                    };
+                    accepted += 1;
+                    authenticated_any |= authenticated;
+                    if authenticated {
+                        state.stats.frames_in_authenticated += 1;
+                    }
+                    talked |= !matches!(frame.message, Inbound::Message(MavMessage::HEARTBEAT(_)));
+                    // SETUP_SIGNING carries the key in clear: never in the log.
+                    if frame.message.message_id() != SETUP_SIGNING_ID
+                        && let Some(tlog) = state.tlog.as_mut()
                         && let Err(e) = tlog.write_frame(wall, &frame.bytes)
                     {
                         state.tlog_error.get_or_insert(e);
@@ -345,6 +453,7 @@ impl MavLink {
                         header: frame.header,
                         version: frame.version,
                         signed: frame.signed,
+                        authenticated,
                         message: frame.message,
                     });
                 }
@@ -359,9 +468,12 @@ impl MavLink {
                 }
             }
         }
+        drop(signing);
         state.stats.bytes_skipped += (datagram.len() - in_frames) as u64;
-        // Only a sender of valid MAVLink becomes a peer: a port scanner gets no telemetry.
-        if in_frames > 0 && state.peers.heard(peer, now, talked, false) {
+        // Only a sender of accepted MAVLink becomes a peer: a port scanner, or a stranger
+        // without the key once signing is on, gets no telemetry (unsigned heartbeats are
+        // accepted, see `super::signing`).
+        if accepted > 0 && state.peers.heard(peer, now, talked, authenticated_any) {
             tracing::info!(%peer, local = %self.local, "new MAVLink peer");
         }
         for gone in state.peers.expire(now) {
@@ -426,7 +538,11 @@ impl MavLink {
             state.fallback_sequence = seq.wrapping_add(1);
             seq
         });
-        let bytes = encode_with(seq);
+        let mut bytes = encode_with(seq);
+        if let Some(signing) = &self.signing {
+            let mut signing = signing.lock().unwrap_or_else(|e| e.into_inner());
+            bytes = signing.sign(bytes, self.signing_link_id, signing_now());
+        }
         if let Some(tlog) = state.tlog.as_mut() {
             tlog.write_frame(SystemTime::now(), &bytes)?;
         }

@@ -104,5 +104,5 @@ pub use mavlink::{MavHeader, MavlinkVersion};
 
 pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 pub use endpoint::Endpoint;
-pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received};
+pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received, SharedSigning};
 pub use statustext::StatusSeverity;

@@ -15,7 +15,11 @@
 //!    [`REPORT_PERIOD`]; the next poll after it reports the whole count and its window.
 //! 3. Messages of other dialects (`unknown_message`) are not reported: ground stations and
 //!    companions send them in normal operation (they are silent in [`super::codec::classify`]
-//!    too); they stay counted in the link statistics.
+//!    too); they stay counted in the link statistics. Nor are datagrams from a foreign source
+//!    on a `udpout` link (`foreign_source`): counted only.
+//! 4. With signing on ([`super::signing`]), frames refused for no signature, a wrong one, a
+//!    replayed timestamp or a full stream table are reported the same way, one line per
+//!    reason ("Refused 12 frames (unsigned) in the last 10 s").
 
 use std::time::{Duration, Instant};
 
@@ -25,7 +29,7 @@ use super::link::LinkStats;
 pub const REPORT_PERIOD: Duration = Duration::from_secs(10);
 
 /// How many reasons are reported.
-pub const COUNT: usize = 5;
+pub const COUNT: usize = 9;
 
 /// A reason a frame was refused that the operator is told about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,6 +39,10 @@ pub enum Reason {
     Truncated,
     UnsupportedFlags,
     NoFrame,
+    Unsigned,
+    BadSignature,
+    Replay,
+    SigningStreamsFull,
 }
 
 impl Reason {
@@ -45,6 +53,10 @@ impl Reason {
         Reason::Truncated,
         Reason::UnsupportedFlags,
         Reason::NoFrame,
+        Reason::Unsigned,
+        Reason::BadSignature,
+        Reason::Replay,
+        Reason::SigningStreamsFull,
     ];
 
     /// The words in the operator's line.
@@ -55,6 +67,10 @@ impl Reason {
             Reason::Truncated => "truncated",
             Reason::UnsupportedFlags => "unsupported flags",
             Reason::NoFrame => "no MAVLink frame",
+            Reason::Unsigned => "unsigned",
+            Reason::BadSignature => "bad signature",
+            Reason::Replay => "replayed timestamp",
+            Reason::SigningStreamsFull => "signing stream table full",
         }
     }
 
@@ -66,6 +82,10 @@ impl Reason {
             Reason::Truncated => stats.truncated,
             Reason::UnsupportedFlags => stats.unsupported_flags,
             Reason::NoFrame => stats.no_frame,
+            Reason::Unsigned => stats.unsigned,
+            Reason::BadSignature => stats.bad_signature,
+            Reason::Replay => stats.replay,
+            Reason::SigningStreamsFull => stats.signing_streams_full,
         }
     }
 }
@@ -146,8 +166,16 @@ impl RefusalReports {
 mod tests {
     use super::*;
 
-    fn bad_crc(n: u64) -> [u64; 5] {
-        [n, 0, 0, 0, 0]
+    fn bad_crc(n: u64) -> [u64; COUNT] {
+        let mut t = [0; COUNT];
+        t[0] = n;
+        t
+    }
+
+    fn totals_of(first: [u64; 5]) -> [u64; COUNT] {
+        let mut t = [0; COUNT];
+        t[..5].copy_from_slice(&first);
+        t
     }
 
     fn s(t0: Instant, secs: f64) -> Instant {
@@ -159,7 +187,7 @@ mod tests {
         let t0 = Instant::now();
         let mut r = RefusalReports::new(t0, REPORT_PERIOD);
         for i in 1..30 {
-            assert!(r.poll(s(t0, f64::from(i)), [0; 5]).is_empty());
+            assert!(r.poll(s(t0, f64::from(i)), [0; COUNT]).is_empty());
         }
     }
 
@@ -212,12 +240,12 @@ mod tests {
         let t0 = Instant::now();
         let mut r = RefusalReports::new(t0, REPORT_PERIOD);
         assert_eq!(
-            r.poll(s(t0, 1.0), [3, 0, 0, 0, 0]),
+            r.poll(s(t0, 1.0), totals_of([3, 0, 0, 0, 0])),
             ["Refused 3 frames (bad CRC) in the last 1 s"]
         );
         // Another reason is not held back by the first one's report.
         assert_eq!(
-            r.poll(s(t0, 2.0), [4, 2, 0, 0, 7]),
+            r.poll(s(t0, 2.0), totals_of([4, 2, 0, 0, 7])),
             [
                 "Refused 2 frames (malformed payload) in the last 1 s",
                 "Refused 7 frames (no MAVLink frame) in the last 1 s",
@@ -240,6 +268,27 @@ mod tests {
             unsupported_flags: 6,
             ..LinkStats::default()
         };
-        assert_eq!(totals([&a, &b]), [5, 5, 4, 6, 1]);
+        assert_eq!(totals([&a, &b]), totals_of([5, 5, 4, 6, 1]));
+    }
+
+    #[test]
+    fn signing_refusals_are_reported_per_reason_and_foreign_sources_are_not() {
+        let stats = LinkStats {
+            unsigned: 12,
+            bad_signature: 3,
+            replay: 1,
+            foreign_source: 99,
+            ..LinkStats::default()
+        };
+        let t0 = Instant::now();
+        let mut r = RefusalReports::new(t0, REPORT_PERIOD);
+        assert_eq!(
+            r.poll(s(t0, 1.0), totals([&stats])),
+            [
+                "Refused 12 frames (unsigned) in the last 1 s",
+                "Refused 3 frames (bad signature) in the last 1 s",
+                "Refused 1 frame (replayed timestamp) in the last 1 s",
+            ]
+        );
     }
 }
