@@ -277,6 +277,7 @@ async fn the_mission_store_holds_the_new_mission_when_the_accepted_ack_arrives()
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
         mission_store: Some(path.clone()),
+        signing: None,
     };
     let store_params = ParamStore::from_settings(&params, &settings);
     let v = Vehicle::open(server, Autopilot::new(params, settings), store_params)

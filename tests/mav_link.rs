@@ -334,12 +334,66 @@ async fn udpout_to_a_closed_port_keeps_receiving() {
         let _ = vehicle.broadcast(&heartbeat()).await;
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let gcs = client().await;
+    // The ground station starts late, on the port the vehicle sends to (udpout answers only
+    // its remote).
+    let gcs = UdpSocket::bind(closed)
+        .await
+        .expect("rebind the closed port");
     let to = SocketAddr::from(([127, 0, 0, 1], vehicle.local_addr().port()));
     gcs.send_to(&codec::encode(gcs_a(), 0, &ping(9)), to)
         .await
         .unwrap();
     assert_eq!(recv(&vehicle).await.message, Inbound::Message(ping(9)));
+}
+
+#[tokio::test]
+async fn udpout_answers_only_its_remote_and_counts_the_others() {
+    let gcs = client().await;
+    let endpoint = format!("udpout:127.0.0.1:{}", gcs.local_addr().unwrap().port())
+        .parse()
+        .unwrap();
+    let vehicle = MavLink::open(&endpoint, LinkConfig::default())
+        .await
+        .unwrap();
+    assert!(
+        vehicle.local_addr().ip().is_loopback(),
+        "a loopback remote is served from the loopback address: {}",
+        vehicle.local_addr()
+    );
+    assert_eq!(vehicle.warning(), None);
+    let stranger = client().await;
+    stranger
+        .send_to(&codec::encode(gcs_b(), 0, &ping(1)), vehicle.local_addr())
+        .await
+        .unwrap();
+    gcs.send_to(&codec::encode(gcs_a(), 0, &ping(2)), vehicle.local_addr())
+        .await
+        .unwrap();
+    let r = recv(&vehicle).await;
+    assert_eq!(
+        r.message,
+        Inbound::Message(ping(2)),
+        "the stranger's ping is not seen"
+    );
+    assert_eq!(r.peer, gcs.local_addr().unwrap());
+    let stats = vehicle.stats();
+    assert_eq!((stats.foreign_source, stats.datagrams_in), (1, 2));
+    assert_eq!(vehicle.peers(), vec![gcs.local_addr().unwrap()]);
+}
+
+#[tokio::test]
+async fn udpout_to_another_host_warns_that_it_sends_from_every_interface() {
+    let endpoint = "udpout:192.0.2.1:14550".parse().unwrap();
+    let vehicle = MavLink::open(&endpoint, LinkConfig::default())
+        .await
+        .unwrap();
+    assert!(vehicle.local_addr().ip().is_unspecified());
+    let warning = vehicle.warning().expect("a warning");
+    assert!(warning.contains("?bind=ADDR"), "{warning}");
+    let bound = "udpout:192.0.2.1:14550?bind=127.0.0.1".parse().unwrap();
+    let vehicle = MavLink::open(&bound, LinkConfig::default()).await.unwrap();
+    assert_eq!(vehicle.local_addr().ip().to_string(), "127.0.0.1");
+    assert_eq!(vehicle.warning(), None);
 }
 
 /// COMMAND_LONG with command id 31999, built by hand as pymavlink does.

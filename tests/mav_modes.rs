@@ -40,6 +40,7 @@ async fn vehicle_with_links(n: usize) -> Vec<SocketAddr> {
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
         mission_store: None,
+        signing: None,
     };
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await

@@ -29,6 +29,7 @@ async fn vehicle(tlog: Option<PathBuf>) -> (Vehicle, SocketAddr) {
         home_lon_deg: 116.0,
         flight_log: None,
         mission_store: None,
+        signing: None,
     };
     let store = ParamStore::from_settings(&params, &settings);
     let v = Vehicle::open(cfg, Autopilot::new(params, settings), store)

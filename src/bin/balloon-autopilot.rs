@@ -13,6 +13,11 @@
 //! the store); otherwise the store's mission, if any, is restored with its current item. A
 //! damaged or invalid store is reported (stderr and STATUSTEXT) and ignored: the vehicle
 //! starts without a mission.
+//!
+//! Signing: `--signing-key FILE` keeps the MAVLink 2 signing key (64 hex characters, mode
+//! 0600) and `FILE.timestamp`. A missing file is no key yet (SETUP_SIGNING on a link marked
+//! `?signing-setup` may set one); a file that is not a key stops the start (exit 2, naming the
+//! file and the format, never its content). The key is never printed.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -20,7 +25,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use balloon_autopilot::mav::Endpoint;
 use balloon_autopilot::mav::StatusSeverity;
-use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
+use balloon_autopilot::mav::server::{ServerConfig, SigningFiles, Vehicle};
 use balloon_autopilot::storage::mission::{self as store, StoredMission};
 use balloon_autopilot::{storage, vehicle_file};
 use balloon_cli::{exit_with, usage, usage_of};
@@ -74,6 +79,13 @@ struct Cli {
     /// atomically whenever an upload, a clear or the current item changes them.
     #[arg(long)]
     mission_store: Option<PathBuf>,
+    /// MAVLink 2 signing key file: 64 hexadecimal characters (32 bytes), written with mode
+    /// 0600 by SETUP_SIGNING; its timestamp is kept in FILE.timestamp. With a key, every
+    /// ground-link frame is signed and unsigned or badly signed input is dropped (HEARTBEAT and
+    /// RADIO_STATUS excepted). A missing file: no key until SETUP_SIGNING sets one on a link
+    /// marked `?signing-setup`.
+    #[arg(long)]
+    signing_key: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -189,6 +201,27 @@ async fn run(cli: Cli) -> Result<()> {
             Err(e) => warnings.push(format!("{e}: ignored, no mission")),
         }
     }
+    let signing = match &cli.signing_key {
+        Some(path) => {
+            let loaded = storage::signing::load(path).map_err(|e| usage(with_sources(&e)))?;
+            warnings.extend(loaded.warnings);
+            let state = match &loaded.key {
+                None => "no key yet (SETUP_SIGNING on a signing-setup link sets one)",
+                Some(k) if k.is_disabled() => "off (all-zero key)",
+                Some(_) => "on",
+            };
+            eprintln!(
+                "balloon-autopilot: signing {state}, key file {}",
+                path.display()
+            );
+            Some(SigningFiles {
+                key_file: path.clone(),
+                key: loaded.key,
+                persisted_timestamp: loaded.timestamp,
+            })
+        }
+        None => None,
+    };
     let cfg = ServerConfig {
         system_id,
         gcs,
@@ -200,6 +233,7 @@ async fn run(cli: Cli) -> Result<()> {
         home_lon_deg: vehicle.launch.longitude_deg,
         flight_log: cli.flight_log.clone(),
         mission_store: cli.mission_store.clone(),
+        signing,
     };
     let mut v = Vehicle::open(cfg, ap, params)
         .await

@@ -10,9 +10,11 @@
 //! | SET_POSITION_TARGET_GLOBAL_INT | [`super::commands::position_target`] | applies the core request; a refusal is a STATUSTEXT |
 //! | PARAM_* | [`super::params`] | replies, reconfigures the core, saves the parameter file |
 //! | MISSION_* | [`super::mission_protocol`] | replies, announces MISSION_CURRENT, keeps the mission store |
+//! | SETUP_SIGNING | [`super::signing::setup_decision`] | writes the key file, then sets the key; a STATUSTEXT either way |
 //!
 //! Outbound: HEARTBEAT on a 1 s timer; the periodic messages of [`super::streams`] on a 100 ms
-//! timer, per link at that link's rates ([`super::streams::Schedule`]); CURRENT_MODE
+//! timer, per client at that client's rates ([`super::streams::LinkSchedules`]: per peer on
+//! `udpin`, per link on `udpout`); CURRENT_MODE
 //! ([`super::modes`]) at once on a mode change; the core's events as STATUSTEXT
 //! ([`super::statustext`]) and on stderr ([`EVENT_PREFIX`]); refused inbound frames as a
 //! counted STATUSTEXT per reason at most every 10 s ([`super::refusals`]); MISSION_ITEM_REACHED on arrival
@@ -35,6 +37,13 @@
 //! Addressing: commands and parameter requests for another system or component are ignored
 //! without an answer ([`super::Identity::is_addressed_by`]); the mission protocol filters its
 //! own requests.
+//!
+//! Signing ([`super::signing`]): with a `--signing-key` file ([`ServerConfig::signing`]) the
+//! ground links share one [`super::signing::Signing`] state (the simulator link is never
+//! signed); the links check and sign, this loop handles SETUP_SIGNING and writes the
+//! timestamp file when [`super::signing::Signing::persist_due`] says so (checked on the 1 s
+//! heartbeat timer) and at shutdown. Without a key file the links get no signing state at all
+//! and SETUP_SIGNING is refused.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -49,11 +58,13 @@ use super::dialect::*;
 use super::hil::Hil;
 use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Peer, Target};
 use super::refusals::{self, RefusalReports};
+use super::signing::{self as sign, SetupDecision, Signing, SigningKey};
 use super::statustext::{StatusSeverity, StatusTexts};
-use super::streams::{Schedule, Telemetry};
-use super::{Endpoint, Inbound, LinkConfig, MavLink, Received, modes, params};
+use super::streams::{LinkSchedules, Telemetry};
+use super::{Endpoint, Inbound, LinkConfig, MavLink, Received, SharedSigning, modes, params};
 use crate::flight_log::FlightLog;
 use crate::storage::mission::{self as store, StoredMission};
+use crate::storage::signing as key_store;
 use balloon_flight::autopilot::{Autopilot, FlightMode, MissionState as CoreMissionState};
 use balloon_flight::params::ParamStore;
 use balloon_flight::sensor_check::Verdict;
@@ -81,6 +92,19 @@ pub struct ServerConfig {
     /// Where the mission and its current item are kept across restarts (rewritten
     /// atomically whenever either changes); `None`: not kept.
     pub mission_store: Option<PathBuf>,
+    /// MAVLink signing on the ground links; `None`: no signing, SETUP_SIGNING refused.
+    pub signing: Option<SigningFiles>,
+}
+
+/// The signing key file and what it held at start ([`crate::storage::signing::load`]).
+#[derive(Debug, Clone)]
+pub struct SigningFiles {
+    /// The key file (`--signing-key`); the timestamp file is beside it.
+    pub key_file: PathBuf,
+    /// The key read from it (`None`: no file yet; the all-zero key: signing off).
+    pub key: Option<SigningKey>,
+    /// The timestamp read from the timestamp file (0 if none).
+    pub persisted_timestamp: u64,
 }
 
 /// How often a MISSION_ITEM_REACHED is repeated with the 1 Hz MISSION_CURRENT, after the
@@ -121,9 +145,11 @@ pub struct Vehicle {
     links: Vec<Arc<MavLink>>,
     sim_link: Option<usize>,
     hil: Hil,
-    /// Per link (SET_MESSAGE_INTERVAL acts on the link it came in on, as in PX4): message
-    /// intervals and when each was last sent.
-    schedules: Vec<Schedule>,
+    /// Per link, per client (SET_MESSAGE_INTERVAL acts for the peer that sent it on `udpin`,
+    /// for the link on `udpout`): message intervals and when each was last sent.
+    schedules: Vec<LinkSchedules>,
+    /// The ground links' signing state, if there is a key file.
+    signing: Option<SharedSigning>,
     boot: Instant,
     statustexts: StatusTexts,
     flight_log: Option<FlightLog>,
@@ -154,11 +180,22 @@ impl Vehicle {
     ) -> anyhow::Result<Self> {
         use anyhow::Context;
         let identity = super::Identity::new(cfg.system_id, 1)?;
+        let signing: Option<SharedSigning> = cfg.signing.as_ref().map(|f| {
+            Arc::new(std::sync::Mutex::new(Signing::new(
+                f.key.clone(),
+                f.persisted_timestamp,
+                super::link::signing_now(),
+            )))
+        });
         let mut links = Vec::new();
         for (i, e) in cfg.gcs.iter().enumerate() {
             let lc = LinkConfig {
                 identity,
                 tlog: if i == 0 { cfg.tlog.clone() } else { None },
+                signing: signing.clone(),
+                // The link id in our signatures: the link's index (as ArduPilot uses its
+                // channel number).
+                signing_link_id: u8::try_from(i).unwrap_or(u8::MAX),
                 ..LinkConfig::default()
             };
             links.push(Arc::new(
@@ -187,7 +224,19 @@ impl Vehicle {
             Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
             None => None,
         };
-        let schedules = vec![Schedule::new(); links.len()];
+        let schedules = links
+            .iter()
+            .map(|l| match l.endpoint() {
+                Endpoint::UdpIn { .. } => LinkSchedules::per_peer(),
+                Endpoint::UdpOut { .. } => LinkSchedules::per_link(),
+            })
+            .collect();
+        let mut pending_notices = Vec::new();
+        for l in &links {
+            if let Some(w) = l.warning() {
+                pending_notices.push((StatusSeverity::Warning, w.to_string()));
+            }
+        }
         let stored_current = ap.mission_current();
         Ok(Self {
             identity,
@@ -196,7 +245,7 @@ impl Vehicle {
             stored_current,
             reached_repeat: None,
             last_reached_repeat: None,
-            pending_notices: Vec::new(),
+            pending_notices,
             last_sensor_report: None,
             refused_frames: RefusalReports::new(Instant::now(), refusals::REPORT_PERIOD),
             cfg,
@@ -206,6 +255,7 @@ impl Vehicle {
             sim_link,
             hil: Hil::default(),
             schedules,
+            signing,
             boot: Instant::now(),
             statustexts: StatusTexts::default(),
             flight_log,
@@ -296,6 +346,7 @@ impl Vehicle {
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
                     self.report_refused_frames().await;
+                    self.persist_signing_timestamp(false).await;
                 }
                 _ = telemetry.tick() => self.telemetry().await,
             }
@@ -316,6 +367,9 @@ impl Vehicle {
         // A task blocked on a full queue ends when the queue goes away.
         drop(rx);
         let mut errors: Vec<anyhow::Error> = Vec::new();
+        if let Err(e) = self.write_signing_timestamp(true) {
+            errors.push(e.context("saving the signing timestamp"));
+        }
         let joined = tokio::time::timeout(SHUTDOWN_JOIN_TIMEOUT, async {
             while let Some(r) = receivers.join_next().await {
                 if let Err(e) = r {
@@ -571,7 +625,10 @@ impl Vehicle {
                 let ack = raw.ack(MavResult::MAV_RESULT_UNSUPPORTED, &header);
                 let _ = self.links[link].send_command_ack(peer, &ack).await;
             }
-            Inbound::Message(m) => self.handle_gcs(link, peer, &header, m).await,
+            Inbound::Message(m) => {
+                self.handle_gcs(link, peer, &header, received.authenticated, m)
+                    .await
+            }
             Inbound::MissionItem(raw) => {
                 let (to, request) = mission_protocol::Request::from_raw_item(&raw);
                 self.mission_request(link, peer, &header, to, request).await;
@@ -607,6 +664,7 @@ impl Vehicle {
         link: usize,
         peer: SocketAddr,
         header: &mavlink::MavHeader,
+        authenticated: bool,
         m: MavMessage,
     ) {
         if let Some((command, p, frame)) = commands::fields(&m) {
@@ -625,6 +683,14 @@ impl Vehicle {
             return;
         }
         match m {
+            MavMessage::SETUP_SIGNING(d) => {
+                if self
+                    .identity
+                    .is_addressed_by(d.target_system, d.target_component)
+                {
+                    self.setup_signing(link, authenticated, &d).await;
+                }
+            }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;
                 let refusal = match commands::position_target(d.alt, frame, &self.command_state()) {
@@ -644,6 +710,92 @@ impl Vehicle {
                 }
             }
         }
+    }
+
+    /// SETUP_SIGNING ([`sign::setup_decision`]): the key file is written (owner-only) before
+    /// the key is used, so a key the vehicle signs with survives a restart; a refusal or a
+    /// failed write leaves signing as it was. The answer is a STATUSTEXT (the message has no
+    /// ack); it never contains the key.
+    async fn setup_signing(&mut self, link: usize, authenticated: bool, d: &SETUP_SIGNING_DATA) {
+        let marked = self.links[link].endpoint().signing_setup();
+        let (Some(files), Some(signing)) = (self.cfg.signing.clone(), self.signing.clone()) else {
+            let SetupDecision::Refuse(why) =
+                sign::setup_decision(false, authenticated, marked, false)
+            else {
+                return;
+            };
+            self.signing_refused(why).await;
+            return;
+        };
+        let active = signing.lock().unwrap_or_else(|e| e.into_inner()).active();
+        if let SetupDecision::Refuse(why) =
+            sign::setup_decision(active, authenticated, marked, true)
+        {
+            self.signing_refused(why).await;
+            return;
+        }
+        let key = SigningKey::new(d.secret_key);
+        if let Err(e) = key_store::save_key(&files.key_file, &key) {
+            let text = format!(
+                "signing key not saved to {}: {e}; signing unchanged",
+                files.key_file.display()
+            );
+            tracing::error!("{text}");
+            self.statustext(StatusSeverity::Error, &text).await;
+            return;
+        }
+        let off = key.is_disabled();
+        signing.lock().unwrap_or_else(|e| e.into_inner()).set_key(
+            key,
+            d.initial_timestamp,
+            super::link::signing_now(),
+        );
+        if let Err(e) = self.write_signing_timestamp(true) {
+            tracing::error!("{e:#}");
+        }
+        let text = if off {
+            "Signing disabled by SETUP_SIGNING (all-zero key)"
+        } else {
+            "Signing key set by SETUP_SIGNING: signing on"
+        };
+        tracing::warn!(link, "{text}");
+        self.statustext(StatusSeverity::Notice, text).await;
+    }
+
+    async fn signing_refused(&mut self, why: &str) {
+        let text = format!("SETUP_SIGNING refused: {why}");
+        tracing::warn!("{text}");
+        self.statustext(StatusSeverity::Warning, &text).await;
+    }
+
+    /// Writes the signing timestamp file if it is due (`force`: now, at shutdown or after a
+    /// key change); a failure is reported (STATUSTEXT, log) and tried again at the next tick.
+    async fn persist_signing_timestamp(&mut self, force: bool) {
+        if let Err(e) = self.write_signing_timestamp(force) {
+            let text = format!("{e:#}");
+            tracing::error!("{text}");
+            self.statustext(StatusSeverity::Error, &text).await;
+        }
+    }
+
+    fn write_signing_timestamp(&self, force: bool) -> anyhow::Result<()> {
+        let (Some(files), Some(signing)) = (&self.cfg.signing, &self.signing) else {
+            return Ok(());
+        };
+        let mut signing = signing.lock().unwrap_or_else(|e| e.into_inner());
+        let value = match (force && signing.active(), signing.persist_due()) {
+            (true, _) => signing.persist_value(),
+            (false, Some(v)) => v,
+            (false, None) => return Ok(()),
+        };
+        key_store::save_timestamp(&files.key_file, value).map_err(|e| {
+            anyhow::anyhow!(
+                "signing timestamp not saved to {}: {e}",
+                key_store::timestamp_path(&files.key_file).display()
+            )
+        })?;
+        signing.persisted(value);
+        Ok(())
     }
 
     async fn param_outputs(&mut self, link: usize, peer: SocketAddr, outputs: Vec<params::Output>) {
@@ -728,7 +880,9 @@ impl Vehicle {
                 Effect::SetMessageInterval {
                     message_id,
                     interval_s,
-                } => self.schedules[link].set_interval(message_id, interval_s),
+                } => self.schedules[link]
+                    .for_peer(peer)
+                    .set_interval(message_id, interval_s),
                 Effect::Notice { severity, text } => self.statustext(severity, &text).await,
             }
         }
@@ -740,19 +894,22 @@ impl Vehicle {
             self.announced_mode = self.ap.mode();
             self.broadcast(&modes::current_mode(self.ap.mode())).await;
         }
-        // Each link at its own rates; a message due on several links is built once.
-        let due: Vec<(usize, Vec<u32>)> = (0..self.links.len())
-            .filter(|link| Some(*link) != self.sim_link)
-            .map(|link| (link, self.schedules[link].due(now)))
-            .collect();
+        // Each client at its own rates; a message due for several is built once.
+        let mut due: Vec<(usize, SocketAddr, Vec<u32>)> = Vec::new();
+        for link in (0..self.links.len()).filter(|link| Some(*link) != self.sim_link) {
+            let targets = self.links[link].broadcast_targets();
+            for (peer, ids) in self.schedules[link].due(now, &targets) {
+                due.push((link, peer, ids));
+            }
+        }
         {
             let view = self.view();
             let mut built: HashMap<u32, Vec<MavMessage>> = HashMap::new();
-            for (link, ids) in &due {
+            for (link, peer, ids) in &due {
                 for id in ids {
                     let msgs = built.entry(*id).or_insert_with(|| view.messages(*id));
                     for m in msgs.iter() {
-                        let _ = self.links[*link].broadcast(m).await;
+                        let _ = self.links[*link].send_to(*peer, m).await;
                     }
                 }
             }

@@ -1,11 +1,14 @@
 //! Telemetry: the table of periodic messages ([`STREAMS`], keyed by the dialect's message ids),
-//! the per-link scheduler ([`Schedule`]), and the builders of every message the vehicle
-//! reports about itself ([`Telemetry`]), periodic or on request. Pure: the caller passes the
-//! time in and sends what comes out.
+//! the scheduler of one client ([`Schedule`]) and of one link ([`LinkSchedules`]), and the
+//! builders of every message the vehicle reports about itself ([`Telemetry`]), periodic or on
+//! request. Pure: the caller passes the time in and sends what comes out.
 //!
-//! Rates are wall-clock, whatever the simulation speed; `SET_MESSAGE_INTERVAL` changes them per
-//! link (as in PX4: a ground station on one link does not slow another's). The event loop ticks
-//! every [`super::server::TELEMETRY_PERIOD`] (100 ms), so no stream is faster than 10 Hz.
+//! Rates are wall-clock, whatever the simulation speed; `SET_MESSAGE_INTERVAL` changes them for
+//! the client that sent it: per peer on a `udpin` link (several ground stations share the
+//! port, and one switching a stream off must not silence it for the others), per link on a
+//! `udpout` link (one remote). A peer's rates are forgotten when it times out; it comes back
+//! with the defaults. The event loop ticks every [`super::server::TELEMETRY_PERIOD`] (100 ms),
+//! so no stream is faster than 10 Hz.
 //!
 //! What the messages say (docs/mavlink.md has the table):
 //! - `SYS_STATUS`: the sensors the simulator link delivers (absolute and differential pressure,
@@ -23,6 +26,7 @@
 //! reported in `SYS_STATUS`; `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
 
 use std::collections::BTreeMap;
+use std::net::SocketAddr;
 use std::time::Instant;
 
 use mavlink::MessageData;
@@ -158,6 +162,57 @@ impl Schedule {
             }
         }
         due
+    }
+}
+
+/// The schedules of one link: one for the link (`udpout`: its one remote), or one per peer
+/// (`udpin`), made when the peer is first a target and dropped when it no longer is.
+#[derive(Debug, Clone)]
+pub struct LinkSchedules {
+    per_peer: bool,
+    link: Schedule,
+    peers: BTreeMap<SocketAddr, Schedule>,
+}
+
+impl LinkSchedules {
+    /// One schedule for every target of the link.
+    pub fn per_link() -> Self {
+        Self {
+            per_peer: false,
+            link: Schedule::new(),
+            peers: BTreeMap::new(),
+        }
+    }
+
+    /// One schedule per peer.
+    pub fn per_peer() -> Self {
+        Self {
+            per_peer: true,
+            ..Self::per_link()
+        }
+    }
+
+    /// The schedule `SET_MESSAGE_INTERVAL` from `peer` changes.
+    pub fn for_peer(&mut self, peer: SocketAddr) -> &mut Schedule {
+        if self.per_peer {
+            self.peers.entry(peer).or_default()
+        } else {
+            &mut self.link
+        }
+    }
+
+    /// The messages due at `now` for each of `targets` (the link's broadcast targets), marked
+    /// as sent; schedules of peers that are no longer targets are dropped.
+    pub fn due(&mut self, now: Instant, targets: &[SocketAddr]) -> Vec<(SocketAddr, Vec<u32>)> {
+        if !self.per_peer {
+            let ids = self.link.due(now);
+            return targets.iter().map(|t| (*t, ids.clone())).collect();
+        }
+        self.peers.retain(|p, _| targets.contains(p));
+        targets
+            .iter()
+            .map(|t| (*t, self.peers.entry(*t).or_default().due(now)))
+            .collect()
     }
 }
 
@@ -636,6 +691,30 @@ mod tests {
             s.due(t0 + Duration::from_secs(11))
                 .contains(&HEARTBEAT_DATA::ID)
         );
+    }
+
+    #[test]
+    fn one_peer_switching_a_stream_off_does_not_silence_it_for_another() {
+        let t0 = Instant::now();
+        let a: SocketAddr = "127.0.0.1:1000".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:2000".parse().unwrap();
+        let mut link = LinkSchedules::per_peer();
+        link.due(t0, &[a, b]);
+        link.for_peer(a).set_interval(ALTITUDE_DATA::ID, None);
+        let due = link.due(t0 + Duration::from_secs(2), &[a, b]);
+        assert_eq!(due.len(), 2);
+        assert!(!due[0].1.contains(&ALTITUDE_DATA::ID), "a switched it off");
+        assert!(due[1].1.contains(&ALTITUDE_DATA::ID), "b still gets it");
+        // a times out and comes back: the defaults again.
+        link.due(t0 + Duration::from_secs(3), &[b]);
+        let back = link.due(t0 + Duration::from_secs(4), &[a, b]);
+        assert!(back[0].1.contains(&ALTITUDE_DATA::ID));
+        // On a per-link schedule the one remote's request is the link's.
+        let mut out = LinkSchedules::per_link();
+        out.due(t0, &[a]);
+        out.for_peer(a).set_interval(ALTITUDE_DATA::ID, None);
+        let due = out.due(t0 + Duration::from_secs(2), &[a]);
+        assert!(!due[0].1.contains(&ALTITUDE_DATA::ID));
     }
 
     #[test]

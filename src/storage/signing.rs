@@ -36,12 +36,12 @@ pub enum KeyFileError {
         source: std::io::Error,
     },
     /// It is not a key.
-    #[error("signing key file {path}: {source}")]
+    #[error("signing key file {path}: {reason}")]
     Format {
         /// The key file.
         path: PathBuf,
         /// What is wrong (never the content).
-        source: KeyFormatError,
+        reason: KeyFormatError,
     },
 }
 
@@ -62,9 +62,9 @@ pub fn load(path: &Path) -> Result<Loaded, KeyFileError> {
     let mut warnings = Vec::new();
     let key = match std::fs::read_to_string(path) {
         Ok(text) => Some(
-            SigningKey::from_hex(&text).map_err(|source| KeyFileError::Format {
+            SigningKey::from_hex(&text).map_err(|reason| KeyFileError::Format {
                 path: path.to_owned(),
-                source,
+                reason,
             })?,
         ),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,

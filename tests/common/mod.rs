@@ -37,6 +37,7 @@ pub async fn open_vehicle(
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log,
         mission_store: None,
+        signing: None,
     };
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
