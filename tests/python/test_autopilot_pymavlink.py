@@ -233,3 +233,32 @@ def test_bad_input_leaves_the_autopilot_running_and_answering(autopilot):
     assert command(m, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == MAV_RESULT_ACCEPTED
     hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
     assert hb is not None
+
+
+def test_one_clients_message_interval_does_not_silence_another_on_the_same_udpin_port(autopilot):
+    """Regression: rates were per link, so on a udpin port shared by two ground stations one
+    client's SET_MESSAGE_INTERVAL -1 switched the stream off for both. Now per peer."""
+    a, _ = connect(autopilot["port"])
+    b = mavutil.mavlink_connection(f"udpout:127.0.0.1:{autopilot['port']}", source_system=254, source_component=190)
+    b.mav.heartbeat_send(6, 8, 0, 0, 0)
+    assert b.recv_match(type="ALTITUDE", blocking=True, timeout=3) is not None
+    assert command(a, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 141, -1) == MAV_RESULT_ACCEPTED
+    time.sleep(0.3)
+    while a.recv_match(type="ALTITUDE", blocking=False):
+        pass
+    while b.recv_match(type="ALTITUDE", blocking=False):
+        pass
+    counts = {"a": 0, "b": 0}
+    t0 = time.time()
+    while time.time() - t0 < 2.0:
+        a.mav.heartbeat_send(6, 8, 0, 0, 0)
+        b.mav.heartbeat_send(6, 8, 0, 0, 0)
+        for name, m in (("a", a), ("b", b)):
+            while m.recv_match(type="ALTITUDE", blocking=True, timeout=0.1) is not None:
+                counts[name] += 1
+    assert counts["a"] == 0, counts
+    # ALTITUDE is 2 Hz by default: about 4 in 2 s.
+    assert counts["b"] >= 3, counts
+    # b's own request changes only b.
+    assert command(b, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 141, 100_000) == MAV_RESULT_ACCEPTED
+    assert a.recv_match(type="ALTITUDE", blocking=True, timeout=1.0) is None
