@@ -24,13 +24,16 @@
 //!   core's parameter table, `PARAM_VALUE`, saving the parameter file. Pure but for the save.
 //! - [`modes`]: the PX4 custom-mode encoding, the modes offered, HEARTBEAT base/custom mode,
 //!   `AVAILABLE_MODES` / `CURRENT_MODE`, decoding `DO_SET_MODE` / `DO_SET_STANDARD_MODE`. Pure.
-//! - [`streams`]: the periodic messages by the dialect's ids, the per-link scheduler, and the
+//! - [`streams`]: the periodic messages by the dialect's ids, the per-client scheduler, and the
 //!   builders of every message the vehicle reports about itself (SYS_STATUS, positions,
 //!   NAMED_VALUE_FLOAT, ...). Pure.
 //! - [`hil`]: the simulator (HIL) link on the vehicle side: HIL_SENSOR and friends in, the core
 //!   fed, HIL_ACTUATOR_CONTROLS out, the sensor-silence failsafe.
 //! - [`refusals`]: refused inbound frames counted per reason and reported at most once per
 //!   reason per 10 s (a rate limiter with time passed in). Pure.
+//! - [`signing`]: MAVLink 2 signing: the key, the timestamps (never back, persisted ahead),
+//!   checking received frames (unsigned, wrong key, replay), signing sent ones, the
+//!   SETUP_SIGNING rule. Pure; the HMAC is the crate's.
 //! - [`statustext`]: the one operator-severity scale ([`StatusSeverity`]) and STATUSTEXT
 //!   chunking. Pure.
 //! - [`client`]: [`GroundClient`](client::GroundClient), the ground-station side that
@@ -55,19 +58,21 @@
 //! refused with `MAV_MISSION_UNSUPPORTED` instead of stalling.
 //!
 //! # Known limitations
-//! - **No MAVLink 2 signing.** Signed frames are accepted without checking the signature
-//!   (counted in `LinkStats::frames_in_signed`), `SETUP_SIGNING` is not handled and nothing
-//!   we send is signed. Anyone who can reach the port can command the vehicle.
+//! - **Signing needs a key first.** Without `--signing-key` (or before a key is set) signed
+//!   frames are accepted unchecked and anyone who can reach a ground port can command the
+//!   vehicle; with a key see [`signing`] (one key for every ground link; the simulator link is
+//!   never signed).
 //! - **UDP only.** No TCP, serial or radio-modem framing; a serial link would need a stream
 //!   decoder that keeps partial frames between reads (the codec works per datagram).
 //! - **One dialect.** Messages outside ardupilotmega are counted as `unknown_message` and
 //!   dropped; their CRC cannot be checked, so they cannot be forwarded either (no routing).
-//! - **Signed or 32-bit-system-id frames are never sent**; frames with the crate's
-//!   non-standard 32-bit system id flag are rejected on input.
+//! - **32-bit-system-id frames are never sent**; frames with the crate's non-standard 32-bit
+//!   system id flag are rejected on input.
 //! - **Peers are source addresses.** A ground station that sends from one port and listens on
 //!   another is not supported on `udpin`; use a `udpout` link to its listening port.
-//! - **`udpout` broadcasts go to the configured remote only**, not to other addresses that
-//!   answered on the same socket (they still get replies through `send_to`).
+//! - **`udpout` answers its remote only**: datagrams from other addresses are dropped and
+//!   counted; a ground station that sends from another port than the one the vehicle sends to
+//!   needs a `udpin` link.
 //! - A `udpin` socket tracks at most [`endpoint::MAX_PEERS`] peers; when full, heartbeat-only
 //!   peers go first ([`endpoint::PeerTable::heard`]), so a listen-only ground station that
 //!   only heartbeats can be pushed out by a crowd of strangers (give it a `udpout` link).
@@ -80,6 +85,9 @@
 //!   ([`refusals`]).
 //! - The mission store is written before `MISSION_ACK` ACCEPTED; one mission upload at a time
 //!   across ground stations ([`mission_protocol`]).
+//! - With signing on, unsigned, badly signed and replayed frames are dropped before any room
+//!   sees them (HEARTBEAT and RADIO_STATUS excepted), and a peer that signed correctly keeps
+//!   its place in a full peer table ([`signing`], [`endpoint::PeerTable::heard`]).
 
 pub mod client;
 pub mod codec;
