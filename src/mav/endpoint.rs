@@ -68,8 +68,8 @@ pub fn gcs_or_default(given: &[String]) -> Vec<String> {
 /// A parsed MAVLink endpoint URL.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Endpoint {
-    /// `udpout:HOST:PORT`: send to `HOST:PORT` from an ephemeral local port; accept replies
-    /// from whoever answers.
+    /// `udpout:HOST:PORT`: send to `HOST:PORT` from an ephemeral local port; accept only what
+    /// comes from `HOST:PORT`.
     UdpOut {
         /// Host name or IP address (IPv6 without brackets).
         host: String,
