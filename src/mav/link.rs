@@ -403,6 +403,7 @@ impl MavLink {
             .as_ref()
             .map(|s| s.lock().unwrap_or_else(|e| e.into_inner()));
         let signing_now = signing.as_ref().map_or(0, |_| signing_now());
+        let signing_on = signing.as_ref().is_some_and(|s| s.active());
         let mut in_frames = 0usize;
         let mut accepted = 0usize;
         let mut talked = false;
@@ -440,7 +441,10 @@ impl MavLink {
                     if authenticated {
                         state.stats.frames_in_authenticated += 1;
                     }
-                    talked |= !matches!(frame.message, Inbound::Message(MavMessage::HEARTBEAT(_)));
+                    // With signing on only a key holder "talks" (an unsigned RADIO_STATUS is
+                    // let through but must not rank its sender above heartbeat-only peers).
+                    talked |= !matches!(frame.message, Inbound::Message(MavMessage::HEARTBEAT(_)))
+                        && (authenticated || !signing_on);
                     // SETUP_SIGNING carries the key in clear: never in the log.
                     if frame.message.message_id() != SETUP_SIGNING_ID
                         && let Some(tlog) = state.tlog.as_mut()

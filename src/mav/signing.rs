@@ -750,6 +750,27 @@ mod tests {
         assert_eq!(vehicle.check(&from(200, later), later), authenticated());
     }
 
+    proptest::proptest! {
+        /// Whatever the bytes (the link passes only frames the codec accepted, but the check
+        /// must not trust that), checking and signing never panic, and a frame with any byte
+        /// of its signed part changed is never authenticated.
+        #[test]
+        fn check_and_sign_never_panic_and_tampering_never_authenticates(
+            bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..300),
+            at in 0usize..1000,
+            flip in 1u8..=255,
+        ) {
+            let k = key(0x11);
+            let mut vehicle = Signing::new(Some(k.clone()), 0, T0);
+            let _ = vehicle.check(&bytes, T0);
+            let _ = vehicle.sign(bytes.clone(), 0, T0);
+            let mut frame = signed(&command(), &k, 0, T0 + 5);
+            let at = at % (frame.len() - SIGNATURE_VALUE_LEN);
+            frame[at] ^= flip;
+            proptest::prop_assert_ne!(vehicle.check(&frame, T0), authenticated());
+        }
+    }
+
     #[test]
     fn setup_rule() {
         use SetupDecision::*;
