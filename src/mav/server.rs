@@ -234,6 +234,7 @@ impl Vehicle {
         let mut pending_notices = Vec::new();
         for l in &links {
             if let Some(w) = l.warning() {
+                eprintln!("balloon-autopilot: warning: {w}");
                 pending_notices.push((StatusSeverity::Warning, w.to_string()));
             }
         }
