@@ -37,6 +37,7 @@ pub async fn open_vehicle(
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log,
         mission_store: None,
+        signing: None,
     };
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
@@ -78,10 +79,7 @@ pub async fn vehicle(sim_timeout: Duration) -> (SocketAddr, SocketAddr) {
 }
 
 pub async fn link_to(addr: SocketAddr, system_id: u8, component_id: u8) -> MavLink {
-    let endpoint = Endpoint::UdpOut {
-        host: addr.ip().to_string(),
-        port: addr.port(),
-    };
+    let endpoint = Endpoint::udpout(addr);
     MavLink::open(
         &endpoint,
         LinkConfig {
