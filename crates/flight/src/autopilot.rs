@@ -28,6 +28,13 @@
 //!   (mission start and pause, control and protection schedules, the reach monitor) moves to
 //!   the new clock as if its first sample came right after the last one of the old session:
 //!   the gap does not count as mission time.
+//! - Failsafes ([`crate::failsafe`]: ground-station link, GNSS, blower; the sensor link and
+//!   the sensor failsafe above) are checked at every adopted sample (the ground-station link
+//!   on the vehicle's timer, in wall time). Their action is taken once when the failure
+//!   begins and only in flight; each begins and ends with an event. A GNSS loss is flown on
+//!   the barometer ([`crate::estimator`]); a blower failure with `FS_BLOW_ACT` = stop stops
+//!   the blower (even against the envelope protection: a reversed blower would inflate)
+//!   until the operator sets `FS_BLOW_ACT` back to report.
 
 use serde::Serialize;
 
@@ -36,6 +43,7 @@ use crate::control::protection::{EnvelopeProtection, ProtectionAction};
 use crate::control::reach::ReachMonitor;
 use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
+use crate::failsafe::{BlowerAction, FailsafeAction, FailsafeConfig, Failsafes, Transition};
 use crate::mission::{
     Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
 };
@@ -137,6 +145,7 @@ pub struct Settings {
     /// Paper controller: threshold per period, Pa.
     pub paper_threshold_pa: f64,
     pub executor: ExecutorConfig,
+    pub failsafe: FailsafeConfig,
 }
 
 impl Default for Settings {
@@ -146,6 +155,7 @@ impl Default for Settings {
             control_period_s: 1.0,
             paper_threshold_pa: 20.0,
             executor: ExecutorConfig::default(),
+            failsafe: FailsafeConfig::default(),
         }
     }
 }
@@ -194,6 +204,7 @@ pub struct Autopilot {
     now_s: f64,
     link_lost: bool,
     reach: ReachMonitor,
+    failsafes: Failsafes,
 }
 
 impl Autopilot {
@@ -240,7 +251,14 @@ impl Autopilot {
             now_s: 0.0,
             link_lost: false,
             reach: ReachMonitor::default(),
+            failsafes: Failsafes::new(),
         }
+        .with_gnss_timeout()
+    }
+
+    fn with_gnss_timeout(mut self) -> Self {
+        self.estimator.gnss_timeout_s = self.settings.failsafe.gnss_timeout_s;
+        self
     }
 
     // ---- Accessors ----
@@ -322,6 +340,20 @@ impl Autopilot {
         self.sensor_failsafe
     }
 
+    // ---- Failsafes (for the vehicle: STATUSTEXT, SYS_STATUS, HEARTBEAT) ----
+    /// The ground-station link, GNSS and blower failsafes' states.
+    pub fn failsafes(&self) -> &Failsafes {
+        &self.failsafes
+    }
+    /// Any failsafe engaged: sensor link, sensor data, ground-station link, GNSS, blower.
+    pub fn in_failsafe(&self) -> bool {
+        self.link_lost
+            || self.sensor_failsafe
+            || self.failsafes.gcs_lost()
+            || self.failsafes.gnss_lost()
+            || self.failsafes.blower_fault().is_some()
+    }
+
     fn event(&mut self, severity: Severity, text: impl Into<String>) {
         self.events.push(Event {
             time_s: self.now_s,
@@ -361,9 +393,19 @@ impl Autopilot {
     pub fn reconfigure(&mut self, params: VehicleParams, settings: Settings) {
         let rebuild = settings.controller != self.settings.controller
             || settings.paper_threshold_pa != self.settings.paper_threshold_pa;
+        if settings.failsafe.blower_action == BlowerAction::Report
+            && self.failsafes.blower_stopped()
+        {
+            self.failsafes.reset_blower();
+            self.event(
+                Severity::Notice,
+                "Blower failure acknowledged (FS_BLOW_ACT 0): blower commanded again",
+            );
+        }
         self.params = params;
         self.settings = settings;
         self.estimator.set_params(params);
+        self.estimator.gnss_timeout_s = settings.failsafe.gnss_timeout_s;
         self.sensors.set_limits(SensorLimits::for_vehicle(&params));
         if rebuild {
             self.controller = Controller::new(settings.controller, params);
@@ -666,6 +708,108 @@ impl Autopilot {
         self.link_lost
     }
 
+    /// A ground-station HEARTBEAT at wall time `wall_s` (s of the vehicle's monotonic clock).
+    pub fn gcs_heartbeat(&mut self, wall_s: f64) {
+        if let Some(t) = self.failsafes.gcs_heartbeat(wall_s) {
+            self.failsafe_transition(t);
+        }
+    }
+
+    /// The ground-station link check at wall time `wall_s` (the vehicle's timer).
+    pub fn check_gcs_link(&mut self, wall_s: f64) {
+        let cfg = self.settings.failsafe;
+        if let Some(t) = self.failsafes.check_gcs(wall_s, &cfg) {
+            self.failsafe_transition(t);
+        }
+    }
+
+    /// Reports a failsafe transition and takes its action.
+    fn failsafe_transition(&mut self, t: Transition) {
+        let cfg = self.settings.failsafe;
+        match t {
+            Transition::GcsLost { silent_s } => {
+                let what = self.failsafe_action(cfg.gcs_action);
+                self.event(
+                    Severity::Critical,
+                    format!("Ground station link lost ({silent_s:.0} s silent): {what}"),
+                );
+            }
+            Transition::GcsRegained => {
+                self.event(Severity::Notice, "Ground station link regained");
+            }
+            Transition::GnssLost => {
+                let what = self.failsafe_action(cfg.gnss_action);
+                let sigma = self.estimate().map_or(f64::NAN, |e| e.altitude_sigma_m);
+                self.event(
+                    Severity::Critical,
+                    format!("GNSS lost: barometric altitude (+-{sigma:.0} m), {what}"),
+                );
+            }
+            Transition::GnssRegained => {
+                self.event(Severity::Notice, "GNSS fix regained");
+            }
+            Transition::BlowerFailed {
+                fault,
+                expected_kgs,
+                measured_kgs,
+            } => {
+                let what = match cfg.blower_action {
+                    BlowerAction::Report => "reporting only",
+                    BlowerAction::Stop => "blower stopped",
+                };
+                self.event(
+                    Severity::Critical,
+                    format!(
+                        "Blower failure: {} (expected {expected_kgs:.2} kg/s, measured \
+                         {measured_kgs:.2} kg/s): {what}",
+                        fault.describe()
+                    ),
+                );
+            }
+            Transition::BlowerRecovered => {
+                self.event(Severity::Notice, "Blower flow agrees with the command again");
+            }
+        }
+    }
+
+    /// Takes a link or GNSS failsafe action; says what it did.
+    fn failsafe_action(&mut self, action: FailsafeAction) -> String {
+        if !(self.armed && self.released) {
+            return "not flying, no action".into();
+        }
+        let here_m = self
+            .estimate()
+            .map(|e| e.altitude_m)
+            .or(self.target_altitude_m);
+        let target_m = match action {
+            FailsafeAction::Continue => {
+                return if self.mode == FlightMode::Mission
+                    && self.mission_state == MissionState::Active
+                {
+                    "continuing the mission".into()
+                } else {
+                    format!("continuing in {}", self.mode.name())
+                };
+            }
+            FailsafeAction::Hold => here_m,
+            FailsafeAction::Descend => here_m.map(|h| h.min(self.settings.failsafe.safe_altitude_m)),
+        };
+        let Some(target_m) = target_m else {
+            return "no altitude known, no action".into();
+        };
+        let l = self.limits();
+        let target_m = target_m.clamp(l.min_altitude_m, l.max_altitude_m);
+        self.target_altitude_m = Some(target_m);
+        if self.mode != FlightMode::AltitudeHold {
+            // ALTHOLD is always allowed.
+            let _ = self.set_mode(FlightMode::AltitudeHold);
+        }
+        match action {
+            FailsafeAction::Descend => format!("descending to {target_m:.0} m"),
+            _ => format!("holding {target_m:.0} m"),
+        }
+    }
+
     // ---- The control pipeline ----
     /// Feeds one set of sensor readings; returns the actuator command to hold. The sensor
     /// check comes first: a rejected sample gets the held command and changes nothing else
@@ -688,6 +832,7 @@ impl Autopilot {
             .last_sample_s
             .map_or(0.0, |t| (est.time_s - t).max(0.0));
         self.last_sample_s = Some(est.time_s);
+        self.check_failsafes(&est, m.blower_flow_kgs, sample_dt);
         let due = match self.last_control_s {
             None => true,
             Some(t) => est.time_s - t >= self.settings.control_period_s - 1e-9,
@@ -696,6 +841,25 @@ impl Autopilot {
             self.control(&est);
         }
         self.protect(&est, m.blower_flow_kgs, sample_dt)
+    }
+
+    /// The GNSS and blower failsafes at an adopted sample.
+    fn check_failsafes(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) {
+        if let Some(t) = self.failsafes.gnss(est.gnss_used) {
+            self.failsafe_transition(t);
+        }
+        let cfg = self.settings.failsafe;
+        if let Some(t) = self.failsafes.blower(
+            est.time_s,
+            dt_s,
+            self.command.blower_cmd_kgs,
+            flow_kgs,
+            est.ballonet_air_kg,
+            self.params.blower_time_constant_s,
+            &cfg,
+        ) {
+            self.failsafe_transition(t);
+        }
     }
 
     /// A rejected sample: the held command, or a stopped blower in the sensor failsafe.
@@ -728,6 +892,7 @@ impl Autopilot {
         self.last_sample_s = self.last_sample_s.map(|t| t + offset_s);
         self.last_protection_event_s += offset_s;
         self.reach.shift_time(offset_s);
+        self.failsafes.shift_time(offset_s);
         self.now_s = time_s;
         self.event(
             Severity::Warning,
@@ -831,8 +996,11 @@ impl Autopilot {
             self.event(sev, format!("Envelope protection: {}", action.describe()));
         }
         self.protection_action = action;
-        // Disarmed or link lost: blower stopped unless protection must deflate.
-        let cmd = if self.flying() || action == ProtectionAction::Deflate {
+        // Disarmed or link lost: blower stopped unless protection must deflate. A blower
+        // stopped by its failsafe stays stopped.
+        let cmd = if self.failsafes.blower_stopped() {
+            0.0
+        } else if self.flying() || action == ProtectionAction::Deflate {
             cmd
         } else {
             0.0
@@ -864,6 +1032,7 @@ mod tests {
             gps_altitude_m: altitude_m,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gnss_fix_age_s: 0.0,
         }
     }
 
@@ -1229,5 +1398,266 @@ mod tests {
         assert_eq!(ap.mission_state(), MissionState::NoMission);
         assert_eq!(ap.target_altitude_m(), Some(11_000.0));
         assert_eq!(ap.set_mode(FlightMode::Mission), Err(Refusal::NoMission));
+    }
+
+    // ---- Failsafes (issue 10, item 4) ----
+    use crate::failsafe::{BlowerAction, BlowerFault, FailsafeAction, FailsafeConfig};
+
+    fn with_failsafe(cfg: FailsafeConfig) -> Autopilot {
+        Autopilot::new(
+            VehicleParams::default(),
+            Settings {
+                failsafe: cfg,
+                ..Settings::default()
+            },
+        )
+    }
+
+    /// Flying the timed mission (target 15 km) at 15 km for 100 s of 1 Hz samples.
+    fn in_mission(cfg: FailsafeConfig) -> Autopilot {
+        let mut ap = with_failsafe(cfg);
+        ap.set_mission(timed()).unwrap();
+        ap.arm(true).unwrap();
+        ap.start_mission().unwrap();
+        for k in 0..50 {
+            ap.on_measurements(&readings(f64::from(k), 15_000.0));
+        }
+        ap.take_events();
+        ap
+    }
+
+    fn texts(ap: &mut Autopilot) -> Vec<String> {
+        ap.take_events().into_iter().map(|e| e.text).collect()
+    }
+
+    #[test]
+    fn no_ground_station_ever_heard_is_no_link_loss() {
+        let mut ap = in_mission(FailsafeConfig {
+            gcs_action: FailsafeAction::Hold,
+            ..FailsafeConfig::default()
+        });
+        ap.check_gcs_link(1e6);
+        assert!(!ap.failsafes().gcs_lost());
+        assert!(texts(&mut ap).is_empty());
+        assert_eq!(ap.mode(), FlightMode::Mission);
+    }
+
+    #[test]
+    fn gcs_link_loss_by_default_continues_the_mission_and_says_so() {
+        let mut ap = in_mission(FailsafeConfig::default());
+        ap.gcs_heartbeat(100.0);
+        ap.check_gcs_link(109.0);
+        assert!(!ap.failsafes().gcs_lost());
+        ap.check_gcs_link(110.5);
+        assert!(ap.failsafes().gcs_lost() && ap.in_failsafe());
+        let e = ap.take_events();
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!(e[0].severity, Severity::Critical);
+        assert_eq!(
+            e[0].text,
+            "Ground station link lost (10 s silent): continuing the mission"
+        );
+        assert_eq!(ap.mode(), FlightMode::Mission);
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        ap.gcs_heartbeat(111.0);
+        assert_eq!(texts(&mut ap), ["Ground station link regained"]);
+        assert!(!ap.failsafes().gcs_lost());
+    }
+
+    #[test]
+    fn gcs_link_loss_with_hold_holds_the_current_altitude() {
+        let mut ap = in_mission(FailsafeConfig {
+            gcs_action: FailsafeAction::Hold,
+            ..FailsafeConfig::default()
+        });
+        ap.gcs_heartbeat(0.0);
+        ap.check_gcs_link(20.0);
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+        assert_eq!(ap.mission_state(), MissionState::Paused);
+        let here = ap.estimate().unwrap().altitude_m;
+        assert_eq!(ap.target_altitude_m(), Some(here));
+        let t = texts(&mut ap);
+        assert!(
+            t.iter()
+                .any(|s| s == &format!("Ground station link lost (20 s silent): holding {here:.0} m")),
+            "{t:?}"
+        );
+        // Regained: the vehicle stays where the action put it; the operator resumes.
+        ap.gcs_heartbeat(21.0);
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+    }
+
+    #[test]
+    fn gcs_link_loss_with_descend_goes_to_the_safe_altitude_only_downwards() {
+        let mut ap = in_mission(FailsafeConfig {
+            gcs_action: FailsafeAction::Descend,
+            safe_altitude_m: 12_000.0,
+            ..FailsafeConfig::default()
+        });
+        ap.gcs_heartbeat(0.0);
+        ap.check_gcs_link(11.0);
+        assert_eq!(ap.target_altitude_m(), Some(12_000.0));
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+        // Below the safe altitude already: hold where it is.
+        let mut ap = in_mission(FailsafeConfig {
+            gcs_action: FailsafeAction::Descend,
+            safe_altitude_m: 18_000.0,
+            ..FailsafeConfig::default()
+        });
+        ap.gcs_heartbeat(0.0);
+        ap.check_gcs_link(11.0);
+        let here = ap.estimate().unwrap().altitude_m;
+        assert_eq!(ap.target_altitude_m(), Some(here));
+    }
+
+    #[test]
+    fn gcs_link_loss_on_the_ground_takes_no_action() {
+        let mut ap = with_failsafe(FailsafeConfig {
+            gcs_action: FailsafeAction::Hold,
+            ..FailsafeConfig::default()
+        });
+        ap.on_measurements(&readings(0.0, 10.0));
+        ap.gcs_heartbeat(0.0);
+        ap.check_gcs_link(11.0);
+        assert!(ap.failsafes().gcs_lost());
+        assert!(!ap.is_released());
+        assert!(
+            texts(&mut ap).iter().any(|t| t.ends_with("not flying, no action")),
+        );
+    }
+
+    /// 1 Hz samples from `from` to `to` s at 15 km whose GNSS fix is `age(t)` s old.
+    fn fly_gnss(ap: &mut Autopilot, from: u32, to: u32, age: impl Fn(f64) -> f64) {
+        for k in from..to {
+            let t = f64::from(k);
+            let mut m = readings(t, 15_000.0);
+            m.gnss_fix_age_s = age(t);
+            ap.on_measurements(&m);
+        }
+    }
+
+    #[test]
+    fn gnss_loss_flies_the_mission_on_the_barometer_and_recovers() {
+        let mut ap = in_mission(FailsafeConfig::default());
+        fly_gnss(&mut ap, 50, 60, |_| 0.0);
+        // The fix stops at t = 60 (held by the receiver): lost once older than 2 s.
+        fly_gnss(&mut ap, 60, 90, |t| t - 60.0);
+        assert!(ap.failsafes().gnss_lost() && ap.in_failsafe());
+        let e = ap.take_events();
+        let lost: Vec<_> = e.iter().filter(|e| e.text.starts_with("GNSS lost")).collect();
+        assert_eq!(lost.len(), 1, "{e:?}");
+        assert_eq!(lost[0].time_s, 63.0);
+        assert_eq!(lost[0].severity, Severity::Critical);
+        assert!(lost[0].text.ends_with("continuing the mission"), "{}", lost[0].text);
+        let est = *ap.estimate().unwrap();
+        assert!(!est.gnss_used);
+        assert!(est.altitude_sigma_m >= crate::estimator::BARO_OFFSET_SIGMA_M);
+        assert!((est.altitude_m - 15_000.0).abs() < 10.0, "{}", est.altitude_m);
+        assert_eq!(ap.mode(), FlightMode::Mission);
+        assert_eq!(ap.mission_state(), MissionState::Active);
+        // The mission goes on in flight time: the 100 s delay ends, 12 km is next.
+        fly_gnss(&mut ap, 90, 200, |t| t - 60.0);
+        assert_eq!(ap.target_altitude_m(), Some(12_000.0));
+        assert_eq!(ap.mission_state(), MissionState::Complete);
+        // A receiver that says "no fix" (infinite age) is lost as well; then the fix returns.
+        fly_gnss(&mut ap, 200, 210, |_| 0.0);
+        assert_eq!(
+            texts(&mut ap)
+                .iter()
+                .filter(|t| *t == "GNSS fix regained")
+                .count(),
+            1
+        );
+        fly_gnss(&mut ap, 210, 211, |_| f64::INFINITY);
+        assert!(ap.failsafes().gnss_lost(), "no fix: lost at once");
+    }
+
+    #[test]
+    fn gnss_loss_with_hold_holds_on_the_barometer() {
+        let mut ap = in_mission(FailsafeConfig {
+            gnss_action: FailsafeAction::Hold,
+            ..FailsafeConfig::default()
+        });
+        fly_gnss(&mut ap, 50, 80, |_| f64::INFINITY);
+        assert_eq!(ap.mode(), FlightMode::AltitudeHold);
+        assert_eq!(ap.mission_state(), MissionState::Paused);
+    }
+
+    /// 10 Hz samples at 15 km, holding 15 km, whose flow meter reads `flow(cmd)` of the
+    /// command held; the envelope reads 490 Pa (at its limit, so the protection deflates at
+    /// full flow) from sample 100 on. Returns the commands.
+    fn fly_blower(ap: &mut Autopilot, from: u32, to: u32, mut flow: impl FnMut(f64) -> f64) -> Vec<f64> {
+        (from..to)
+            .map(|k| {
+                let mut m = readings(f64::from(k) * DT_S, 15_000.0);
+                m.dp_pa = if k >= 100 { 490.0 } else { 100.0 };
+                m.blower_flow_kgs = flow(ap.command().blower_cmd_kgs);
+                ap.on_measurements(&m).blower_cmd_kgs
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_blower_that_does_not_follow_is_reported_after_the_persistence_time() {
+        let mut ap = flying_at_15_km();
+        ap.on_measurements(&readings(0.0, 15_000.0));
+        // A healthy blower: a first-order lag of 2 s (BLOW_TAU) behind the command.
+        let mut flow = 0.0;
+        let cmds = fly_blower(&mut ap, 1, 100, |c| {
+            flow += (1.0 - (-DT_S / 2.0_f64).exp()) * (c - flow);
+            flow
+        });
+        assert!(ap.failsafes().blower_fault().is_none(), "a following blower is healthy");
+        assert!(cmds.iter().all(|c| c.is_finite()));
+        ap.take_events();
+        // From sample 100 the protection deflates at 0.5 kg/s; the blower delivers nothing.
+        let cmds = fly_blower(&mut ap, 100, 300, |_| 0.0);
+        assert_eq!(cmds[199], -0.5, "report only: still commanding");
+        let e: Vec<_> = ap
+            .take_events()
+            .into_iter()
+            .filter(|e| e.text.starts_with("Blower failure"))
+            .collect();
+        assert_eq!(e.len(), 1);
+        // The fault from t = 10 s: 5 s of persistence once the expected flow has swung
+        // past the threshold (under 2 s from +0.5 to -0.5 kg/s through the lag).
+        assert!((15.0..17.0).contains(&e[0].time_s), "{}", e[0].time_s);
+        let t = &e[0].text;
+        assert!(t.starts_with("Blower failure: no flow (expected -0.4"), "{t}");
+        assert!(t.ends_with("measured 0.00 kg/s): reporting only"), "{t}");
+        assert_eq!(ap.failsafes().blower_fault(), Some(BlowerFault::StuckOff));
+        assert!(ap.in_failsafe());
+    }
+
+    #[test]
+    fn the_stop_action_stops_the_blower_until_fs_blow_act_is_set_back() {
+        let cfg = FailsafeConfig {
+            blower_action: BlowerAction::Stop,
+            ..FailsafeConfig::default()
+        };
+        let mut ap = with_failsafe(cfg);
+        ap.arm(true).unwrap();
+        ap.takeoff(15_000.0).unwrap();
+        ap.on_measurements(&readings(0.0, 15_000.0));
+        fly_blower(&mut ap, 1, 100, |c| c);
+        // Reversed: the blower inflates when told to deflate.
+        let cmds = fly_blower(&mut ap, 100, 300, |c| -c);
+        assert!(ap.failsafes().blower_stopped());
+        assert_eq!(*cmds.last().unwrap(), 0.0, "stopped, even against the protection");
+        assert!(
+            texts(&mut ap)
+                .iter()
+                .any(|t| t.starts_with("Blower failure: flow reversed") && t.ends_with("blower stopped"))
+        );
+        let mut s = *ap.settings();
+        s.failsafe.blower_action = BlowerAction::Report;
+        ap.reconfigure(*ap.params(), s);
+        assert!(!ap.failsafes().blower_stopped());
+        assert_eq!(
+            texts(&mut ap),
+            ["Blower failure acknowledged (FS_BLOW_ACT 0): blower commanded again"]
+        );
+        let cmds = fly_blower(&mut ap, 300, 301, |c| c);
+        assert_eq!(cmds[0], -0.5, "commanded again");
     }
 }

@@ -5,8 +5,17 @@
 //! blower flow meter); the estimator never sees the simulator's truth.
 //!
 //! - Altitude and vertical speed: a two-state Kalman filter (constant-velocity model)
-//!   fusing GNSS altitude and GNSS vertical velocity. The barometric altitude is biased on
-//!   a non-standard day, so it is reported but not fused.
+//!   fusing GNSS altitude and GNSS vertical velocity while the GNSS fix is usable (its age at
+//!   most [`Estimator::gnss_timeout_s`]). The barometric altitude (standard atmosphere of the
+//!   static pressure) is biased on a non-standard day, so while GNSS is usable it is not
+//!   fused: its offset from the GNSS altitude is learnt instead (low-passed,
+//!   [`BARO_OFFSET_TIME_S`]).
+//! - GNSS lost (no usable fix): the filter fuses the barometric altitude plus the learnt
+//!   offset ([`BARO_ALTITUDE_SIGMA_M`]) and no velocity; the offset is not known to better
+//!   than [`BARO_OFFSET_SIGMA_M`] plus [`BARO_OFFSET_DRIFT`] of the altitude flown since the
+//!   loss (off-standard air bends the barometric scale by a few percent), and the reported
+//!   vertical uncertainty ([`Estimate::altitude_sigma_m`]) includes it. Without any offset
+//!   learnt (GNSS never seen) the offset is taken as 0 with the same uncertainty.
 //! - Regime: full when the measured pressure difference exceeds [`FULL_DP_THRESHOLD_PA`].
 //! - Ballonet air: the flow meter integrated from the launch fill; while the envelope is
 //!   full, the gas law gives the air mass directly (`V_air = V - V_He`) and the integral is
@@ -23,6 +32,18 @@ use crate::vehicle::VehicleParams;
 pub const FULL_DP_THRESHOLD_PA: f64 = 15.0;
 /// Time constant of the pull of the integrated air mass toward the gas-law value, s.
 const AIR_MASS_CORRECTION_TIME_S: f64 = 60.0;
+/// Time constant of the learnt barometric offset (GNSS minus barometric altitude), s: long
+/// next to the 10 Hz noise of both (3 m GNSS, ~2 m barometric at float), short next to the
+/// offset's change with altitude during a climb (a few percent of the ~5 m/s climb).
+pub const BARO_OFFSET_TIME_S: f64 = 30.0;
+/// Noise of the barometric altitude as the filter fuses it without GNSS, m (1 sigma): 2 Pa of
+/// barometer noise are 2.3 m at 20 km.
+pub const BARO_ALTITUDE_SIGMA_M: f64 = 3.0;
+/// Uncertainty of the learnt barometric offset when GNSS is lost, m (1 sigma).
+pub const BARO_OFFSET_SIGMA_M: f64 = 5.0;
+/// Growth of the barometric offset's uncertainty per metre of altitude flown without GNSS:
+/// 5 %, what a 10 K warmer or colder day does to the standard atmosphere's scale height.
+pub const BARO_OFFSET_DRIFT: f64 = 0.05;
 /// Covariance of the altitude filter before its first measurement: 10 m and 1 m/s (1
 /// sigma), loose next to the GNSS noise, so that the first fix pulls the state to it.
 const INITIAL_COVARIANCE: [[f64; 2]; 2] = [[100.0, 0.0], [0.0, 1.0]];
@@ -40,6 +61,10 @@ pub struct Measurements {
     /// GNSS vertical velocity, m/s, positive down (NED).
     pub gps_velocity_down_mps: f64,
     pub blower_flow_kgs: f64,
+    /// Age of the GNSS altitude and velocity above (the latest 3-D fix), s: 0 for a fix
+    /// taken with this sample, `f64::INFINITY` when the receiver reports no 3-D fix. Not
+    /// part of [`Self::is_finite`]: an infinite age is a fact, not a broken reading.
+    pub gnss_fix_age_s: f64,
 }
 
 impl Measurements {
@@ -81,6 +106,11 @@ pub struct Estimate {
     pub heaviness_kg: f64,
     /// Altitude from static pressure by the standard atmosphere, m (biased off-standard).
     pub baro_altitude_m: f64,
+    /// The altitude came from GNSS (false: from the barometer, GNSS lost).
+    pub gnss_used: bool,
+    /// Vertical position uncertainty, m (1 sigma): the filter's, plus the barometric
+    /// offset's without GNSS.
+    pub altitude_sigma_m: f64,
 }
 
 /// The estimator. Construct with the vehicle parameters; feed it [`Measurements`].
@@ -96,6 +126,12 @@ pub struct Estimator {
     /// Set by [`Self::restart_session`]: the next update restarts the filter from its GNSS
     /// readings.
     restart_filter: bool,
+    /// Learnt GNSS minus barometric altitude, m (None before the first usable fix).
+    baro_offset_m: Option<f64>,
+    /// Estimated altitude when GNSS was lost, m (None while GNSS is usable).
+    gnss_lost_at_m: Option<f64>,
+    /// Oldest GNSS fix the filter uses, s (the `FS_GNSS_TIMEOUT` parameter).
+    pub gnss_timeout_s: f64,
     /// GNSS noise assumptions of the filter (1 sigma).
     pub gps_altitude_sigma_m: f64,
     pub gps_velocity_sigma_mps: f64,
@@ -113,6 +149,9 @@ impl Estimator {
             last_time_s: None,
             last: None,
             restart_filter: false,
+            baro_offset_m: None,
+            gnss_lost_at_m: None,
+            gnss_timeout_s: crate::failsafe::FailsafeConfig::default().gnss_timeout_s,
             gps_altitude_sigma_m: 3.0,
             gps_velocity_sigma_mps: 0.1,
             accel_sigma_mps2: 0.02,
@@ -156,11 +195,33 @@ impl Estimator {
             None => 0.0,
         };
         self.last_time_s = Some(m.time_s);
+        // NaN ages are not usable either.
+        let gnss_used = m.gnss_fix_age_s <= self.gnss_timeout_s;
+        let baro_altitude_m = balloon_physics::atmosphere::Atmosphere::standard()
+            .altitude_for_pressure_m(m.static_pressure_pa);
         if std::mem::take(&mut self.restart_filter) {
-            self.x = [m.gps_altitude_m, -m.gps_velocity_down_mps];
+            self.x = if gnss_used {
+                [m.gps_altitude_m, -m.gps_velocity_down_mps]
+            } else {
+                [baro_altitude_m + self.baro_offset_m.unwrap_or(0.0), 0.0]
+            };
             self.p = INITIAL_COVARIANCE;
         }
-        self.kalman(dt, m);
+        let offset_sigma_m = if gnss_used {
+            self.gnss_lost_at_m = None;
+            self.kalman(dt, m);
+            let seen = m.gps_altitude_m - baro_altitude_m;
+            let k = (dt / BARO_OFFSET_TIME_S).min(1.0);
+            let offset = self.baro_offset_m.get_or_insert(seen);
+            *offset += k * (seen - *offset);
+            0.0
+        } else {
+            let lost_at = *self.gnss_lost_at_m.get_or_insert(self.x[0]);
+            self.predict(dt);
+            let r = BARO_ALTITUDE_SIGMA_M * BARO_ALTITUDE_SIGMA_M;
+            self.scalar_update(0, baro_altitude_m + self.baro_offset_m.unwrap_or(0.0), r);
+            BARO_OFFSET_SIGMA_M + BARO_OFFSET_DRIFT * (self.x[0] - lost_at).abs()
+        };
 
         let v = &self.params;
         // Flow meter integration (no deflation below empty).
@@ -198,15 +259,25 @@ impl Estimator {
             ballonet_volume_m3,
             ballonet_air_kg: self.air_kg,
             heaviness_kg,
-            baro_altitude_m: balloon_physics::atmosphere::Atmosphere::standard()
-                .altitude_for_pressure_m(m.static_pressure_pa),
+            baro_altitude_m,
+            gnss_used,
+            altitude_sigma_m: (self.p[0][0].max(0.0) + offset_sigma_m * offset_sigma_m).sqrt(),
         };
         self.last = Some(est);
         Some(est)
     }
 
     fn kalman(&mut self, dt: f64, m: &Measurements) {
-        // Predict.
+        self.predict(dt);
+        // Update with altitude, then vertical speed (independent scalar measurements).
+        let r_h = self.gps_altitude_sigma_m.powi(2).max(1e-6);
+        self.scalar_update(0, m.gps_altitude_m, r_h);
+        let r_v = self.gps_velocity_sigma_mps.powi(2).max(1e-8);
+        self.scalar_update(1, -m.gps_velocity_down_mps, r_v);
+    }
+
+    /// The constant-velocity prediction over `dt` s.
+    fn predict(&mut self, dt: f64) {
         if dt > 0.0 {
             let [h, w] = self.x;
             self.x = [h + w * dt, w];
@@ -217,11 +288,6 @@ impl Estimator {
             let p11 = p[1][1] + q * dt;
             self.p = [[p00, p01], [p01, p11]];
         }
-        // Update with altitude, then vertical speed (independent scalar measurements).
-        let r_h = self.gps_altitude_sigma_m.powi(2).max(1e-6);
-        self.scalar_update(0, m.gps_altitude_m, r_h);
-        let r_v = self.gps_velocity_sigma_mps.powi(2).max(1e-8);
-        self.scalar_update(1, -m.gps_velocity_down_mps, r_v);
     }
 
     fn scalar_update(&mut self, i: usize, z: f64, r: f64) {
@@ -257,6 +323,7 @@ mod tests {
             gps_altitude_m: 10.0,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gnss_fix_age_s: 0.0,
         };
         assert!(est.update(&m).is_none());
         assert!(est.estimate().is_none());
@@ -275,6 +342,7 @@ mod tests {
             gps_altitude_m: altitude_m,
             gps_velocity_down_mps: -2.0,
             blower_flow_kgs: 0.01,
+            gnss_fix_age_s: 0.0,
         };
         for k in 0..100 {
             est.update(&at(f64::from(k), 1_000.0));
@@ -289,5 +357,76 @@ mod tests {
         assert_eq!(e.ballonet_air_kg, air_kg, "no time passed, the air is kept");
         let e = est.update(&at(1.0, 15_002.0)).unwrap();
         assert_eq!(e.time_s, 1.0);
+    }
+
+    /// A vehicle climbing at 2 m/s from 15 km; its barometer reads the standard atmosphere
+    /// 120 m too low (an off-standard day) and its GNSS is lost from t = 600 s on.
+    fn climbing(time_s: f64, gnss: bool) -> Measurements {
+        let atm = balloon_physics::atmosphere::Atmosphere::standard();
+        let h = 15_000.0 + 2.0 * time_s;
+        Measurements {
+            time_s,
+            static_pressure_pa: atm.at(h - 120.0).pressure_pa,
+            dp_pa: 100.0,
+            helium_temperature_k: 220.0,
+            air_temperature_k: 220.0,
+            ambient_temperature_k: 220.0,
+            // The receiver holds its last fix while it has none.
+            gps_altitude_m: if gnss { h } else { 15_000.0 + 2.0 * 600.0 },
+            gps_velocity_down_mps: -2.0,
+            blower_flow_kgs: 0.0,
+            gnss_fix_age_s: if gnss { 0.0 } else { time_s - 600.0 },
+        }
+    }
+
+    #[test]
+    fn without_gnss_the_barometer_with_its_learnt_offset_carries_the_altitude() {
+        let mut est = Estimator::new(VehicleParams::default());
+        for k in 0..6_000 {
+            let e = est.update(&climbing(f64::from(k) * 0.1, true)).unwrap();
+            assert!(e.gnss_used);
+        }
+        let sigma_gnss = est.estimate().unwrap().altitude_sigma_m;
+        assert!(sigma_gnss < 3.0, "{sigma_gnss}");
+        let mut sigmas = Vec::new();
+        for k in 6_000..12_000 {
+            let t = f64::from(k) * 0.1;
+            let e = est.update(&climbing(t, false)).unwrap();
+            // Within the 2 s timeout the held fix is still used.
+            assert_eq!(e.gnss_used, t <= 602.0, "t = {t}");
+            if !e.gnss_used {
+                let truth = 15_000.0 + 2.0 * t;
+                assert!(
+                    (e.altitude_m - truth).abs() < 10.0,
+                    "t = {t}: {} vs {truth}",
+                    e.altitude_m
+                );
+                if t > 660.0 {
+                    let w = e.vertical_speed_mps;
+                    assert!((w - 2.0).abs() < 0.2, "t = {t}: {w}");
+                }
+                sigmas.push(e.altitude_sigma_m);
+            }
+        }
+        // 5 m at the loss, plus 5 % of the 1200 m climbed since.
+        assert!(sigmas[0] > BARO_OFFSET_SIGMA_M && sigmas[0] < 6.0, "{}", sigmas[0]);
+        let last = *sigmas.last().unwrap();
+        assert!((60.0..70.0).contains(&last), "{last}");
+        assert!(sigmas.windows(2).all(|w| w[1] >= w[0] - 1e-6), "grows with the climb");
+        // The fix returns: GNSS again, the uncertainty back to the filter's.
+        let e = est.update(&climbing(1_200.0, true)).unwrap();
+        assert!(e.gnss_used);
+        assert!(e.altitude_sigma_m < 5.0, "{}", e.altitude_sigma_m);
+    }
+
+    #[test]
+    fn an_infinite_or_nan_fix_age_is_no_gnss() {
+        let mut est = Estimator::new(VehicleParams::default());
+        let mut m = climbing(0.0, true);
+        m.gnss_fix_age_s = f64::INFINITY;
+        assert!(!est.update(&m).unwrap().gnss_used);
+        m.time_s = 0.1;
+        m.gnss_fix_age_s = f64::NAN;
+        assert!(!est.update(&m).unwrap().gnss_used);
     }
 }

@@ -16,6 +16,8 @@
 //!   and the envelope protection stage.
 //! - [`mission`]: mission items with MAVLink command semantics, the altitude frames,
 //!   validation, the pure executor, and the QGroundControl `.plan` / `QGC WPL 110` formats.
+//! - [`failsafe`]: ground-station link, GNSS and blower failsafes: triggers, recovery,
+//!   actions (pure; the autopilot carries them out).
 //! - [`autopilot`]: the autopilot core: modes, arming, release, targets, the control
 //!   pipeline.
 //! - [`params`]: the parameter table (REAL32 on the wire), ranges, the file text.
@@ -27,6 +29,7 @@
 pub mod autopilot;
 pub mod control;
 pub mod estimator;
+pub mod failsafe;
 pub mod flight_record;
 pub mod mission;
 pub mod params;

@@ -10,6 +10,7 @@
 
 use crate::autopilot::Settings;
 use crate::control::ControllerKind;
+use crate::failsafe::{BlowerAction, FailsafeAction};
 use crate::vehicle::VehicleParams;
 
 /// One parameter's definition.
@@ -108,7 +109,66 @@ pub const PARAMS: &[ParamDef] = &[
         unit: "m",
         description: "takeoff altitude above home when NAV_TAKEOFF gives none (PX4's name)",
     },
+    ParamDef {
+        name: "FS_GCS_ACT",
+        min: 0.0,
+        max: FailsafeAction::MAX_CODE as f64,
+        unit: "",
+        description: "ground-station link lost: 0 continue, 1 hold altitude, 2 descend to FS_SAFE_ALT",
+    },
+    ParamDef {
+        name: "FS_GCS_TIMEOUT",
+        min: 1.0,
+        max: 86400.0,
+        unit: "s",
+        description: "ground-station heartbeat silence that is a lost link, wall time (ArduPilot's name)",
+    },
+    ParamDef {
+        name: "FS_SAFE_ALT",
+        min: 0.0,
+        max: 30000.0,
+        unit: "m",
+        description: "failsafe descend action: altitude AMSL (within the vehicle's limits)",
+    },
+    ParamDef {
+        name: "FS_GNSS_ACT",
+        min: 0.0,
+        max: FailsafeAction::MAX_CODE as f64,
+        unit: "",
+        description: "GNSS lost (flown on the barometer): 0 continue, 1 hold altitude, 2 descend to FS_SAFE_ALT",
+    },
+    ParamDef {
+        name: "FS_GNSS_TIMEOUT",
+        min: 0.2,
+        max: 60.0,
+        unit: "s",
+        description: "age of the latest GNSS fix beyond which GNSS is lost",
+    },
+    ParamDef {
+        name: "FS_BLOW_ACT",
+        min: 0.0,
+        max: BlowerAction::MAX_CODE as f64,
+        unit: "",
+        description: "blower failure: 0 report only, 1 stop the blower (latched until set to 0)",
+    },
+    ParamDef {
+        name: "FS_BLOW_THR",
+        min: 0.005,
+        max: 10.0,
+        unit: "kg/s",
+        description: "blower failure: largest measured-minus-expected flow that is not a failure",
+    },
+    ParamDef {
+        name: "FS_BLOW_TIME",
+        min: 0.5,
+        max: 600.0,
+        unit: "s",
+        description: "blower failure: how long a mismatch must last (and agreement to clear it)",
+    },
 ];
+
+/// Parameters whose values are codes (whole numbers): a PARAM_SET is rounded.
+const CODES: &[&str] = &["CTRL_KIND", "FS_GCS_ACT", "FS_GNSS_ACT", "FS_BLOW_ACT"];
 
 /// A PARAM_SET that cannot be taken.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -148,6 +208,14 @@ impl ParamStore {
                 "MASS_HELIUM" => v.helium_mass_kg,
                 "MIS_ACCEPT" => s.executor.acceptance_m,
                 "MIS_TAKEOFF_ALT" => 19_990.0,
+                "FS_GCS_ACT" => f64::from(s.failsafe.gcs_action.code()),
+                "FS_GCS_TIMEOUT" => s.failsafe.gcs_timeout_s,
+                "FS_SAFE_ALT" => s.failsafe.safe_altitude_m,
+                "FS_GNSS_ACT" => f64::from(s.failsafe.gnss_action.code()),
+                "FS_GNSS_TIMEOUT" => s.failsafe.gnss_timeout_s,
+                "FS_BLOW_ACT" => f64::from(s.failsafe.blower_action.code()),
+                "FS_BLOW_THR" => s.failsafe.blower_threshold_kgs,
+                "FS_BLOW_TIME" => s.failsafe.blower_time_s,
                 _ => f64::NAN,
             })
             .collect();
@@ -173,6 +241,23 @@ impl ParamStore {
                 "MASS_POD" => v.pod_mass_kg = x,
                 "MASS_HELIUM" => v.helium_mass_kg = x,
                 "MIS_ACCEPT" => s.executor.acceptance_m = x,
+                "FS_GCS_ACT" => {
+                    let f = &mut s.failsafe;
+                    f.gcs_action = FailsafeAction::from_code(x as u8).unwrap_or(f.gcs_action)
+                }
+                "FS_GCS_TIMEOUT" => s.failsafe.gcs_timeout_s = x,
+                "FS_SAFE_ALT" => s.failsafe.safe_altitude_m = x,
+                "FS_GNSS_ACT" => {
+                    let f = &mut s.failsafe;
+                    f.gnss_action = FailsafeAction::from_code(x as u8).unwrap_or(f.gnss_action)
+                }
+                "FS_GNSS_TIMEOUT" => s.failsafe.gnss_timeout_s = x,
+                "FS_BLOW_ACT" => {
+                    let f = &mut s.failsafe;
+                    f.blower_action = BlowerAction::from_code(x as u8).unwrap_or(f.blower_action)
+                }
+                "FS_BLOW_THR" => s.failsafe.blower_threshold_kgs = x,
+                "FS_BLOW_TIME" => s.failsafe.blower_time_s = x,
                 _ => {}
             }
         }
@@ -199,7 +284,7 @@ impl ParamStore {
     pub fn set(&mut self, name: &str, value: f64) -> Result<usize, ParamError> {
         let i = Self::index_of(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         let p = &PARAMS[i];
-        let value = if p.name == "CTRL_KIND" {
+        let value = if CODES.contains(&p.name) {
             value.round()
         } else {
             value
@@ -300,5 +385,33 @@ mod tests {
         let problems = store.load_text("BLOW_MAX 99\nGARBAGE\nFOO 1\n");
         assert_eq!(problems.len(), 3, "{problems:?}");
         assert_eq!(store, before);
+    }
+
+    #[test]
+    fn failsafe_parameters_round_trip_and_refuse_what_is_not_an_action() {
+        let v = VehicleParams::default();
+        let s = Settings::default();
+        let mut store = ParamStore::from_settings(&v, &s);
+        assert_eq!(store.get(ParamStore::index_of("FS_GCS_ACT").unwrap()).unwrap().1, 0.0);
+        store.set("FS_GCS_ACT", 1.2).unwrap();
+        store.set("FS_GNSS_ACT", 2.0).unwrap();
+        store.set("FS_BLOW_ACT", 1.0).unwrap();
+        store.set("FS_GCS_TIMEOUT", 3.0).unwrap();
+        store.set("FS_SAFE_ALT", 12_000.0).unwrap();
+        store.set("FS_BLOW_THR", 0.1).unwrap();
+        let (_, s2) = store.apply(&v, &s);
+        assert_eq!(s2.failsafe.gcs_action, FailsafeAction::Hold, "1.2 rounds to 1");
+        assert_eq!(s2.failsafe.gnss_action, FailsafeAction::Descend);
+        assert_eq!(s2.failsafe.blower_action, BlowerAction::Stop);
+        assert_eq!(s2.failsafe.gcs_timeout_s, 3.0);
+        assert_eq!(s2.failsafe.safe_altitude_m, 12_000.0);
+        assert_eq!(s2.failsafe.blower_threshold_kgs, 0.1);
+        // Code 3 (terminate) is not an action yet; the message names the range.
+        let e = store.set("FS_GCS_ACT", 3.0).unwrap_err();
+        assert!(e.to_string().contains("FS_GCS_ACT = 3 is out of range: allowed [0, 2]"), "{e}");
+        assert!(store.set("FS_GNSS_TIMEOUT", 0.0).is_err());
+        assert!(store.set("FS_BLOW_TIME", f64::NAN).is_err());
+        let (_, s3) = store.apply(&v, &s);
+        assert_eq!(s3, s2, "refused values changed nothing");
     }
 }

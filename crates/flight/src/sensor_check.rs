@@ -49,9 +49,12 @@
 //!
 //! Known limitations:
 //! - A sample is rejected whole, as the estimator already did for a NaN: one broken sensor
-//!   (a GNSS receiver that stops reporting altitude, say) stops the estimate, and after
-//!   [`FAILSAFE_REJECTIONS`] samples the blower. The estimator cannot fly on pressure alone
-//!   (the barometric altitude is biased off the standard day), so nothing better is lost.
+//!   reading out of range stops the estimate, and after [`FAILSAFE_REJECTIONS`] samples the
+//!   blower. A GNSS receiver without a fix is not broken: the sample says so
+//!   ([`Measurements::gnss_fix_age_s`]), its GNSS fields hold the last fix, and the
+//!   estimator flies on the barometer (the GNSS failsafe, `crate::failsafe`). The GNSS jump
+//!   rule compares fixes over the time between the fixes, so the first fix after an outage
+//!   is not a jump.
 //! - A new session whose clock starts just after the old one's last time (within
 //!   [`MAX_STEP_S`] ahead) cannot be told from a continuation: it is continued, and the
 //!   altitude filter follows the new GNSS readings at its own pace.
@@ -327,6 +330,8 @@ struct Reference {
     time_s: f64,
     static_pressure_pa: f64,
     gps_altitude_m: f64,
+    /// When the GNSS fix of `gps_altitude_m` was taken, s (`time_s` minus its age).
+    gnss_fix_time_s: f64,
 }
 
 impl Reference {
@@ -335,6 +340,7 @@ impl Reference {
             time_s: m.time_s,
             static_pressure_pa: m.static_pressure_pa,
             gps_altitude_m: m.gps_altitude_m,
+            gnss_fix_time_s: m.time_s - m.gnss_fix_age_s,
         }
     }
 
@@ -348,8 +354,16 @@ impl Reference {
         if dp.abs() > dp_max {
             return Some((RejectReason::StaticPressureJump, dp));
         }
+        // GNSS altitudes are compared over the time between their fixes: a receiver that
+        // held its last fix through an outage may return far from it. No fix: no check.
+        let fix_dt = (m.time_s - m.gnss_fix_age_s - self.gnss_fix_time_s).abs();
+        let gnss_climb_m = if fix_dt.is_finite() {
+            MAX_VERTICAL_SPEED_MPS * fix_dt
+        } else {
+            f64::INFINITY
+        };
         let dh = m.gps_altitude_m - self.gps_altitude_m;
-        if dh.abs() > climb_m + GNSS_ALTITUDE_JUMP_ALLOWANCE_M {
+        if dh.abs() > gnss_climb_m + GNSS_ALTITUDE_JUMP_ALLOWANCE_M {
             return Some((RejectReason::GnssAltitudeJump, dh));
         }
         None
@@ -682,6 +696,7 @@ mod tests {
             ambient_temperature_k: 216.65,
             gps_altitude_m: 18_000.0,
             gps_velocity_down_mps: 0.0,
+            gnss_fix_age_s: 0.0,
             blower_flow_kgs: 0.0,
         }
     }

@@ -211,6 +211,8 @@ mod tests {
             ballonet_air_kg: air_kg,
             heaviness_kg: -4.0,
             baro_altitude_m: altitude_m,
+            gnss_used: true,
+            altitude_sigma_m: 1.0,
         }
     }
 

@@ -106,6 +106,8 @@ mod tests {
             ballonet_air_kg: air,
             heaviness_kg: 0.0,
             baro_altitude_m: alt,
+            gnss_used: true,
+            altitude_sigma_m: 1.0,
         }
     }
 
