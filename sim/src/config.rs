@@ -187,6 +187,9 @@ pub struct Config {
     pub wind: WindConfig,
     pub integration: IntegrationConfig,
     pub sensors: SensorConfig,
+    /// Staged hardware faults (`[[faults]]`, [`crate::faults`]); none by default.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 impl Config {
@@ -339,6 +342,9 @@ impl Config {
             1.0e3,
         )?;
         check("sensors.dp_bias_pa", s.dp_bias_pa, -1.0e3, 1.0e3)?;
+        for f in &self.faults {
+            f.validate()?;
+        }
         Ok(())
     }
 }

@@ -9,7 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
-use crate::config::{LaunchConfig, SensorConfig};
+use crate::config::{Config, LaunchConfig, SensorConfig};
+use crate::faults::{self, Fault};
 use crate::model::Outputs;
 
 /// Mean Earth radius for the local tangent-plane to latitude/longitude conversion, m.
@@ -34,6 +35,9 @@ pub struct SensorReadings {
     pub body_rates_rps: [f64; 3],
     /// Blower flow meter, kg/s (positive into the ballonet).
     pub blower_flow_kgs: f64,
+    /// The GNSS receiver has a 3-D fix. Without one (a staged `gnss-loss`) the latitude,
+    /// longitude, GNSS altitude and velocity hold the last fix.
+    pub gnss_fix: bool,
     /// Load cell: cable tension, N.
     pub cable_tension_n: f64,
     /// Pod inclinometer: the cable angles theta and phi (see the model), rad.
@@ -51,6 +55,10 @@ pub struct SensorModel {
     /// The pod sensors' own stream, so that adding them left the other readings' noise
     /// sequence (and every seeded flight) unchanged.
     pod_rng: ChaCha8Rng,
+    /// Staged GNSS losses ([`crate::faults`]).
+    faults: Vec<Fault>,
+    /// The last fix: latitude, longitude, GNSS altitude, GNSS velocity NED.
+    last_fix: Option<(f64, f64, f64, [f64; 3])>,
 }
 
 /// Zero-mean white noise of standard deviation `sigma` from `rng`; 0 (and no draw) when the
@@ -72,6 +80,16 @@ impl SensorModel {
             origin_lon_deg: launch.longitude_deg,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             pod_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15),
+            faults: Vec::new(),
+            last_fix: None,
+        }
+    }
+
+    /// The sensors of a configuration, its staged faults included.
+    pub fn for_config(cfg: &Config) -> Self {
+        Self {
+            faults: cfg.faults.clone(),
+            ..Self::new(&cfg.sensors, &cfg.launch)
         }
     }
 
@@ -99,7 +117,7 @@ impl SensorModel {
             .rem_euclid(360.0)
             - 180.0;
         let v = out.velocity_ned_mps;
-        SensorReadings {
+        let mut r = SensorReadings {
             time_s: out.time_s,
             static_pressure_pa: out.ambient.pressure_pa
                 + self.bias(c.static_pressure_bias_pa)
@@ -122,7 +140,28 @@ impl SensorModel {
             cable_tension_n: out.cable_tension_n + self.pod_noise(c.load_cell_noise_n),
             pod_theta_rad: out.pod_theta_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
             pod_phi_rad: out.pod_phi_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
+            gnss_fix: true,
+        };
+        // A GNSS loss changes no noise draw: the receiver's readings are made and replaced
+        // by the held fix.
+        match self.last_fix {
+            Some((lat, lon, alt, vel)) if faults::gnss_lost(&self.faults, out.time_s) => {
+                r.latitude_deg = lat;
+                r.longitude_deg = lon;
+                r.gps_altitude_m = alt;
+                r.gps_velocity_ned_mps = vel;
+                r.gnss_fix = false;
+            }
+            _ => {
+                self.last_fix = Some((
+                    r.latitude_deg,
+                    r.longitude_deg,
+                    r.gps_altitude_m,
+                    r.gps_velocity_ned_mps,
+                ));
+            }
         }
+        r
     }
 }
 

@@ -2,6 +2,7 @@
 //! rate; actuator commands are held between control instants (zero-order hold).
 
 use crate::config::Config;
+use crate::faults::{self, Fault};
 use crate::model::{Actuators, Model, Outputs, Phase, State};
 use crate::wind::Turbulence;
 
@@ -12,6 +13,8 @@ pub struct Simulator {
     pub actuators: Actuators,
     turbulence: Turbulence,
     step_s: f64,
+    /// Staged blower faults act on what the blower is made to do ([`crate::faults`]).
+    faults: Vec<Fault>,
 }
 
 impl Simulator {
@@ -21,6 +24,7 @@ impl Simulator {
         Self {
             turbulence: Turbulence::new(&cfg.wind.turbulence),
             step_s: cfg.step_s(),
+            faults: cfg.faults.clone(),
             model,
             state,
             actuators: Actuators::default(),
@@ -46,11 +50,27 @@ impl Simulator {
         self.model.release(&mut self.state);
     }
 
+    /// What the blower is made to do now: the held command, unless a staged blower fault
+    /// is active.
+    pub fn effective_actuators(&self) -> Actuators {
+        if self.faults.is_empty() {
+            return self.actuators;
+        }
+        Actuators {
+            blower_cmd_kgs: faults::blower_command(
+                &self.faults,
+                self.state.time_s,
+                self.actuators.blower_cmd_kgs,
+            ),
+            ..self.actuators
+        }
+    }
+
     /// One integration step.
     pub fn step(&mut self) -> Phase {
         self.state.gust_ned_mps = self.turbulence.advance(self.step_s);
-        self.model
-            .step(&mut self.state, &self.actuators, self.step_s)
+        let act = self.effective_actuators();
+        self.model.step(&mut self.state, &act, self.step_s)
     }
 
     /// Steps for `duration_s` (rounded to whole steps). Stops early on a burst.
@@ -67,6 +87,7 @@ impl Simulator {
     }
 
     pub fn outputs(&self) -> Outputs {
-        self.model.outputs(&self.state, &self.actuators)
+        self.model
+            .outputs(&self.state, &self.effective_actuators())
     }
 }

@@ -278,7 +278,7 @@ pub fn run_in_process(
 ) -> Result<Run, balloon_flight::autopilot::Refusal> {
     let started = Instant::now();
     let mut sim = Simulator::new(cfg);
-    let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
+    let mut sensors = SensorModel::for_config(cfg);
     let params = VehicleParams::from_description(&cfg.vehicle());
     let settings = Settings {
         controller: opts.controller,

@@ -33,5 +33,7 @@ pub fn measurements(r: &SensorReadings) -> Measurements {
         gps_altitude_m: r.gps_altitude_m,
         gps_velocity_down_mps: r.gps_velocity_ned_mps[2],
         blower_flow_kgs: r.blower_flow_kgs,
+        // Without a fix the receiver's held readings are not a fix: as the HIL link's NO_FIX.
+        gnss_fix_age_s: if r.gnss_fix { 0.0 } else { f64::INFINITY },
     }
 }

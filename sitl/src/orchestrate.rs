@@ -12,7 +12,8 @@
 //! 2. Waits for the autopilot's HEARTBEAT; unless told not to, arms it and starts the
 //!    mission (COMMAND_LONG, retried until acknowledged). Both happen before the simulator
 //!    exists, so the flight starts at simulated time 0 as in the in-process run.
-//! 3. Starts `balloon-sim link` (truth CSV `DIR/sim.csv`) at the requested speed.
+//! 3. Starts `balloon-sim link` (truth CSV `DIR/sim.csv`) at the requested speed, with the
+//!    staged faults (`--fault`), if any.
 //! 4. Watches telemetry (MISSION_CURRENT, GLOBAL_POSITION_INT, STATUSTEXT) until the
 //!    mission is complete and the tail has been flown, the time limit, a burst (the
 //!    simulator exits), Ctrl-C, or a process dies. With `stay` it ignores completion and
@@ -85,6 +86,9 @@ pub struct TwoProcessOptions {
     pub gcs: Vec<String>,
     /// UDP port of the simulator link on 127.0.0.1.
     pub sim_port: u16,
+    /// Staged hardware faults, `KIND@START_S[..END_S][:FLOW_KGS]`, given to `balloon-sim
+    /// link --fault` (`balloon_sim::faults`).
+    pub faults: Vec<String>,
 }
 
 /// Why a run ended.
@@ -262,6 +266,9 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
         .arg(out("sim.csv"));
     if let Some(c) = &opts.config {
         sim_cmd.arg("--config").arg(c);
+    }
+    for f in &opts.faults {
+        sim_cmd.arg("--fault").arg(f);
     }
     let started = Instant::now();
     let mut sim = spawn_logged(&mut sim_cmd, &out("sim.log"))?;

@@ -65,6 +65,7 @@ pub fn measurements(set: &ReceivedSet) -> Measurements {
         gps_altitude_m: set.gps.altitude_m,
         gps_velocity_down_mps: set.gps.velocity_down_mps,
         blower_flow_kgs: set.blower_flow_kgs,
+        gnss_fix_age_s: set.gnss_fix_age_s,
     }
 }
 

@@ -11,6 +11,10 @@
 //! | PARAM_* | [`super::params`] | replies, reconfigures the core, saves the parameter file |
 //! | MISSION_* | [`super::mission_protocol`] | replies, announces MISSION_CURRENT, keeps the mission store |
 //!
+//! Failsafes: a HEARTBEAT of type GCS from another system is the ground-station link's
+//! fact (wall time since boot); the link check runs on the heartbeat timer; the decisions
+//! are the core's ([`balloon_flight::failsafe`]).
+//!
 //! Outbound: HEARTBEAT on a 1 s timer; the periodic messages of [`super::streams`] on a 100 ms
 //! timer, per link at that link's rates ([`super::streams::Schedule`]); CURRENT_MODE
 //! ([`super::modes`]) at once on a mode change; the core's events as STATUSTEXT
@@ -292,6 +296,8 @@ impl Vehicle {
                 Some(inc) = rx.recv() => self.handle(inc).await,
                 _ = heartbeat.tick() => {
                     self.check_sim_link();
+                    self.ap.check_gcs_link(self.boot.elapsed().as_secs_f64());
+                    self.flush_events().await;
                     let hb = self.view().heartbeat();
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
@@ -625,6 +631,14 @@ impl Vehicle {
             return;
         }
         match m {
+            // A ground station's heartbeat (not our own system's): the link failsafe's fact,
+            // in wall time ([`balloon_flight::failsafe`]).
+            MavMessage::HEARTBEAT(h)
+                if h.mavtype == MavType::MAV_TYPE_GCS
+                    && u32::from(header.system_id) != u32::from(self.cfg.system_id) =>
+            {
+                self.ap.gcs_heartbeat(self.boot.elapsed().as_secs_f64());
+            }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;
                 let refusal = match commands::position_target(d.alt, frame, &self.command_state()) {

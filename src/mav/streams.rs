@@ -16,11 +16,19 @@
 //! - Position, altitude, speeds: the core's estimate (the home altitude before the first
 //!   one); latitude/longitude and horizontal velocity from the simulator's `HIL_GPS` (home
 //!   before the first fix); attitude from `HIL_STATE_QUATERNION`.
+//! - Failsafes ([`balloon_flight::failsafe`]): `HEARTBEAT.system_status` CRITICAL while one of
+//!   the vehicle's own is engaged (sensor link or data, GNSS, blower; not the ground-station
+//!   link, which only STATUSTEXT and the action report); the blower is
+//!   `SYS_STATUS` MOTOR_OUTPUTS (present and enabled with a simulator link, unhealthy while
+//!   its failsafe is engaged), the GPS bit is unhealthy while GNSS is lost;
+//!   `GPS_RAW_INT.fix_type` is 3D_FIX, NO_FIX while GNSS is lost, NO_GPS before any data;
+//!   `ESTIMATOR_STATUS.pos_vert_accuracy` is the estimate's vertical uncertainty (1 sigma, m;
+//!   it grows while the altitude is barometric).
 //! - The balloon's own quantities as a group of `NAMED_VALUE_FLOAT`
 //!   ([`Telemetry::named_values`]), requested and scheduled under that message's id.
 //!
-//! Known limitations: controllers (`Z_ALTITUDE_CONTROL`), the blower and the logs are not
-//! reported in `SYS_STATUS`; `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
+//! Known limitations: controllers (`Z_ALTITUDE_CONTROL`) and the logs are not reported in
+//! `SYS_STATUS`; `GPS_RAW_INT` gives no accuracies (eph/epv unknown); `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -55,6 +63,8 @@ pub const STREAMS: &[Stream] = &[
     stream(NAMED_VALUE_FLOAT_DATA::ID, 1.0),
     stream(HOME_POSITION_DATA::ID, 0.2),
     stream(CURRENT_MODE_DATA::ID, 0.5),
+    stream(GPS_RAW_INT_DATA::ID, 1.0),
+    stream(ESTIMATOR_STATUS_DATA::ID, 1.0),
 ];
 
 const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
@@ -100,7 +110,9 @@ pub enum Availability {
 /// Whether message `message_id` is available, given whether sensor data has arrived.
 pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
     match message_id {
-        SCALED_PRESSURE_DATA::ID if !have_sensor_data => Availability::NotYet,
+        SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID if !have_sensor_data => {
+            Availability::NotYet
+        }
         HEARTBEAT_DATA::ID | AUTOPILOT_VERSION_DATA::ID => Availability::Now,
         id if default_interval_s(id).is_some() => Availability::Now,
         _ => Availability::Never,
@@ -296,6 +308,37 @@ impl Telemetry<'_> {
                 ..Default::default()
             }),
             AUTOPILOT_VERSION_DATA::ID => self.autopilot_version(),
+            GPS_RAW_INT_DATA::ID => {
+                let r = self.hil.last_readings;
+                MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                    time_usec: (ap.time_s() * 1e6) as u64,
+                    lat,
+                    lon,
+                    alt: r.map_or((home * 1000.0) as i32, |r| (r.gps_altitude_m * 1000.0) as i32),
+                    eph: u16::MAX,
+                    epv: u16::MAX,
+                    vel: u16::MAX,
+                    cog: u16::MAX,
+                    fix_type: match est {
+                        None => GpsFixType::GPS_FIX_TYPE_NO_GPS,
+                        Some(e) if !e.gnss_used => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+                        Some(_) => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    },
+                    satellites_visible: u8::MAX,
+                    ..Default::default()
+                })
+            }
+            ESTIMATOR_STATUS_DATA::ID => {
+                let e = est?;
+                MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+                    time_usec: (e.time_s * 1e6) as u64,
+                    pos_vert_accuracy: e.altitude_sigma_m as f32,
+                    pos_horiz_accuracy: f32::NAN,
+                    flags: EstimatorStatusFlags::ESTIMATOR_VELOCITY_VERT
+                        | EstimatorStatusFlags::ESTIMATOR_POS_VERT_ABS,
+                    ..Default::default()
+                })
+            }
             _ => return None,
         })
     }
@@ -307,7 +350,7 @@ impl Telemetry<'_> {
             mavtype: MavType::MAV_TYPE_FREE_BALLOON,
             autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
             base_mode: modes::base_mode(ap.is_armed(), self.hil_enabled),
-            system_status: if ap.link_lost() {
+            system_status: if ap.in_failsafe() {
                 MavState::MAV_STATE_CRITICAL
             } else if ap.is_released() {
                 MavState::MAV_STATE_ACTIVE
@@ -324,6 +367,7 @@ impl Telemetry<'_> {
             MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
                 | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
                 | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         } else {
             MavSysStatusSensor::empty()
         };
@@ -347,6 +391,14 @@ impl Telemetry<'_> {
                 if check.healthy(sensor) {
                     health |= bit;
                 }
+            }
+            // The failsafes' view on top of the sensor check's.
+            let fs = self.ap.failsafes();
+            if fs.gnss_lost() {
+                health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+            }
+            if fs.blower_fault().is_none() {
+                health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
             }
         }
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
@@ -463,10 +515,58 @@ mod tests {
             gps_altitude_m: 10.0,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gnss_fix_age_s: 0.0,
         };
         ap.on_measurements(&m);
         hil.last_readings = Some(m);
         assert!(ap.estimate().is_some());
+    }
+
+    #[test]
+    fn gnss_loss_shows_in_sys_status_gps_raw_int_estimator_status_and_heartbeat() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        let t = view(&ap, &hil, true, true);
+        let MavMessage::GPS_RAW_INT(g) = t.message(GPS_RAW_INT_DATA::ID).unwrap() else {
+            panic!()
+        };
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
+        let MavMessage::HEARTBEAT(h) = t.heartbeat() else {
+            panic!()
+        };
+        assert_ne!(h.system_status, MavState::MAV_STATE_CRITICAL);
+        // The receiver says no fix.
+        let mut m = hil.last_readings.unwrap();
+        m.time_s = 1.1;
+        m.gnss_fix_age_s = f64::INFINITY;
+        ap.on_measurements(&m);
+        hil.last_readings = Some(m);
+        let t = view(&ap, &hil, true, true);
+        let d = sys_status(&t);
+        assert!(
+            !d.onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
+        );
+        assert!(
+            d.onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+        );
+        let MavMessage::GPS_RAW_INT(g) = t.message(GPS_RAW_INT_DATA::ID).unwrap() else {
+            panic!()
+        };
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_NO_FIX);
+        let MavMessage::ESTIMATOR_STATUS(e) = t.message(ESTIMATOR_STATUS_DATA::ID).unwrap() else {
+            panic!()
+        };
+        assert!(
+            e.pos_vert_accuracy >= balloon_flight::estimator::BARO_OFFSET_SIGMA_M as f32,
+            "{}",
+            e.pos_vert_accuracy
+        );
+        let MavMessage::HEARTBEAT(h) = t.heartbeat() else {
+            panic!()
+        };
+        assert_eq!(h.system_status, MavState::MAV_STATE_CRITICAL);
     }
 
     fn sys_status(t: &Telemetry) -> SYS_STATUS_DATA {
@@ -478,7 +578,8 @@ mod tests {
 
     const SENSORS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
-        .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+        .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
+        .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
 
     #[test]
     fn sys_status_reports_no_recovery_system_or_other_extended_sensor() {
@@ -559,7 +660,7 @@ mod tests {
     fn streams_are_keyed_by_the_dialect_ids() {
         let ids: Vec<u32> = STREAMS.iter().map(|s| s.message_id).collect();
         // The numbers the table had before it was keyed by the dialect: nothing moved.
-        assert_eq!(ids, [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436]);
+        assert_eq!(ids, [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230]);
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);
     }

@@ -345,11 +345,13 @@ impl Autopilot {
     pub fn failsafes(&self) -> &Failsafes {
         &self.failsafes
     }
-    /// Any failsafe engaged: sensor link, sensor data, ground-station link, GNSS, blower.
+    /// A failsafe of the vehicle's own systems engaged: sensor link, sensor data, GNSS,
+    /// blower (`HEARTBEAT` CRITICAL). Not the ground-station link: a ground station that
+    /// hears the vehicle has the link, and a script that sent one heartbeat and went quiet
+    /// would otherwise see a healthy vehicle as critical ([`Failsafes::gcs_lost`] tells).
     pub fn in_failsafe(&self) -> bool {
         self.link_lost
             || self.sensor_failsafe
-            || self.failsafes.gcs_lost()
             || self.failsafes.gnss_lost()
             || self.failsafes.blower_fault().is_some()
     }
@@ -1449,7 +1451,7 @@ mod tests {
         ap.check_gcs_link(109.0);
         assert!(!ap.failsafes().gcs_lost());
         ap.check_gcs_link(110.5);
-        assert!(ap.failsafes().gcs_lost() && ap.in_failsafe());
+        assert!(ap.failsafes().gcs_lost());
         let e = ap.take_events();
         assert_eq!(e.len(), 1, "{e:?}");
         assert_eq!(e[0].severity, Severity::Critical);

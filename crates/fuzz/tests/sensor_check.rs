@@ -60,6 +60,7 @@ fn base() -> Measurements {
         gps_altitude_m: 19.613_302_179_561_597,
         gps_velocity_down_mps: -1.654_616_777_701_553_7,
         blower_flow_kgs: 0.204_267_848_629_262_3,
+        gnss_fix_age_s: 0.0,
     }
 }
 
@@ -290,6 +291,7 @@ fn set_at(t: f64, alt: f64) -> (SensorSet, TruthState) {
         longitude_deg: 116.000_288,
         gps_altitude_m: alt,
         gps_velocity_ned_mps: [0.65, 3.18, -1.65],
+        gnss_fix: true,
     };
     let truth = TruthState {
         attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],

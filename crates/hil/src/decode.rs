@@ -46,9 +46,13 @@ pub fn parse_actuators(msg: &MavMessage) -> Option<ActuatorCommand> {
     }
 }
 
-/// The latest `HIL_GPS`, as received.
+/// A `HIL_GPS`, as received.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpsReading {
+    /// `time_usec`: when the fix was taken, us of sim time.
+    pub time_usec: u64,
+    /// `fix_type` (3 and above: a 3-D fix).
+    pub fix_type: u8,
     /// `alt` / 1000: m AMSL.
     pub altitude_m: f64,
     /// `vd` / 100: m/s, positive down.
@@ -68,6 +72,8 @@ pub struct GpsReading {
 impl GpsReading {
     fn from_wire(d: &HIL_GPS_DATA) -> Self {
         Self {
+            time_usec: d.time_usec,
+            fix_type: d.fix_type,
             altitude_m: f64::from(d.alt) / 1000.0,
             velocity_down_mps: f64::from(d.vd) / 100.0,
             lat_e7: d.lat,
@@ -137,8 +143,10 @@ pub struct LatestReadings {
     pub pod_theta_rad: Option<f64>,
     /// `SIM_PODP`, rad.
     pub pod_phi_rad: Option<f64>,
-    /// `HIL_GPS`.
+    /// The latest `HIL_GPS` with a 3-D fix (`fix_type` >= 3).
     pub gps: Option<GpsReading>,
+    /// `fix_type` of the latest `HIL_GPS` of any kind.
+    pub gps_fix_type: Option<u8>,
     /// `HIL_STATE_QUATERNION`.
     pub truth: Option<TruthReading>,
 }
@@ -171,9 +179,12 @@ pub struct ReceivedSet {
     pub pod_theta_rad: Option<f64>,
     /// `SIM_PODP`, rad (optional: display only).
     pub pod_phi_rad: Option<f64>,
-    /// The latest `HIL_GPS` (required): `gps.altitude_m` and `gps.velocity_down_mps` are the
-    /// GNSS altitude and vertical speed the estimator takes.
+    /// The latest `HIL_GPS` with a 3-D fix (required): `gps.altitude_m` and
+    /// `gps.velocity_down_mps` are the GNSS altitude and vertical speed the estimator takes.
     pub gps: GpsReading,
+    /// Age of that fix, s: `HIL_SENSOR.time_usec` minus the fix's `time_usec` (0 if the fix
+    /// is newer); `f64::INFINITY` when the latest `HIL_GPS` has no 3-D fix.
+    pub gnss_fix_age_s: f64,
     /// The latest `HIL_STATE_QUATERNION` (optional: display only).
     pub truth: Option<TruthReading>,
 }
@@ -215,7 +226,10 @@ impl SetAssembler {
                 None
             }
             MavMessage::HIL_GPS(d) => {
-                x.gps = Some(GpsReading::from_wire(d));
+                x.gps_fix_type = Some(d.fix_type);
+                if d.fix_type >= 3 {
+                    x.gps = Some(GpsReading::from_wire(d));
+                }
                 None
             }
             MavMessage::HIL_STATE_QUATERNION(d) => {
@@ -251,6 +265,11 @@ impl SetAssembler {
             pod_theta_rad: x.pod_theta_rad,
             pod_phi_rad: x.pod_phi_rad,
             gps,
+            gnss_fix_age_s: if x.gps_fix_type.is_some_and(|f| f < 3) {
+                f64::INFINITY
+            } else {
+                d.time_usec.saturating_sub(gps.time_usec) as f64 / 1e6
+            },
             truth: x.truth,
         })
     }
@@ -267,7 +286,7 @@ mod tests {
     use crate::dialect::{
         HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags, MavModeFlag, NAMED_VALUE_FLOAT_DATA,
     };
-    use crate::{encode_frame, fixture, sensor_messages};
+    use crate::{SensorSet, encode_frame, fixture, sensor_messages};
     use mavlink::{MavHeader, MavlinkVersion};
 
     fn controls(t: u64, c0: f32, c1: f32) -> MavMessage {
@@ -476,6 +495,46 @@ mod tests {
         );
         assert_eq!(a.latest().helium_temperature_k, Some(290.5));
         assert_eq!(a.latest().gps, Some(got[0].gps));
+    }
+
+    #[test]
+    fn the_gnss_fix_age_is_the_age_of_the_latest_3d_fix_and_no_fix_is_infinite() {
+        let (r, truth) = fixture::instant();
+        let mut a = SetAssembler::new();
+        let got = feed(&mut a, &sensor_messages(&r, &truth))[0];
+        assert_eq!(got.gnss_fix_age_s, 0.0, "a fix with the set");
+        // A set 1.5 s later without HIL_GPS (the receiver silent): the old fix, 1.5 s old.
+        let later = SensorSet {
+            time_us: r.time_us + 1_500_000,
+            ..r
+        };
+        let mut set = sensor_messages(&later, &truth);
+        set.remove(6);
+        let got = feed(&mut a, &set)[0];
+        assert_eq!(got.gnss_fix_age_s, 1.5);
+        assert_eq!(got.gps.time_usec, r.time_us);
+        // The receiver says NO_FIX: no fix at once; its fields are not taken.
+        let lost = SensorSet {
+            time_us: r.time_us + 1_600_000,
+            gnss_fix: false,
+            gps_altitude_m: 0.0,
+            ..r
+        };
+        let set = sensor_messages(&lost, &truth);
+        let MavMessage::HIL_GPS(g) = &set[6] else {
+            panic!()
+        };
+        assert_eq!((g.fix_type, g.satellites_visible), (crate::encode::GPS_NO_FIX, 0));
+        let got = feed(&mut a, &set)[0];
+        assert_eq!(got.gnss_fix_age_s, f64::INFINITY);
+        assert_eq!(got.gps.altitude_m, f64::from(mm_alt(r.gps_altitude_m)) / 1000.0);
+        // A vehicle that never had a fix has no set.
+        let mut fresh = SetAssembler::new();
+        assert!(feed(&mut fresh, &sensor_messages(&lost, &truth)).is_empty());
+    }
+
+    fn mm_alt(m: f64) -> i32 {
+        crate::wire::mm_i32(m)
     }
 
     /// The decoded values are the vehicle's own formulas (`src/mav/server.rs` before the

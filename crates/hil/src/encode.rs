@@ -25,6 +25,9 @@ fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
     })
 }
 
+/// `HIL_GPS.fix_type` of a receiver without a fix (`GPS_FIX_TYPE_NO_FIX`).
+pub const GPS_NO_FIX: u8 = 1;
+
 /// One set of messages for one instant, in the order they are sent: `NAMED_VALUE_FLOAT`
 /// x6 (in the order of [`crate::NAMED_VALUES`]), `HIL_GPS`, `HIL_STATE_QUATERNION`,
 /// `HIL_SENSOR` (last). All times are `sensors.time_us`.
@@ -50,6 +53,23 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
         satellites_visible: 12,
         id: 0,
         yaw: 0,
+    };
+    // A receiver without a fix: NO_FIX, no satellites, accuracies and velocity unknown.
+    let gps = if r.gnss_fix {
+        gps
+    } else {
+        HIL_GPS_DATA {
+            fix_type: GPS_NO_FIX,
+            satellites_visible: 0,
+            eph: u16::MAX,
+            epv: u16::MAX,
+            vel: u16::MAX,
+            vn: 0,
+            ve: 0,
+            vd: 0,
+            cog: u16::MAX,
+            ..gps
+        }
     };
 
     let [qw, qx, qy, qz] = truth.attitude_quaternion_wxyz;

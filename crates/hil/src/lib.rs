@@ -46,7 +46,11 @@
 //! 2. `HIL_GPS` (id 113): `time_usec`, `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
 //!    `vel` = ground speed cm/s (at most 65534), `vn`/`ve`/`vd` cm/s, `eph`/`epv` 100, `cog`
 //!    cdeg in [0, 36000) (65535 below 0.1 m/s ground speed: unknown), `satellites_visible`
-//!    12, `id` 0, `yaw` 0 (not available).
+//!    12, `id` 0, `yaw` 0 (not available). A receiver without a fix (an injected GNSS loss)
+//!    sends `fix_type` 1 (NO_FIX), `satellites_visible` 0, `eph`/`epv`/`vel`/`cog` 65535,
+//!    velocities 0, and the last fix's `lat`/`lon`/`alt`. The vehicle uses the latest
+//!    `HIL_GPS` with `fix_type` >= 3 and the age of that fix (`time_usec` of the `HIL_SENSOR`
+//!    minus that of the fix); a `fix_type` below 3 means no fix at once.
 //! 3. `HIL_STATE_QUATERNION` (id 115): truth, for ground-station display only:
 //!    `attitude_quaternion` (w, x, y, z; body FRD to NED), body rates rad/s, `lat`/`lon`
 //!    degE7, `alt` mm AMSL, `vx`/`vy`/`vz` cm/s NED; airspeeds and accelerations 0.
@@ -79,7 +83,8 @@
 //! anything else (other messages, garbage, bad CRCs) is ignored ([`parse_actuators`]).
 //!
 //! The autopilot acts on a set only when it is complete ([`SetAssembler`]): a
-//! `HIL_SENSOR` counts once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` have arrived
+//! `HIL_SENSOR` counts once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` with a 3-D fix
+//! have arrived
 //! (at any time before it; the latest value of each is kept); the load cell, the
 //! inclinometer and `HIL_STATE_QUATERNION` are optional (display only). A `HIL_SENSOR`
 //! before that is not answered.
@@ -183,6 +188,9 @@ pub struct SensorSet {
     pub gps_altitude_m: f64,
     /// GNSS velocity, m/s NED.
     pub gps_velocity_ned_mps: [f64; 3],
+    /// The GNSS receiver has a 3-D fix. Without one, `HIL_GPS` says `fix_type` 1 (NO_FIX)
+    /// and the vehicle ignores its position and velocity.
+    pub gnss_fix: bool,
 }
 
 /// The true state at the instant of a [`SensorSet`], for display (`HIL_STATE_QUATERNION`).
@@ -240,6 +248,7 @@ pub(crate) mod fixture {
                 3.178_284_618_117_655,
                 -1.654_616_777_701_553_7,
             ],
+            gnss_fix: true,
         };
         let truth = TruthState {
             attitude_quaternion_wxyz: [

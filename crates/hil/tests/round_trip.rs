@@ -69,6 +69,7 @@ fn sensor_set() -> impl Strategy<Value = SensorSet> {
                 longitude_deg: lon,
                 gps_altitude_m: alt,
                 gps_velocity_ned_mps: v,
+                gnss_fix: true,
             },
         )
 }

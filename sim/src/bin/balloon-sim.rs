@@ -2,6 +2,8 @@
 //!
 //! - `inspect --altitude H`: atmosphere and statics of the configured vehicle, as JSON.
 //! - `run --duration T --out FILE.csv [--blower CSV]`: open-loop model study (no autopilot).
+//! - `--fault KIND@START_S[..END_S][:FLOW_KGS]` (repeatable, on `run` and `link`): stage a
+//!   hardware fault (`balloon_sim::faults`).
 //! - `table1`: the paper's Table 1 recomputed (markdown).
 //! - `link [--connect HOST:PORT] [--speed X|max] [--duration T] [--out FILE.csv]`: the
 //!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
@@ -61,6 +63,11 @@ enum Command {
         /// Output sample rate, Hz.
         #[arg(long, default_value_t = 1.0)]
         sample_hz: f64,
+        /// Stage a hardware fault, `KIND@START_S[..END_S][:FLOW_KGS]` (repeatable; kinds
+        /// gnss-loss, blower-stuck, blower-off, blower-reversed; added to the config's
+        /// `[[faults]]`).
+        #[arg(long = "fault")]
+        faults: Vec<String>,
     },
     /// Print the paper's Table 1 next to the values recomputed from first principles.
     Table1 {
@@ -86,6 +93,11 @@ enum Command {
         /// Output CSV file (the columns of `run`, at 1 Hz of sim time).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Stage a hardware fault, `KIND@START_S[..END_S][:FLOW_KGS]` (repeatable; kinds
+        /// gnss-loss, blower-stuck, blower-off, blower-reversed; added to the config's
+        /// `[[faults]]`).
+        #[arg(long = "fault")]
+        faults: Vec<String>,
     },
 }
 
@@ -109,6 +121,16 @@ fn load_config(path: Option<&Path>) -> Result<Config> {
     Config::load_or_default(path).map_err(|e| usage_of(&e))
 }
 
+/// The configuration with the `--fault` specs added to its faults.
+fn load_config_with_faults(path: Option<&Path>, faults: &[String]) -> Result<Config> {
+    let mut cfg = load_config(path)?;
+    for spec in faults {
+        cfg.faults
+            .push(balloon_sim::faults::Fault::parse(spec).map_err(|e| usage_of(&e))?);
+    }
+    Ok(cfg)
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -119,8 +141,10 @@ fn main() {
             duration,
             out,
             sample_hz,
+            faults,
         } => run(
             config.as_deref(),
+            &faults,
             blower.as_deref(),
             duration,
             &out,
@@ -132,7 +156,15 @@ fn main() {
             speed,
             duration,
             out,
-        } => link(config.as_deref(), &connect, speed, duration, out.as_deref()),
+            faults,
+        } => link(
+            config.as_deref(),
+            &faults,
+            &connect,
+            speed,
+            duration,
+            out.as_deref(),
+        ),
         Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
             print!(
                 "{}",
@@ -229,12 +261,13 @@ pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m";
 
 fn run(
     config: Option<&Path>,
+    faults: &[String],
     blower: Option<&Path>,
     duration_s: f64,
     out: &Path,
     sample_hz: f64,
 ) -> Result<()> {
-    let cfg = load_config(config)?;
+    let cfg = load_config_with_faults(config, faults)?;
     if !duration_s.is_finite() || !(0.0..=1.0e7).contains(&duration_s) {
         return Err(usage(format!(
             "--duration {duration_s} is out of range: allowed [0, 1e7] s"
@@ -344,12 +377,13 @@ impl CsvOut {
 
 fn link(
     config: Option<&Path>,
+    faults: &[String],
     connect: &str,
     speed: Speed,
     duration_s: Option<f64>,
     out: Option<&Path>,
 ) -> Result<()> {
-    let cfg = load_config(config)?;
+    let cfg = load_config_with_faults(config, faults)?;
     if let Some(d) = duration_s
         && (!d.is_finite() || !(0.0..=1.0e7).contains(&d))
     {
@@ -374,7 +408,7 @@ fn link(
     let mut csv = out.map(|p| CsvOut::create(p, 1)).transpose()?;
 
     let mut sim = Simulator::new(&cfg);
-    let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
+    let mut sensors = SensorModel::for_config(&cfg);
     let opts = LinkOptions {
         speed: speed.0,
         duration_s,

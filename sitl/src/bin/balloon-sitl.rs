@@ -85,6 +85,11 @@ struct Cli {
     /// Seed of the batch variations.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Stage a hardware fault in the simulator, `KIND@START_S[..END_S][:FLOW_KGS]`
+    /// (repeatable; gnss-loss, blower-stuck, blower-off, blower-reversed): for testing the
+    /// failsafes, in-process and two-process alike.
+    #[arg(long = "fault")]
+    faults: Vec<String>,
 }
 
 fn main() {
@@ -107,7 +112,11 @@ fn run(cli: &Cli) -> Result<()> {
             cli.max_time
         )));
     }
-    let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage_of(&e))?;
+    let mut cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage_of(&e))?;
+    for spec in &cli.faults {
+        cfg.faults
+            .push(balloon_sim::faults::Fault::parse(spec).map_err(|e| usage_of(&e))?);
+    }
     let items = load_file(&cli.mission).map_err(|e| usage_of(&e))?;
     if !cli.in_process {
         if cli.batch.is_some() {
@@ -190,6 +199,7 @@ fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
         stay: cli.stay || cli.no_start || speed == Speed::Factor(1.0),
         gcs,
         sim_port: cli.sim_port,
+        faults: cli.faults.clone(),
     };
     if opts.stay {
         eprintln!(
