@@ -35,6 +35,9 @@
 //!
 //! Known limitations:
 //! - A blower stuck at a flow close to the command (within `FS_BLOW_THR`) is not detected.
+//! - The classification is what the mismatch looks like when the failure is declared: a
+//!   blower stuck inflating while the controller already turned to deflating against it
+//!   reads as reversed; the history that would tell them apart is not kept.
 //! - Flight termination is not an action yet: [`FailsafeAction::from_code`] knows no code 3;
 //!   a `Terminate` variant is meant to be added with the flight-termination command.
 
