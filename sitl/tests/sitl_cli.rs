@@ -134,3 +134,65 @@ fn batch_mode_writes_one_row_per_run() {
         assert!(cols[5].parse::<f64>().unwrap() < 500.0, "{row}");
     }
 }
+
+#[test]
+fn a_fault_on_the_command_line_is_staged_and_the_vehicle_reports_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sitl()
+        .args([
+            "mission/profile_event.waypoints",
+            "--in-process",
+            "--no-plots",
+            "--fault",
+            "gnss-loss@3000..3600",
+            "--fault",
+            "blower-stuck@5000..5030:0.1",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["completed"], true);
+    let events: Vec<&str> = summary["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    assert!(
+        events.iter().any(|e| e.starts_with("t=3000.") && e.contains("GNSS lost")),
+        "{events:?}"
+    );
+    assert!(
+        events.iter().any(|e| e.starts_with("t=3600.") && e.contains("GNSS fix regained")),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .any(|e| e.starts_with("t=50") && e.contains("Blower failure")),
+        "{events:?}"
+    );
+}
+
+#[test]
+fn a_bad_fault_spec_exits_2_naming_the_allowed_kinds() {
+    let dir = tempfile::tempdir().unwrap();
+    for spec in ["gps-off@10", "blower-stuck@10", "gnss-loss@5..1"] {
+        let out = sitl()
+            .args(["mission/profile_event.waypoints", "--in-process", "--fault", spec, "--out"])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{spec}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("fault"), "{spec}: {err}");
+    }
+}

@@ -24,9 +24,10 @@
 //!   otherwise.
 //! - **Blower.** The expected flow is the previous command through a first-order lag of
 //!   the blower's time constant (`BLOW_TAU`), as the hardware follows it. A mismatch is
-//!   classified ([`BlowerFault`]) when it has persisted. No judgement while deflating an
-//!   (estimated) nearly empty ballonet ([`BLOWER_EMPTY_MARGIN_KG`]): the blower cannot pull
-//!   air out of an empty ballonet, and that is not a failure. Cleared after the flow has
+//!   classified ([`BlowerFault`]) when it has persisted. No flow while deflating an
+//!   (estimated) nearly empty ballonet ([`BLOWER_EMPTY_MARGIN_KG`]) is not judged: the
+//!   blower cannot pull air out of an empty ballonet, and that is not a failure (an inflow
+//!   then is one). Cleared after the flow has
 //!   agreed with the expectation for `FS_BLOW_TIME` s again, unless the action stopped the
 //!   blower: then the failure is latched (a stopped blower cannot show that it works) until
 //!   the operator writes `FS_BLOW_ACT` (any value: an acknowledgement).
@@ -302,7 +303,10 @@ impl Failsafes {
         if self.blower_latched {
             return None;
         }
-        let empty = expected < 0.0 && air_kg < BLOWER_EMPTY_MARGIN_KG;
+        // An empty ballonet gives no air: no flow then is no failure (inflow still is one).
+        let empty = expected < 0.0
+            && air_kg < BLOWER_EMPTY_MARGIN_KG
+            && measured_kgs.abs() <= cfg.blower_threshold_kgs;
         let bad = !empty && (measured_kgs - expected).abs() > cfg.blower_threshold_kgs;
         let lasted = |since: Option<f64>| since.is_some_and(|t| time_s - t >= cfg.blower_time_s);
         if bad {
@@ -488,6 +492,20 @@ mod tests {
             let t = f64::from(k) * 0.1;
             assert_eq!(f.blower(t, 0.1, -0.5, 0.0, 1.0, 2.0, &cfg), None);
         }
+        // But air going in while it is told to deflate is a failure, empty or not.
+        let tr: Vec<_> = (301..=400)
+            .filter_map(|k| f.blower(f64::from(k) * 0.1, 0.1, -0.5, 0.1, 1.0, 2.0, &cfg))
+            .collect();
+        assert!(
+            matches!(
+                tr[..],
+                [Transition::BlowerFailed {
+                    fault: BlowerFault::Reversed,
+                    ..
+                }]
+            ),
+            "{tr:?}"
+        );
     }
 
     #[test]
