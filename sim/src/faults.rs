@@ -239,7 +239,11 @@ mod tests {
         ];
         assert_eq!(blower_command(&faults, 0.0, 0.4), 0.4);
         assert_eq!(blower_command(&faults, 7.0, 0.4), -0.4);
-        assert_eq!(blower_command(&faults, 10.0, 0.4), 0.0, "the first active wins");
+        assert_eq!(
+            blower_command(&faults, 10.0, 0.4),
+            0.0,
+            "the first active wins"
+        );
         assert_eq!(blower_command(&faults, 20.0, 0.4), -0.4, "end is exclusive");
         assert_eq!(blower_command(&faults, 35.0, -0.4), 0.25);
         assert_eq!(blower_command(&[], 35.0, -0.4), -0.4);

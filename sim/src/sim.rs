@@ -87,7 +87,6 @@ impl Simulator {
     }
 
     pub fn outputs(&self) -> Outputs {
-        self.model
-            .outputs(&self.state, &self.effective_actuators())
+        self.model.outputs(&self.state, &self.effective_actuators())
     }
 }

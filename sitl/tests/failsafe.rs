@@ -13,8 +13,8 @@ use balloon_sim::sim::Simulator;
 use balloon_sitl::in_process::{RunOptions, run_in_process};
 
 fn mission() -> Vec<balloon_flight::mission::MissionItem> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../mission/profile_event.waypoints");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../mission/profile_event.waypoints");
     load_file(&path).expect("the profile")
 }
 
@@ -170,7 +170,10 @@ fn gnss_loss_at_float_and_in_the_descent_is_flown_on_the_barometer_to_completion
     let (first, last) = (during[0], during[during.len() - 1]);
     assert!(first.altitude_sigma_m >= 5.0 && first.altitude_sigma_m < 10.0);
     let descended = first.truth_altitude_m - last.truth_altitude_m;
-    assert!(descended > 1_000.0, "the descent is under way: {descended} m");
+    assert!(
+        descended > 1_000.0,
+        "the descent is under way: {descended} m"
+    );
     assert!(
         last.altitude_sigma_m > 0.04 * descended,
         "{} m after {descended} m",
@@ -214,7 +217,10 @@ fn a_blower_stuck_on_at_float_is_detected_within_the_persistence_time_and_clears
         text.contains("flow reversed") || text.contains("flow without command"),
         "{text}"
     );
-    assert!(text.contains("measured 0.09 kg/s") || text.contains("measured 0.1"), "{text}");
+    assert!(
+        text.contains("measured 0.09 kg/s") || text.contains("measured 0.1"),
+        "{text}"
+    );
     let at = |s: f64| f.instants.iter().find(|i| i.time_s >= s).unwrap();
     assert!(matches!(
         at(7315.0).blower_fault,
@@ -222,7 +228,10 @@ fn a_blower_stuck_on_at_float_is_detected_within_the_persistence_time_and_clears
     ));
     let cleared = events_starting(&f, "Blower flow agrees");
     assert_eq!(cleared.len(), 1, "{:?}", f.events);
-    assert!(cleared[0].0 > 7320.0 && cleared[0].0 < 7340.0, "{cleared:?}");
+    assert!(
+        cleared[0].0 > 7320.0 && cleared[0].0 < 7340.0,
+        "{cleared:?}"
+    );
     assert_eq!(at(7450.0).blower_fault, None);
 }
 

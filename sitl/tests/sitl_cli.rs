@@ -167,11 +167,15 @@ fn a_fault_on_the_command_line_is_staged_and_the_vehicle_reports_it() {
         .map(|e| e.as_str().unwrap())
         .collect();
     assert!(
-        events.iter().any(|e| e.starts_with("t=3000.") && e.contains("GNSS lost")),
+        events
+            .iter()
+            .any(|e| e.starts_with("t=3000.") && e.contains("GNSS lost")),
         "{events:?}"
     );
     assert!(
-        events.iter().any(|e| e.starts_with("t=3600.") && e.contains("GNSS fix regained")),
+        events
+            .iter()
+            .any(|e| e.starts_with("t=3600.") && e.contains("GNSS fix regained")),
         "{events:?}"
     );
     assert!(
@@ -187,7 +191,13 @@ fn a_bad_fault_spec_exits_2_naming_the_allowed_kinds() {
     let dir = tempfile::tempdir().unwrap();
     for spec in ["gps-off@10", "blower-stuck@10", "gnss-loss@5..1"] {
         let out = sitl()
-            .args(["mission/profile_event.waypoints", "--in-process", "--fault", spec, "--out"])
+            .args([
+                "mission/profile_event.waypoints",
+                "--in-process",
+                "--fault",
+                spec,
+                "--out",
+            ])
             .arg(dir.path())
             .output()
             .unwrap();

@@ -314,7 +314,9 @@ impl Telemetry<'_> {
                     time_usec: (ap.time_s() * 1e6) as u64,
                     lat,
                     lon,
-                    alt: r.map_or((home * 1000.0) as i32, |r| (r.gps_altitude_m * 1000.0) as i32),
+                    alt: r.map_or((home * 1000.0) as i32, |r| {
+                        (r.gps_altitude_m * 1000.0) as i32
+                    }),
                     eph: u16::MAX,
                     epv: u16::MAX,
                     vel: u16::MAX,
@@ -660,7 +662,10 @@ mod tests {
     fn streams_are_keyed_by_the_dialect_ids() {
         let ids: Vec<u32> = STREAMS.iter().map(|s| s.message_id).collect();
         // The numbers the table had before it was keyed by the dialect: nothing moved.
-        assert_eq!(ids, [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230]);
+        assert_eq!(
+            ids,
+            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230]
+        );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);
     }

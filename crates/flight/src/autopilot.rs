@@ -769,7 +769,10 @@ impl Autopilot {
                 );
             }
             Transition::BlowerRecovered => {
-                self.event(Severity::Notice, "Blower flow agrees with the command again");
+                self.event(
+                    Severity::Notice,
+                    "Blower flow agrees with the command again",
+                );
             }
         }
     }
@@ -794,7 +797,9 @@ impl Autopilot {
                 };
             }
             FailsafeAction::Hold => here_m,
-            FailsafeAction::Descend => here_m.map(|h| h.min(self.settings.failsafe.safe_altitude_m)),
+            FailsafeAction::Descend => {
+                here_m.map(|h| h.min(self.settings.failsafe.safe_altitude_m))
+            }
         };
         let Some(target_m) = target_m else {
             return "no altitude known, no action".into();
@@ -1481,7 +1486,8 @@ mod tests {
         let t = texts(&mut ap);
         assert!(
             t.iter()
-                .any(|s| s == &format!("Ground station link lost (20 s silent): holding {here:.0} m")),
+                .any(|s| s
+                    == &format!("Ground station link lost (20 s silent): holding {here:.0} m")),
             "{t:?}"
         );
         // Regained: the vehicle stays where the action put it; the operator resumes.
@@ -1524,7 +1530,9 @@ mod tests {
         assert!(ap.failsafes().gcs_lost());
         assert!(!ap.is_released());
         assert!(
-            texts(&mut ap).iter().any(|t| t.ends_with("not flying, no action")),
+            texts(&mut ap)
+                .iter()
+                .any(|t| t.ends_with("not flying, no action")),
         );
     }
 
@@ -1546,15 +1554,26 @@ mod tests {
         fly_gnss(&mut ap, 60, 90, |t| t - 60.0);
         assert!(ap.failsafes().gnss_lost() && ap.in_failsafe());
         let e = ap.take_events();
-        let lost: Vec<_> = e.iter().filter(|e| e.text.starts_with("GNSS lost")).collect();
+        let lost: Vec<_> = e
+            .iter()
+            .filter(|e| e.text.starts_with("GNSS lost"))
+            .collect();
         assert_eq!(lost.len(), 1, "{e:?}");
         assert_eq!(lost[0].time_s, 63.0);
         assert_eq!(lost[0].severity, Severity::Critical);
-        assert!(lost[0].text.ends_with("continuing the mission"), "{}", lost[0].text);
+        assert!(
+            lost[0].text.ends_with("continuing the mission"),
+            "{}",
+            lost[0].text
+        );
         let est = *ap.estimate().unwrap();
         assert!(!est.gnss_used);
         assert!(est.altitude_sigma_m >= crate::estimator::BARO_OFFSET_SIGMA_M);
-        assert!((est.altitude_m - 15_000.0).abs() < 10.0, "{}", est.altitude_m);
+        assert!(
+            (est.altitude_m - 15_000.0).abs() < 10.0,
+            "{}",
+            est.altitude_m
+        );
         assert_eq!(ap.mode(), FlightMode::Mission);
         assert_eq!(ap.mission_state(), MissionState::Active);
         // The mission goes on in flight time: the 100 s delay ends, 12 km is next.
@@ -1588,7 +1607,12 @@ mod tests {
     /// 10 Hz samples at 15 km, holding 15 km, whose flow meter reads `flow(cmd)` of the
     /// command held; the envelope reads 490 Pa (at its limit, so the protection deflates at
     /// full flow) from sample 100 on. Returns the commands.
-    fn fly_blower(ap: &mut Autopilot, from: u32, to: u32, mut flow: impl FnMut(f64) -> f64) -> Vec<f64> {
+    fn fly_blower(
+        ap: &mut Autopilot,
+        from: u32,
+        to: u32,
+        mut flow: impl FnMut(f64) -> f64,
+    ) -> Vec<f64> {
         (from..to)
             .map(|k| {
                 let mut m = readings(f64::from(k) * DT_S, 15_000.0);
@@ -1609,7 +1633,10 @@ mod tests {
             flow += (1.0 - (-DT_S / 2.0_f64).exp()) * (c - flow);
             flow
         });
-        assert!(ap.failsafes().blower_fault().is_none(), "a following blower is healthy");
+        assert!(
+            ap.failsafes().blower_fault().is_none(),
+            "a following blower is healthy"
+        );
         assert!(cmds.iter().all(|c| c.is_finite()));
         ap.take_events();
         // From sample 100 the protection deflates at 0.5 kg/s; the blower delivers nothing.
@@ -1625,7 +1652,10 @@ mod tests {
         // past the threshold (under 2 s from +0.5 to -0.5 kg/s through the lag).
         assert!((15.0..17.0).contains(&e[0].time_s), "{}", e[0].time_s);
         let t = &e[0].text;
-        assert!(t.starts_with("Blower failure: no flow (expected -0.4"), "{t}");
+        assert!(
+            t.starts_with("Blower failure: no flow (expected -0.4"),
+            "{t}"
+        );
         assert!(t.ends_with("measured 0.00 kg/s): reporting only"), "{t}");
         assert_eq!(ap.failsafes().blower_fault(), Some(BlowerFault::StuckOff));
         assert!(ap.in_failsafe());
@@ -1645,12 +1675,14 @@ mod tests {
         // Reversed: the blower inflates when told to deflate.
         let cmds = fly_blower(&mut ap, 100, 300, |c| -c);
         assert!(ap.failsafes().blower_stopped());
-        assert_eq!(*cmds.last().unwrap(), 0.0, "stopped, even against the protection");
-        assert!(
-            texts(&mut ap)
-                .iter()
-                .any(|t| t.starts_with("Blower failure: flow reversed") && t.ends_with("blower stopped"))
+        assert_eq!(
+            *cmds.last().unwrap(),
+            0.0,
+            "stopped, even against the protection"
         );
+        assert!(texts(&mut ap).iter().any(
+            |t| t.starts_with("Blower failure: flow reversed") && t.ends_with("blower stopped")
+        ));
         let mut s = *ap.settings();
         s.failsafe.blower_action = BlowerAction::Report;
         ap.reconfigure(*ap.params(), s);

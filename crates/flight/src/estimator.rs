@@ -409,10 +409,17 @@ mod tests {
             }
         }
         // 5 m at the loss, plus 5 % of the 1200 m climbed since.
-        assert!(sigmas[0] > BARO_OFFSET_SIGMA_M && sigmas[0] < 6.0, "{}", sigmas[0]);
+        assert!(
+            sigmas[0] > BARO_OFFSET_SIGMA_M && sigmas[0] < 6.0,
+            "{}",
+            sigmas[0]
+        );
         let last = *sigmas.last().unwrap();
         assert!((60.0..70.0).contains(&last), "{last}");
-        assert!(sigmas.windows(2).all(|w| w[1] >= w[0] - 1e-6), "grows with the climb");
+        assert!(
+            sigmas.windows(2).all(|w| w[1] >= w[0] - 1e-6),
+            "grows with the climb"
+        );
         // The fix returns: GNSS again, the uncertainty back to the filter's.
         let e = est.update(&climbing(1_200.0, true)).unwrap();
         assert!(e.gnss_used);

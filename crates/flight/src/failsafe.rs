@@ -190,7 +190,9 @@ impl BlowerFault {
 /// A change of a failsafe's state, for the autopilot to act on and report.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub enum Transition {
-    GcsLost { silent_s: f64 },
+    GcsLost {
+        silent_s: f64,
+    },
     GcsRegained,
     GnssLost,
     GnssRegained,
@@ -478,7 +480,10 @@ mod tests {
         let mut f = Failsafes::new();
         run(&mut f, &cfg, 0.0, 20.0, 0.4, |_| 0.0);
         assert!(f.blower_stopped());
-        assert!(run(&mut f, &cfg, 20.0, 60.0, 0.0, |c| c).is_empty(), "latched");
+        assert!(
+            run(&mut f, &cfg, 20.0, 60.0, 0.0, |c| c).is_empty(),
+            "latched"
+        );
         assert!(f.blower_fault().is_some());
         f.reset_blower();
         assert!(!f.blower_stopped() && f.blower_fault().is_none());

@@ -392,7 +392,13 @@ mod tests {
         let v = VehicleParams::default();
         let s = Settings::default();
         let mut store = ParamStore::from_settings(&v, &s);
-        assert_eq!(store.get(ParamStore::index_of("FS_GCS_ACT").unwrap()).unwrap().1, 0.0);
+        assert_eq!(
+            store
+                .get(ParamStore::index_of("FS_GCS_ACT").unwrap())
+                .unwrap()
+                .1,
+            0.0
+        );
         store.set("FS_GCS_ACT", 1.2).unwrap();
         store.set("FS_GNSS_ACT", 2.0).unwrap();
         store.set("FS_BLOW_ACT", 1.0).unwrap();
@@ -400,7 +406,11 @@ mod tests {
         store.set("FS_SAFE_ALT", 12_000.0).unwrap();
         store.set("FS_BLOW_THR", 0.1).unwrap();
         let (_, s2) = store.apply(&v, &s);
-        assert_eq!(s2.failsafe.gcs_action, FailsafeAction::Hold, "1.2 rounds to 1");
+        assert_eq!(
+            s2.failsafe.gcs_action,
+            FailsafeAction::Hold,
+            "1.2 rounds to 1"
+        );
         assert_eq!(s2.failsafe.gnss_action, FailsafeAction::Descend);
         assert_eq!(s2.failsafe.blower_action, BlowerAction::Stop);
         assert_eq!(s2.failsafe.gcs_timeout_s, 3.0);
@@ -408,7 +418,11 @@ mod tests {
         assert_eq!(s2.failsafe.blower_threshold_kgs, 0.1);
         // Code 3 (terminate) is not an action yet; the message names the range.
         let e = store.set("FS_GCS_ACT", 3.0).unwrap_err();
-        assert!(e.to_string().contains("FS_GCS_ACT = 3 is out of range: allowed [0, 2]"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("FS_GCS_ACT = 3 is out of range: allowed [0, 2]"),
+            "{e}"
+        );
         assert!(store.set("FS_GNSS_TIMEOUT", 0.0).is_err());
         assert!(store.set("FS_BLOW_TIME", f64::NAN).is_err());
         let (_, s3) = store.apply(&v, &s);

@@ -524,10 +524,16 @@ mod tests {
         let MavMessage::HIL_GPS(g) = &set[6] else {
             panic!()
         };
-        assert_eq!((g.fix_type, g.satellites_visible), (crate::encode::GPS_NO_FIX, 0));
+        assert_eq!(
+            (g.fix_type, g.satellites_visible),
+            (crate::encode::GPS_NO_FIX, 0)
+        );
         let got = feed(&mut a, &set)[0];
         assert_eq!(got.gnss_fix_age_s, f64::INFINITY);
-        assert_eq!(got.gps.altitude_m, f64::from(mm_alt(r.gps_altitude_m)) / 1000.0);
+        assert_eq!(
+            got.gps.altitude_m,
+            f64::from(mm_alt(r.gps_altitude_m)) / 1000.0
+        );
         // A vehicle that never had a fix has no set.
         let mut fresh = SetAssembler::new();
         assert!(feed(&mut fresh, &sensor_messages(&lost, &truth)).is_empty());
