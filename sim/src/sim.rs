@@ -56,14 +56,11 @@ impl Simulator {
         if self.faults.is_empty() {
             return self.actuators;
         }
-        Actuators {
-            blower_cmd_kgs: faults::blower_command(
-                &self.faults,
-                self.state.time_s,
-                self.actuators.blower_cmd_kgs,
-            ),
-            ..self.actuators
-        }
+        // Field by field: the fault acts on the blower only, whatever else is commanded.
+        let mut act = self.actuators;
+        act.blower_cmd_kgs =
+            faults::blower_command(&self.faults, self.state.time_s, act.blower_cmd_kgs);
+        act
     }
 
     /// One integration step.

@@ -635,7 +635,7 @@ impl Vehicle {
             // in wall time ([`balloon_flight::failsafe`]).
             MavMessage::HEARTBEAT(h)
                 if h.mavtype == MavType::MAV_TYPE_GCS
-                    && u32::from(header.system_id) != u32::from(self.cfg.system_id) =>
+                    && header.system_id != u32::from(self.cfg.system_id) =>
             {
                 self.ap.gcs_heartbeat(self.boot.elapsed().as_secs_f64());
             }

@@ -43,7 +43,9 @@ use crate::control::protection::{EnvelopeProtection, ProtectionAction};
 use crate::control::reach::ReachMonitor;
 use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
-use crate::failsafe::{BlowerAction, FailsafeAction, FailsafeConfig, Failsafes, Transition};
+use crate::failsafe::{
+    BlowerAction, BlowerSample, FailsafeAction, FailsafeConfig, Failsafes, Transition,
+};
 use crate::mission::{
     Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
 };
@@ -856,15 +858,15 @@ impl Autopilot {
             self.failsafe_transition(t);
         }
         let cfg = self.settings.failsafe;
-        if let Some(t) = self.failsafes.blower(
-            est.time_s,
+        let sample = BlowerSample {
+            time_s: est.time_s,
             dt_s,
-            self.command.blower_cmd_kgs,
-            flow_kgs,
-            est.ballonet_air_kg,
-            self.params.blower_time_constant_s,
-            &cfg,
-        ) {
+            held_cmd_kgs: self.command.blower_cmd_kgs,
+            measured_kgs: flow_kgs,
+            air_kg: est.ballonet_air_kg,
+            time_constant_s: self.params.blower_time_constant_s,
+        };
+        if let Some(t) = self.failsafes.blower(&sample, &cfg) {
             self.failsafe_transition(t);
         }
     }

@@ -204,6 +204,23 @@ pub enum Transition {
     BlowerRecovered,
 }
 
+/// What the blower monitor is given at one sensor sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlowerSample {
+    /// Flight time, s.
+    pub time_s: f64,
+    /// Since the previous sample, s.
+    pub dt_s: f64,
+    /// The command held since the previous sample (what the blower was told), kg/s.
+    pub held_cmd_kgs: f64,
+    /// The flow meter, kg/s.
+    pub measured_kgs: f64,
+    /// Estimated ballonet air, kg.
+    pub air_kg: f64,
+    /// The blower's time constant (`BLOW_TAU`), s.
+    pub time_constant_s: f64,
+}
+
 /// The failsafes' states.
 #[derive(Debug, Clone, Default)]
 pub struct Failsafes {
@@ -282,19 +299,16 @@ impl Failsafes {
     }
 
     // ---- Blower ----
-    /// One sensor sample at flight time `time_s`, `dt_s` after the previous one: the command
-    /// held since the previous sample, the measured flow, the estimated ballonet air and the
-    /// blower's time constant.
-    pub fn blower(
-        &mut self,
-        time_s: f64,
-        dt_s: f64,
-        held_cmd_kgs: f64,
-        measured_kgs: f64,
-        air_kg: f64,
-        time_constant_s: f64,
-        cfg: &FailsafeConfig,
-    ) -> Option<Transition> {
+    /// One sensor sample ([`BlowerSample`]).
+    pub fn blower(&mut self, x: &BlowerSample, cfg: &FailsafeConfig) -> Option<Transition> {
+        let BlowerSample {
+            time_s,
+            dt_s,
+            held_cmd_kgs,
+            measured_kgs,
+            air_kg,
+            time_constant_s,
+        } = *x;
         let k = if time_constant_s > 0.0 {
             -(-dt_s / time_constant_s).exp_m1()
         } else {
@@ -411,7 +425,17 @@ mod tests {
             let t = t0 + f64::from(k) * 0.1;
             // The true blower: a first-order lag of what it is made to do (2 s).
             flow += (1.0 - (-0.1_f64 / 2.0).exp()) * (deliver(cmd) - flow);
-            if let Some(tr) = f.blower(t, 0.1, cmd, flow, 50.0, 2.0, cfg) {
+            if let Some(tr) = f.blower(
+                &BlowerSample {
+                    time_s: t,
+                    dt_s: 0.1,
+                    held_cmd_kgs: cmd,
+                    measured_kgs: flow,
+                    air_kg: 50.0,
+                    time_constant_s: 2.0,
+                },
+                cfg,
+            ) {
                 out.push((t, tr));
             }
         }
@@ -495,11 +519,36 @@ mod tests {
         let mut f = Failsafes::new();
         for k in 1..=300 {
             let t = f64::from(k) * 0.1;
-            assert_eq!(f.blower(t, 0.1, -0.5, 0.0, 1.0, 2.0, &cfg), None);
+            assert_eq!(
+                f.blower(
+                    &BlowerSample {
+                        time_s: t,
+                        dt_s: 0.1,
+                        held_cmd_kgs: -0.5,
+                        measured_kgs: 0.0,
+                        air_kg: 1.0,
+                        time_constant_s: 2.0
+                    },
+                    &cfg
+                ),
+                None
+            );
         }
         // But air going in while it is told to deflate is a failure, empty or not.
         let tr: Vec<_> = (301..=400)
-            .filter_map(|k| f.blower(f64::from(k) * 0.1, 0.1, -0.5, 0.1, 1.0, 2.0, &cfg))
+            .filter_map(|k| {
+                f.blower(
+                    &BlowerSample {
+                        time_s: f64::from(k) * 0.1,
+                        dt_s: 0.1,
+                        held_cmd_kgs: -0.5,
+                        measured_kgs: 0.1,
+                        air_kg: 1.0,
+                        time_constant_s: 2.0,
+                    },
+                    &cfg,
+                )
+            })
             .collect();
         assert!(
             matches!(
