@@ -16,9 +16,11 @@ use common::{link_to, sim_step, sys_status};
 /// Sensor silence after which the vehicle's failsafe engages (short, for the test).
 const SIM_TIMEOUT: Duration = Duration::from_millis(400);
 
+/// The blower is MOTOR_OUTPUTS (healthy unless its failsafe is engaged).
 const SENSORS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
-    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
 
 fn assert_no_extended_sensor(d: &SYS_STATUS_DATA) {
     let none = MavSysStatusSensorExtended::empty();
