@@ -16,6 +16,10 @@
 //! first-order lag and flow limit still apply, so the flow meter reads the faulty flow as
 //! it would on hardware); the first active blower fault wins. The ground-station link loss
 //! is not a simulator fault: a test stages it by stopping its own heartbeat.
+//!
+//! Known limitations: during a `gnss-loss` the truth message's latitude/longitude
+//! (`HIL_STATE_QUATERNION`, display only) hold too, as they are the sensor model's; blower
+//! faults change the blower only (no valve or sensor fault kinds yet).
 
 use serde::{Deserialize, Serialize};
 
