@@ -12,6 +12,10 @@
 //! | MISSION_* | [`super::mission_protocol`] | replies, announces MISSION_CURRENT, keeps the mission store |
 //! | SETUP_SIGNING | [`super::signing::setup_decision`] | writes the key file, then sets the key; a STATUSTEXT either way |
 //!
+//! Failsafes: a HEARTBEAT of type GCS from another system is the ground-station link's
+//! fact (wall time since boot); the link check runs on the heartbeat timer; the decisions
+//! are the core's ([`balloon_flight::failsafe`]).
+//!
 //! Outbound: HEARTBEAT on a 1 s timer; the periodic messages of [`super::streams`] on a 100 ms
 //! timer, per client at that client's rates ([`super::streams::LinkSchedules`]: per peer on
 //! `udpin`, per link on `udpout`); CURRENT_MODE
@@ -343,6 +347,8 @@ impl Vehicle {
                 Some(inc) = rx.recv() => self.handle(inc).await,
                 _ = heartbeat.tick() => {
                     self.check_sim_link();
+                    self.ap.check_gcs_link(self.boot.elapsed().as_secs_f64());
+                    self.flush_events().await;
                     let hb = self.view().heartbeat();
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
@@ -692,6 +698,16 @@ impl Vehicle {
                     self.setup_signing(link, authenticated, &d).await;
                 }
             }
+            // A ground station's heartbeat (not our own system's): the link failsafe's fact,
+            // in wall time ([`balloon_flight::failsafe`]). With signing on only a signed heartbeat
+            // counts: HEARTBEAT passes unsigned, and a stranger's must not hold the failsafe off.
+            MavMessage::HEARTBEAT(h)
+                if h.mavtype == MavType::MAV_TYPE_GCS
+                    && header.system_id != u32::from(self.cfg.system_id)
+                    && (authenticated || !self.signing_active()) =>
+            {
+                self.ap.gcs_heartbeat(self.boot.elapsed().as_secs_f64());
+            }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;
                 let refusal = match commands::position_target(d.alt, frame, &self.command_state()) {
@@ -711,6 +727,13 @@ impl Vehicle {
                 }
             }
         }
+    }
+
+    /// `true` while a signing key is set: only authenticated frames speak for a peer then.
+    fn signing_active(&self) -> bool {
+        self.signing
+            .as_ref()
+            .is_some_and(|s| s.lock().unwrap_or_else(|e| e.into_inner()).active())
     }
 
     /// SETUP_SIGNING ([`sign::setup_decision`]): the key file is written (owner-only) before
