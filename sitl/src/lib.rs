@@ -33,5 +33,11 @@ pub fn measurements(r: &SensorReadings) -> Measurements {
         gps_altitude_m: r.gps_altitude_m,
         gps_velocity_down_mps: r.gps_velocity_ned_mps[2],
         blower_flow_kgs: r.blower_flow_kgs,
+        gps_horizontal: Some(balloon_flight::estimator::HorizontalFix {
+            latitude_deg: r.latitude_deg,
+            longitude_deg: r.longitude_deg,
+            velocity_north_mps: r.gps_velocity_ned_mps[0],
+            velocity_east_mps: r.gps_velocity_ned_mps[1],
+        }),
     }
 }

@@ -11,7 +11,7 @@
 use std::time::{Duration, Instant};
 
 use balloon_flight::autopilot::Autopilot;
-use balloon_flight::estimator::Measurements;
+use balloon_flight::estimator::{HorizontalFix, Measurements};
 use balloon_hil::{ActuatorCommand, ReceivedSet, SetAssembler};
 
 use super::dialect::MavMessage;
@@ -65,6 +65,12 @@ pub fn measurements(set: &ReceivedSet) -> Measurements {
         gps_altitude_m: set.gps.altitude_m,
         gps_velocity_down_mps: set.gps.velocity_down_mps,
         blower_flow_kgs: set.blower_flow_kgs,
+        gps_horizontal: Some(HorizontalFix {
+            latitude_deg: f64::from(set.gps.lat_e7) * 1e-7,
+            longitude_deg: f64::from(set.gps.lon_e7) * 1e-7,
+            velocity_north_mps: f64::from(set.gps.vn_cms) / 100.0,
+            velocity_east_mps: f64::from(set.gps.ve_cms) / 100.0,
+        }),
     }
 }
 

@@ -463,6 +463,7 @@ mod tests {
             gps_altitude_m: 10.0,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gps_horizontal: None,
         };
         ap.on_measurements(&m);
         hil.last_readings = Some(m);

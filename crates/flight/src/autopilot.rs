@@ -28,6 +28,20 @@
 //!   (mission start and pause, control and protection schedules, the reach monitor) moves to
 //!   the new clock as if its first sample came right after the last one of the old session:
 //!   the gap does not count as mission time.
+//! - The geofence ([`crate::fence`]) is checked on every adopted sample with a GNSS
+//!   horizontal fix while the vehicle is released and not terminated. Entering a breach
+//!   takes the `GF_ACTION` ([`FenceAction`]) once: none, a warning, or a flight termination;
+//!   leaving it is reported and re-arms the action. A breach on the ground (held) is only
+//!   reported. A new fence replaces the old one only once complete and valid
+//!   ([`Autopilot::replace_fence`]).
+//! - Flight termination ([`Autopilot::terminate`], the one entry for the command
+//!   `MAV_CMD_DO_FLIGHTTERMINATION`, the fence action and the failsafes) cuts the pod away
+//!   under its parachute. It is irreversible for the flight: the cut is latched in every
+//!   later [`ActuatorCommand`], the blower is off, requests that would fly (arm, takeoff,
+//!   targets, modes, manual blower, mission start or set-current) are refused with
+//!   [`Refusal::Terminated`]; disarming is allowed. At the cut the landing point is predicted
+//!   ([`crate::landing`]) from the estimated position and the winds observed while released
+//!   (recorded on every adopted sample with a fix until the cut) and reported.
 
 use serde::Serialize;
 
@@ -36,6 +50,8 @@ use crate::control::protection::{EnvelopeProtection, ProtectionAction};
 use crate::control::reach::ReachMonitor;
 use crate::control::{ControlOutput, Controller, ControllerKind};
 use crate::estimator::{Estimate, Estimator, Measurements};
+use crate::fence::{Breach, Fence, FenceError, LatLon, validate_fence};
+use crate::landing::{LandingPrediction, Parachute, WindLog, predict_landing};
 use crate::mission::{
     Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
 };
@@ -86,6 +102,79 @@ pub enum Refusal {
     Mission(String),
     #[error("manual blower command needs MANUAL mode")]
     NotManual,
+    #[error("flight terminated: the pod is cut away")]
+    Terminated,
+}
+
+/// What the vehicle does when it breaches its geofence: the `GF_ACTION` parameter, with
+/// PX4's numbers. PX4's 2 (hold), 3 (return) and 5 (land) are refused as parameter values:
+/// a balloon holds its altitude anyway and cannot steer back; "land" is what 4 does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FenceAction {
+    /// 0: nothing (the breach is reported once all the same).
+    None,
+    /// 1: a warning (STATUSTEXT WARNING) at each breach.
+    #[default]
+    Warning,
+    /// 4: flight termination at a breach in flight.
+    Terminate,
+}
+
+impl FenceAction {
+    /// From the parameter's value (PX4 numbering); `None` for values this vehicle refuses.
+    pub fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Self::None),
+            1 => Some(Self::Warning),
+            4 => Some(Self::Terminate),
+            _ => None,
+        }
+    }
+
+    pub fn code(self) -> u8 {
+        match self {
+            Self::None => 0,
+            Self::Warning => 1,
+            Self::Terminate => 4,
+        }
+    }
+}
+
+/// Why the flight was terminated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminationCause {
+    /// `MAV_CMD_DO_FLIGHTTERMINATION` from an operator.
+    Command,
+    /// A geofence breach with `GF_ACTION` 4; the text says which zone.
+    Geofence(String),
+    /// A failsafe chose termination; the text names it.
+    Failsafe(String),
+}
+
+impl std::fmt::Display for TerminationCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Command => write!(f, "operator command"),
+            Self::Geofence(z) => write!(f, "geofence breach, {z}"),
+            Self::Failsafe(w) => write!(f, "failsafe: {w}"),
+        }
+    }
+}
+
+/// A flight termination, as it happened.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Termination {
+    /// Flight time of the cut, s.
+    pub time_s: f64,
+    pub cause: TerminationCause,
+    /// The estimated position at the cut (none without a GNSS fix).
+    pub position: Option<LatLon>,
+    /// The estimated altitude at the cut, m AMSL.
+    pub altitude_m: f64,
+    /// The predicted landing (none without a fix).
+    pub predicted_landing: Option<LandingPrediction>,
 }
 
 /// How much an operator event matters, most severe first (the `MAV_SEVERITY` scale without
@@ -137,6 +226,8 @@ pub struct Settings {
     /// Paper controller: threshold per period, Pa.
     pub paper_threshold_pa: f64,
     pub executor: ExecutorConfig,
+    /// What a geofence breach does (`GF_ACTION`).
+    pub fence_action: FenceAction,
 }
 
 impl Default for Settings {
@@ -146,6 +237,7 @@ impl Default for Settings {
             control_period_s: 1.0,
             paper_threshold_pa: 20.0,
             executor: ExecutorConfig::default(),
+            fence_action: FenceAction::default(),
         }
     }
 }
@@ -156,6 +248,8 @@ pub struct ActuatorCommand {
     pub blower_cmd_kgs: f64,
     /// Release the launch hold (latched once set).
     pub release: bool,
+    /// Cut the pod away (flight termination; latched once set).
+    pub cut: bool,
 }
 
 /// The autopilot's state and logic.
@@ -194,6 +288,13 @@ pub struct Autopilot {
     now_s: f64,
     link_lost: bool,
     reach: ReachMonitor,
+    fence_items: Vec<MissionItem>,
+    fence: Fence,
+    /// The breach the vehicle is in, if any.
+    breach: Option<Breach>,
+    /// Winds observed while released, before a termination.
+    winds: WindLog,
+    termination: Option<Termination>,
 }
 
 impl Autopilot {
@@ -233,6 +334,7 @@ impl Autopilot {
             command: ActuatorCommand {
                 blower_cmd_kgs: 0.0,
                 release: false,
+                cut: false,
             },
             protection_action: ProtectionAction::None,
             last_protection_event_s: f64::NEG_INFINITY,
@@ -240,6 +342,11 @@ impl Autopilot {
             now_s: 0.0,
             link_lost: false,
             reach: ReachMonitor::default(),
+            fence_items: Vec::new(),
+            fence: Fence::default(),
+            breach: None,
+            winds: WindLog::default(),
+            termination: None,
         }
     }
 
@@ -290,6 +397,28 @@ impl Autopilot {
     /// Operator events since the last call.
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
+    }
+    /// The fence items as uploaded (for a download) and the validated fence.
+    pub fn fence_items(&self) -> &[MissionItem] {
+        &self.fence_items
+    }
+    pub fn fence(&self) -> &Fence {
+        &self.fence
+    }
+    /// The breach the vehicle is in now, if any.
+    pub fn breach(&self) -> Option<&Breach> {
+        self.breach.as_ref()
+    }
+    /// The flight termination, once it happened.
+    pub fn termination(&self) -> Option<&Termination> {
+        self.termination.as_ref()
+    }
+    pub fn is_terminated(&self) -> bool {
+        self.termination.is_some()
+    }
+    /// The winds observed so far.
+    pub fn winds(&self) -> &WindLog {
+        &self.winds
     }
     /// The flight clock: the time of the last adopted sensor sample, s (0 before any).
     pub fn time_s(&self) -> f64 {
@@ -383,7 +512,10 @@ impl Autopilot {
         if arm == self.armed {
             return Ok(());
         }
-        if !arm && self.released {
+        if arm && self.is_terminated() {
+            return Err(Refusal::Terminated);
+        }
+        if !arm && self.released && !self.is_terminated() {
             return Err(Refusal::InFlight);
         }
         self.armed = arm;
@@ -402,6 +534,7 @@ impl Autopilot {
 
     /// NAV_TAKEOFF: release and climb to `altitude_m` (AMSL).
     pub fn takeoff(&mut self, altitude_m: f64) -> Result<(), Refusal> {
+        self.refuse_if_terminated()?;
         let alt = self.check_altitude(altitude_m)?;
         if !self.armed {
             return Err(Refusal::NotArmed);
@@ -421,6 +554,7 @@ impl Autopilot {
     /// A new altitude target (DO_CHANGE_ALTITUDE, DO_REPOSITION, position target).
     /// Switches a mission or manual vehicle to altitude hold.
     pub fn set_target_altitude(&mut self, altitude_m: f64) -> Result<(), Refusal> {
+        self.refuse_if_terminated()?;
         let alt = self.check_altitude(altitude_m)?;
         self.target_altitude_m = Some(alt);
         if self.mode != FlightMode::AltitudeHold {
@@ -433,6 +567,7 @@ impl Autopilot {
         if mode == self.mode {
             return Ok(());
         }
+        self.refuse_if_terminated()?;
         match mode {
             FlightMode::Mission => {
                 if self.mission.is_none() || self.mission_items.is_empty() {
@@ -475,6 +610,9 @@ impl Autopilot {
     /// In MISSION mode and armed: begin a mission not started yet at its current item, or
     /// resume a paused one (mission time continues where it stopped).
     fn begin_or_resume_mission(&mut self) {
+        if self.is_terminated() {
+            return;
+        }
         match self.mission_state {
             MissionState::NotStarted => {
                 self.mission_started_s = self.now_s;
@@ -508,6 +646,7 @@ impl Autopilot {
 
     /// Manual blower flow (kg/s), only in MANUAL mode.
     pub fn manual_blower(&mut self, flow_kgs: f64) -> Result<(), Refusal> {
+        self.refuse_if_terminated()?;
         let max = self.params.blower_max_flow_kgs;
         if !flow_kgs.is_finite() || flow_kgs.abs() > max {
             return Err(Refusal::FlowOutOfRange {
@@ -598,6 +737,7 @@ impl Autopilot {
 
     /// MISSION_START: releases the vehicle if held and flies the mission from item 0.
     pub fn start_mission(&mut self) -> Result<(), Refusal> {
+        self.refuse_if_terminated()?;
         if self.mission.is_none() || self.mission_items.is_empty() {
             return Err(Refusal::NoMission);
         }
@@ -632,6 +772,7 @@ impl Autopilot {
     /// jump counters restart). A complete mission becomes active again in MISSION mode,
     /// paused otherwise.
     pub fn set_mission_current(&mut self, seq: u16) -> Result<(), Refusal> {
+        self.refuse_if_terminated()?;
         let m = self.mission.as_mut().ok_or(Refusal::NoMission)?;
         m.set_current(seq)
             .map_err(|e| Refusal::Mission(e.to_string()))?;
@@ -645,6 +786,141 @@ impl Autopilot {
             }
         }
         Ok(())
+    }
+
+    fn refuse_if_terminated(&self) -> Result<(), Refusal> {
+        if self.is_terminated() {
+            Err(Refusal::Terminated)
+        } else {
+            Ok(())
+        }
+    }
+
+    // ---- Geofence and termination ----
+    /// Validates `items` as a fence and, only if valid, replaces the fence (an empty list
+    /// clears it). The breach state restarts: the next sample is checked against the new
+    /// fence.
+    pub fn replace_fence(&mut self, items: Vec<MissionItem>) -> Result<(), FenceError> {
+        let fence = validate_fence(&items)?;
+        let n = fence.zones.len();
+        self.fence = fence;
+        self.fence_items = items;
+        self.breach = None;
+        self.event(
+            Severity::Info,
+            if n == 0 {
+                "Geofence cleared".to_string()
+            } else {
+                format!("Geofence of {n} zones accepted")
+            },
+        );
+        Ok(())
+    }
+
+    /// Flight termination: cuts the pod away (see the product rules). The one entry for
+    /// the command, the geofence action and the failsafes. Returns `true` if this call
+    /// terminated the flight, `false` if it was terminated already (the first cause stays).
+    /// Allowed in any state, on the ground too (a cut-down on the pad drops the pod where
+    /// it stands).
+    pub fn terminate(&mut self, cause: TerminationCause) -> bool {
+        if self.termination.is_some() {
+            return false;
+        }
+        let est = self.estimator.estimate().copied();
+        let position = est.and_then(|e| e.horizontal).map(|h| h.position());
+        let altitude_m = est.map_or(self.params.home_altitude_m, |e| e.altitude_m);
+        let chute = Parachute {
+            mass_kg: self.params.pod_mass_kg,
+            drag_area_m2: self.params.pod_descent_drag_area_m2,
+        };
+        let predicted_landing = position.map(|p| {
+            predict_landing(
+                p,
+                altitude_m,
+                self.params.ground_altitude_m,
+                &chute,
+                &self.winds,
+            )
+        });
+        self.event(
+            Severity::Emergency,
+            format!("Flight termination ({cause}): pod cut away at {altitude_m:.0} m"),
+        );
+        match &predicted_landing {
+            Some(l) => self.event(
+                Severity::Alert,
+                format!(
+                    "Predicted landing {:.5}, {:.5} in {:.0} s, drift {:.1} km",
+                    l.point.latitude_deg,
+                    l.point.longitude_deg,
+                    l.descent_time_s,
+                    l.drift_m / 1000.0
+                ),
+            ),
+            None => self.event(Severity::Alert, "Predicted landing unknown: no GNSS fix"),
+        }
+        self.termination = Some(Termination {
+            time_s: self.now_s,
+            cause,
+            position,
+            altitude_m,
+            predicted_landing,
+        });
+        self.command.cut = true;
+        self.command.blower_cmd_kgs = 0.0;
+        self.raw_cmd_kgs = 0.0;
+        true
+    }
+
+    /// The winds and the geofence, on an adopted sample (see the product rules).
+    fn watch_position(&mut self, est: &Estimate) {
+        let Some(fix) = est.horizontal else {
+            return;
+        };
+        if self.termination.is_some() {
+            return;
+        }
+        if self.released {
+            self.winds
+                .record(est.altitude_m, fix.velocity_north_mps, fix.velocity_east_mps);
+        }
+        if self.fence.is_empty() {
+            return;
+        }
+        let breach = self.fence.check(fix.position());
+        if breach == self.breach {
+            return;
+        }
+        match &breach {
+            Some(b) => {
+                let what = self.fence.describe(b);
+                let at = format!("{:.5}, {:.5}", fix.latitude_deg, fix.longitude_deg);
+                let action = if self.released {
+                    self.settings.fence_action
+                } else {
+                    FenceAction::Warning
+                };
+                match action {
+                    FenceAction::None => {
+                        self.event(Severity::Notice, format!("Geofence breach: {what} at {at}"))
+                    }
+                    FenceAction::Warning => {
+                        self.event(Severity::Warning, format!("Geofence breach: {what} at {at}"))
+                    }
+                    FenceAction::Terminate => {
+                        self.event(
+                            Severity::Critical,
+                            format!("Geofence breach: {what} at {at}: terminating"),
+                        );
+                        self.breach = breach.clone();
+                        self.terminate(TerminationCause::Geofence(what));
+                        return;
+                    }
+                }
+            }
+            None => self.event(Severity::Notice, "Geofence: back inside"),
+        }
+        self.breach = breach;
     }
 
     /// The simulator link was lost (true) or came back (false).
@@ -684,6 +960,7 @@ impl Autopilot {
         let Some(est) = self.estimator.update(m) else {
             return self.command;
         };
+        self.watch_position(&est);
         let sample_dt = self
             .last_sample_s
             .map_or(0.0, |t| (est.time_s - t).max(0.0));
@@ -801,7 +1078,7 @@ impl Autopilot {
     }
 
     fn flying(&self) -> bool {
-        self.released && self.armed && !self.link_lost
+        self.released && self.armed && !self.link_lost && self.termination.is_none()
     }
 
     /// The last stage, at every sample: envelope protection on the held command.
@@ -831,8 +1108,11 @@ impl Autopilot {
             self.event(sev, format!("Envelope protection: {}", action.describe()));
         }
         self.protection_action = action;
-        // Disarmed or link lost: blower stopped unless protection must deflate.
-        let cmd = if self.flying() || action == ProtectionAction::Deflate {
+        // Disarmed or link lost: blower stopped unless protection must deflate; after a
+        // termination the blower is gone with the balloon: always stopped.
+        let cmd = if self.termination.is_none()
+            && (self.flying() || action == ProtectionAction::Deflate)
+        {
             cmd
         } else {
             0.0
@@ -840,6 +1120,7 @@ impl Autopilot {
         self.command = ActuatorCommand {
             blower_cmd_kgs: cmd,
             release: self.released,
+            cut: self.termination.is_some(),
         };
         self.command
     }
@@ -864,6 +1145,7 @@ mod tests {
             gps_altitude_m: altitude_m,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gps_horizontal: None,
         }
     }
 
@@ -1229,5 +1511,152 @@ mod tests {
         assert_eq!(ap.mission_state(), MissionState::NoMission);
         assert_eq!(ap.target_altitude_m(), Some(11_000.0));
         assert_eq!(ap.set_mode(FlightMode::Mission), Err(Refusal::NoMission));
+    }
+
+    // ---- Geofence and termination (issue 10, item 5) ----
+    use crate::fence::{cmd as fence_cmd, distance_m};
+
+    /// Readings at `altitude_m` drifting east at 10 m/s: at time `t` the vehicle is
+    /// `10 t` m east of (40, 116).
+    fn drifting(time_s: f64, altitude_m: f64) -> Measurements {
+        let p = crate::fence::offset(
+            LatLon {
+                latitude_deg: 40.0,
+                longitude_deg: 116.0,
+            },
+            10.0 * time_s,
+            0.0,
+        );
+        Measurements {
+            gps_horizontal: Some(crate::estimator::HorizontalFix {
+                latitude_deg: p.latitude_deg,
+                longitude_deg: p.longitude_deg,
+                velocity_north_mps: 0.0,
+                velocity_east_mps: 10.0,
+            }),
+            ..readings(time_s, altitude_m)
+        }
+    }
+
+    /// An inclusion circle of 1 km about (40, 116).
+    fn circle_1_km() -> Vec<MissionItem> {
+        vec![MissionItem {
+            frame: frame::GLOBAL_INT,
+            command: fence_cmd::CIRCLE_INCLUSION,
+            param1: 1_000.0,
+            x: 400_000_000,
+            y: 1_160_000_000,
+            ..Default::default()
+        }]
+    }
+
+    /// Flies 15 km drifting east with `action` for `seconds` at 1 Hz; returns the events.
+    fn fly_through_the_fence(action: FenceAction, seconds: u32) -> (Autopilot, Vec<Event>) {
+        let mut ap = Autopilot::new(
+            VehicleParams::default(),
+            Settings {
+                fence_action: action,
+                ..Settings::default()
+            },
+        );
+        ap.replace_fence(circle_1_km()).unwrap();
+        ap.arm(true).unwrap();
+        ap.takeoff(15_000.0).unwrap();
+        let mut events = vec![];
+        for k in 0..seconds {
+            ap.on_measurements(&drifting(f64::from(k), 15_000.0));
+            events.extend(ap.take_events());
+        }
+        (ap, events)
+    }
+
+    #[test]
+    fn a_breach_with_gf_action_4_terminates_once_and_predicts_the_landing() {
+        let (mut ap, events) = fly_through_the_fence(FenceAction::Terminate, 200);
+        let t = ap.termination().expect("terminated").clone();
+        // 1 km at 10 m/s: the first sample outside is at 101 s.
+        assert_eq!(t.time_s, 101.0);
+        assert!(matches!(t.cause, TerminationCause::Geofence(ref z) if z.contains("outside")));
+        let l = t.predicted_landing.expect("a prediction");
+        // The winds observed were 10 m/s east at 15 km only: the drift is 10 m/s times the
+        // descent time, eastward, from the cut.
+        let at = t.position.unwrap();
+        assert!((l.drift_m - 10.0 * l.descent_time_s).abs() < 1.0, "{l:?}");
+        assert!((distance_m(at, l.point) - l.drift_m).abs() < 0.01 * l.drift_m);
+        assert!(l.point.longitude_deg > at.longitude_deg);
+        assert!(ap.command().cut && ap.command().blower_cmd_kgs == 0.0);
+        let texts: Vec<_> = events.iter().map(|e| e.text.as_str()).collect();
+        assert_eq!(
+            texts.iter().filter(|t| t.starts_with("Flight termination")).count(),
+            1,
+            "{texts:?}"
+        );
+        assert!(texts.iter().any(|t| t.starts_with("Predicted landing 40.")));
+        // Irreversible: nothing that would fly is taken, a second termination changes nothing.
+        assert_eq!(ap.arm(true), Ok(()), "already armed: no change");
+        assert_eq!(ap.takeoff(15_000.0), Err(Refusal::Terminated));
+        assert_eq!(ap.set_target_altitude(12_000.0), Err(Refusal::Terminated));
+        assert_eq!(ap.set_mode(FlightMode::Manual), Err(Refusal::Terminated));
+        assert_eq!(ap.start_mission(), Err(Refusal::Terminated));
+        assert!(!ap.terminate(TerminationCause::Command));
+        assert_eq!(ap.termination().unwrap().time_s, 101.0, "the first cause stays");
+        ap.arm(false).unwrap();
+        assert_eq!(ap.arm(true), Err(Refusal::Terminated));
+        for k in 200..260 {
+            let c = ap.on_measurements(&drifting(f64::from(k), 15_000.0));
+            assert!(c.cut && c.blower_cmd_kgs == 0.0);
+        }
+    }
+
+    #[test]
+    fn a_breach_with_gf_action_1_warns_once_per_breach_and_flies_on() {
+        let (ap, events) = fly_through_the_fence(FenceAction::Warning, 200);
+        assert!(!ap.is_terminated() && !ap.command().cut);
+        let warnings: Vec<_> = events
+            .iter()
+            .filter(|e| e.text.starts_with("Geofence breach"))
+            .collect();
+        assert_eq!(warnings.len(), 1, "{events:?}");
+        assert_eq!((warnings[0].time_s, warnings[0].severity), (101.0, Severity::Warning));
+        assert!(ap.breach().is_some());
+        let (ap, events) = fly_through_the_fence(FenceAction::None, 200);
+        assert!(!ap.is_terminated());
+        assert!(events.iter().all(|e| e.severity != Severity::Warning
+            || !e.text.starts_with("Geofence")));
+    }
+
+    #[test]
+    fn a_breach_on_the_ground_is_only_reported() {
+        let mut ap = Autopilot::new(
+            VehicleParams::default(),
+            Settings {
+                fence_action: FenceAction::Terminate,
+                ..Settings::default()
+            },
+        );
+        ap.replace_fence(circle_1_km()).unwrap();
+        for k in 0..200 {
+            ap.on_measurements(&drifting(f64::from(k), 10.0));
+        }
+        assert!(!ap.is_terminated());
+        assert!(ap.take_events().iter().any(|e| e.text.starts_with("Geofence breach")));
+    }
+
+    #[test]
+    fn an_invalid_fence_leaves_the_old_one_and_the_command_terminates_without_a_fix() {
+        let mut ap = autopilot();
+        ap.replace_fence(circle_1_km()).unwrap();
+        let mut bad = circle_1_km();
+        bad[0].param1 = -1.0;
+        assert!(ap.replace_fence(bad).is_err());
+        assert_eq!(ap.fence_items(), &circle_1_km()[..]);
+        ap.arm(true).unwrap();
+        ap.takeoff(15_000.0).unwrap();
+        ap.on_measurements(&readings(0.0, 15_000.0));
+        assert!(ap.terminate(TerminationCause::Command));
+        let t = ap.termination().unwrap();
+        assert_eq!((t.position, t.predicted_landing), (None, None));
+        assert!(ap.take_events().iter().any(|e| e.text.contains("no GNSS fix")));
+        assert!(ap.on_measurements(&readings(1.0, 15_000.0)).cut);
     }
 }

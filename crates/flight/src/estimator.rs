@@ -27,6 +27,33 @@ const AIR_MASS_CORRECTION_TIME_S: f64 = 60.0;
 /// sigma), loose next to the GNSS noise, so that the first fix pulls the state to it.
 const INITIAL_COVARIANCE: [[f64; 2]; 2] = [[100.0, 0.0], [0.0, 1.0]];
 
+/// A GNSS horizontal fix: position and horizontal velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HorizontalFix {
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// Velocity north and east, m/s.
+    pub velocity_north_mps: f64,
+    pub velocity_east_mps: f64,
+}
+
+impl HorizontalFix {
+    /// Finite, latitude within [-90, 90], longitude within [-180, 180].
+    pub fn is_plausible(&self) -> bool {
+        (-90.0..=90.0).contains(&self.latitude_deg)
+            && (-180.0..=180.0).contains(&self.longitude_deg)
+            && self.velocity_north_mps.is_finite()
+            && self.velocity_east_mps.is_finite()
+    }
+
+    pub fn position(&self) -> crate::fence::LatLon {
+        crate::fence::LatLon {
+            latitude_deg: self.latitude_deg,
+            longitude_deg: self.longitude_deg,
+        }
+    }
+}
+
 /// One set of sensor readings, SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Measurements {
@@ -40,6 +67,10 @@ pub struct Measurements {
     /// GNSS vertical velocity, m/s, positive down (NED).
     pub gps_velocity_down_mps: f64,
     pub blower_flow_kgs: f64,
+    /// The GNSS horizontal fix, if the receiver gave one. Not part of the sensor check (the
+    /// altitude control does not use it): the estimator keeps the last plausible one
+    /// ([`HorizontalFix::is_plausible`]) for the geofence and the landing prediction.
+    pub gps_horizontal: Option<HorizontalFix>,
 }
 
 impl Measurements {
@@ -81,6 +112,8 @@ pub struct Estimate {
     pub heaviness_kg: f64,
     /// Altitude from static pressure by the standard atmosphere, m (biased off-standard).
     pub baro_altitude_m: f64,
+    /// The last plausible GNSS horizontal fix (passed through, not filtered), if any.
+    pub horizontal: Option<HorizontalFix>,
 }
 
 /// The estimator. Construct with the vehicle parameters; feed it [`Measurements`].
@@ -93,6 +126,8 @@ pub struct Estimator {
     air_kg: f64,
     last_time_s: Option<f64>,
     last: Option<Estimate>,
+    /// The last plausible horizontal fix.
+    horizontal: Option<HorizontalFix>,
     /// Set by [`Self::restart_session`]: the next update restarts the filter from its GNSS
     /// readings.
     restart_filter: bool,
@@ -112,6 +147,7 @@ impl Estimator {
             air_kg: params.initial_ballonet_air_kg,
             last_time_s: None,
             last: None,
+            horizontal: None,
             restart_filter: false,
             gps_altitude_sigma_m: 3.0,
             gps_velocity_sigma_mps: 0.1,
@@ -161,6 +197,9 @@ impl Estimator {
             self.p = INITIAL_COVARIANCE;
         }
         self.kalman(dt, m);
+        if let Some(h) = m.gps_horizontal.filter(HorizontalFix::is_plausible) {
+            self.horizontal = Some(h);
+        }
 
         let v = &self.params;
         // Flow meter integration (no deflation below empty).
@@ -200,6 +239,7 @@ impl Estimator {
             heaviness_kg,
             baro_altitude_m: balloon_physics::atmosphere::Atmosphere::standard()
                 .altitude_for_pressure_m(m.static_pressure_pa),
+            horizontal: self.horizontal,
         };
         self.last = Some(est);
         Some(est)
@@ -257,6 +297,7 @@ mod tests {
             gps_altitude_m: 10.0,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gps_horizontal: None,
         };
         assert!(est.update(&m).is_none());
         assert!(est.estimate().is_none());
@@ -275,6 +316,7 @@ mod tests {
             gps_altitude_m: altitude_m,
             gps_velocity_down_mps: -2.0,
             blower_flow_kgs: 0.01,
+            gps_horizontal: None,
         };
         for k in 0..100 {
             est.update(&at(f64::from(k), 1_000.0));

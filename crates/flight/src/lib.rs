@@ -16,8 +16,10 @@
 //!   and the envelope protection stage.
 //! - [`mission`]: mission items with MAVLink command semantics, the altitude frames,
 //!   validation, the pure executor, and the QGroundControl `.plan` / `QGC WPL 110` formats.
+//! - [`fence`]: the geofence items (`MISSION_TYPE_FENCE`), their validation, the breach test.
+//! - [`landing`]: the winds observed and the parachute descent: the predicted landing point.
 //! - [`autopilot`]: the autopilot core: modes, arming, release, targets, the control
-//!   pipeline.
+//!   pipeline, the geofence action and the flight termination.
 //! - [`params`]: the parameter table (REAL32 on the wire), ranges, the file text.
 //! - [`flight_record`]: the autopilot's columns of a flight record (estimates, commands).
 //!
@@ -27,7 +29,9 @@
 pub mod autopilot;
 pub mod control;
 pub mod estimator;
+pub mod fence;
 pub mod flight_record;
+pub mod landing;
 pub mod mission;
 pub mod params;
 pub mod sensor_check;

@@ -8,7 +8,7 @@
 //! whole numbers in a float, which avoids the INT32 encoding clash between MAVSDK
 //! (bytewise) and pymavlink/MAVProxy (C cast).
 
-use crate::autopilot::Settings;
+use crate::autopilot::{FenceAction, Settings};
 use crate::control::ControllerKind;
 use crate::vehicle::VehicleParams;
 
@@ -108,6 +108,14 @@ pub const PARAMS: &[ParamDef] = &[
         unit: "m",
         description: "takeoff altitude above home when NAV_TAKEOFF gives none (PX4's name)",
     },
+    ParamDef {
+        name: "GF_ACTION",
+        min: 0.0,
+        max: 4.0,
+        unit: "",
+        description: "geofence breach action (PX4's numbers): 0 none, 1 warning, 4 flight \
+                      termination; 2 hold, 3 return are refused (a balloon cannot steer)",
+    },
 ];
 
 /// A PARAM_SET that cannot be taken.
@@ -122,6 +130,12 @@ pub enum ParamError {
         min: f64,
         max: f64,
         unit: &'static str,
+    },
+    #[error("parameter {name} = {value} is not allowed: {allowed}")]
+    NotAllowed {
+        name: &'static str,
+        value: f64,
+        allowed: &'static str,
     },
 }
 
@@ -148,6 +162,7 @@ impl ParamStore {
                 "MASS_HELIUM" => v.helium_mass_kg,
                 "MIS_ACCEPT" => s.executor.acceptance_m,
                 "MIS_TAKEOFF_ALT" => 19_990.0,
+                "GF_ACTION" => f64::from(s.fence_action.code()),
                 _ => f64::NAN,
             })
             .collect();
@@ -173,6 +188,10 @@ impl ParamStore {
                 "MASS_POD" => v.pod_mass_kg = x,
                 "MASS_HELIUM" => v.helium_mass_kg = x,
                 "MIS_ACCEPT" => s.executor.acceptance_m = x,
+                "GF_ACTION" => {
+                    s.fence_action =
+                        FenceAction::from_code(x.round() as u8).unwrap_or(s.fence_action)
+                }
                 _ => {}
             }
         }
@@ -199,7 +218,7 @@ impl ParamStore {
     pub fn set(&mut self, name: &str, value: f64) -> Result<usize, ParamError> {
         let i = Self::index_of(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         let p = &PARAMS[i];
-        let value = if p.name == "CTRL_KIND" {
+        let value = if p.name == "CTRL_KIND" || p.name == "GF_ACTION" {
             value.round()
         } else {
             value
@@ -211,6 +230,14 @@ impl ParamStore {
                 min: p.min,
                 max: p.max,
                 unit: p.unit,
+            });
+        }
+        if p.name == "GF_ACTION" && FenceAction::from_code(value as u8).is_none() {
+            return Err(ParamError::NotAllowed {
+                name: p.name,
+                value,
+                allowed: "0 (none), 1 (warning) or 4 (terminate); 2 hold and 3 return are \
+                          not available on a balloon",
             });
         }
         self.values[i] = value;
@@ -300,5 +327,26 @@ mod tests {
         let problems = store.load_text("BLOW_MAX 99\nGARBAGE\nFOO 1\n");
         assert_eq!(problems.len(), 3, "{problems:?}");
         assert_eq!(store, before);
+    }
+
+    #[test]
+    fn gf_action_takes_px4_s_none_warning_terminate_and_refuses_the_rest() {
+        let (v, s) = (VehicleParams::default(), Settings::default());
+        let mut store = ParamStore::from_settings(&v, &s);
+        assert_eq!(s.fence_action, FenceAction::Warning);
+        for (code, action) in [
+            (0.0, FenceAction::None),
+            (4.0, FenceAction::Terminate),
+            (1.0, FenceAction::Warning),
+        ] {
+            store.set("GF_ACTION", code).unwrap();
+            assert_eq!(store.apply(&v, &s).1.fence_action, action);
+        }
+        for bad in [2.0, 3.0, 5.0, -1.0, f64::NAN] {
+            let before = store.clone();
+            let e = store.set("GF_ACTION", bad).unwrap_err();
+            assert!(e.to_string().contains("GF_ACTION"), "{e}");
+            assert_eq!(store, before);
+        }
     }
 }

@@ -683,6 +683,7 @@ mod tests {
             gps_altitude_m: 18_000.0,
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
+            gps_horizontal: None,
         }
     }
 

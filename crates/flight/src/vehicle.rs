@@ -31,6 +31,8 @@ pub struct VehicleParams {
     pub ground_altitude_m: f64,
     /// Distance from the centre of volume down to the pod, m (landing clearance).
     pub pod_clearance_m: f64,
+    /// Drag area `Cd A` of the pod under its parachute after a cut-down, m^2.
+    pub pod_descent_drag_area_m2: f64,
 }
 
 impl VehicleParams {
@@ -51,6 +53,7 @@ impl VehicleParams {
             home_altitude_m: cfg.launch.altitude_m,
             ground_altitude_m: cfg.launch.ground_altitude_m,
             pod_clearance_m: cfg.envelope.suspension_offset_m + cfg.pod.cable_length_m,
+            pod_descent_drag_area_m2: cfg.pod.descent_drag_area_m2(),
         }
     }
 

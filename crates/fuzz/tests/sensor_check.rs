@@ -60,6 +60,7 @@ fn base() -> Measurements {
         gps_altitude_m: 19.613_302_179_561_597,
         gps_velocity_down_mps: -1.654_616_777_701_553_7,
         blower_flow_kgs: 0.204_267_848_629_262_3,
+        gps_horizontal: None,
     }
 }
 
@@ -283,6 +284,7 @@ fn set_at(t: f64, alt: f64) -> (SensorSet, TruthState) {
         helium_temperature_k: b.helium_temperature_k,
         air_temperature_k: b.air_temperature_k,
         blower_flow_kgs: b.blower_flow_kgs,
+        gps_horizontal: None,
         cable_tension_n: 297.2,
         pod_theta_rad: -0.0019,
         pod_phi_rad: 0.0126,

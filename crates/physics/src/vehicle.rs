@@ -140,6 +140,24 @@ pub struct PodConfig {
     pub drag_coefficient: f64,
     /// Frontal area of the pod, m^2 (not given by the paper).
     pub reference_area_m2: f64,
+    /// Drag coefficient of the pod's parachute on its nominal canopy area, opened at a
+    /// flight termination (cut-down). 1.5: a round canopy, referred to its nominal area.
+    pub parachute_drag_coefficient: f64,
+    /// Nominal canopy area of the parachute, m^2. 10.6 m^2 (3.7 m across): with
+    /// [`Self::parachute_drag_coefficient`] and the pod's own drag, a 30 kg pod lands at
+    /// about 5.5 m/s at sea level (see [`Self::descent_drag_area_m2`]).
+    pub parachute_area_m2: f64,
+}
+
+impl PodConfig {
+    /// Drag area `Cd A` of the pod descending under its parachute, m^2: the canopy plus the
+    /// pod's own body. The one number both the simulator's descent and the autopilot's
+    /// landing prediction use; the terminal descent rate at density `rho` is
+    /// `sqrt(2 m g / (rho Cd A))`.
+    pub fn descent_drag_area_m2(&self) -> f64 {
+        self.parachute_drag_coefficient * self.parachute_area_m2
+            + self.drag_coefficient * self.reference_area_m2
+    }
 }
 
 impl Default for PodConfig {
@@ -149,6 +167,8 @@ impl Default for PodConfig {
             cable_length_m: 7.5,
             drag_coefficient: 0.5,
             reference_area_m2: 0.5,
+            parachute_drag_coefficient: 1.5,
+            parachute_area_m2: 10.6,
         }
     }
 }
@@ -317,6 +337,13 @@ impl VehicleDescription {
         check_positive("pod.cable_length_m", p.cable_length_m, 1000.0)?;
         check("pod.drag_coefficient", p.drag_coefficient, 0.0, 10.0)?;
         check("pod.reference_area_m2", p.reference_area_m2, 0.0, 1000.0)?;
+        check(
+            "pod.parachute_drag_coefficient",
+            p.parachute_drag_coefficient,
+            0.1,
+            5.0,
+        )?;
+        check("pod.parachute_area_m2", p.parachute_area_m2, 0.1, 10_000.0)?;
         check_positive("blower.max_flow_kgs", self.blower.max_flow_kgs, 100.0)?;
         check_positive(
             "blower.time_constant_s",

@@ -211,6 +211,7 @@ mod tests {
             ballonet_air_kg: air_kg,
             heaviness_kg: -4.0,
             baro_altitude_m: altitude_m,
+            horizontal: None,
         }
     }
 

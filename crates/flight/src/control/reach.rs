@@ -106,6 +106,7 @@ mod tests {
             ballonet_air_kg: air,
             heaviness_kg: 0.0,
             baro_altitude_m: alt,
+            horizontal: None,
         }
     }
 
