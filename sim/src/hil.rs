@@ -11,7 +11,8 @@
 //! and waits for the `HIL_ACTUATOR_CONTROLS` whose `time_usec` equals that set's
 //! `HIL_SENSOR.time_usec`; answers with any other time (late answers to a resent set, say)
 //! are ignored. It then applies the command (held until the next answer; a release is
-//! latched) and advances one step. With no answer within [`RESEND_AFTER`] (0.5 s) of wall
+//! latched, and so is a cut-down, `controls[2]`: the pod separates, [`Simulator::cut`]) and
+//! advances one step. With no answer within [`RESEND_AFTER`] (0.5 s) of wall
 //! time it resends the same set (same readings, same time; fresh sequence numbers) and
 //! keeps waiting, forever (the autopilot may not be up yet). A line goes to stderr once
 //! when waiting begins and once when the answer arrives again. Because the sensor noise is
@@ -79,9 +80,9 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
     (sensors, truth)
 }
 
-/// The answer to the set of `time_us` in one datagram, as the model's actuators and the
-/// release flag; `None` if the datagram holds no such answer.
-fn answer_in(datagram: &[u8], time_us: u64) -> Option<(Actuators, bool)> {
+/// The answer to the set of `time_us` in one datagram, as the model's actuators, the
+/// release flag and the cut-down flag; `None` if the datagram holds no such answer.
+fn answer_in(datagram: &[u8], time_us: u64) -> Option<(Actuators, bool, bool)> {
     balloon_hil::decode_datagram(datagram)
         .iter()
         .filter_map(balloon_hil::parse_actuators)
@@ -90,7 +91,7 @@ fn answer_in(datagram: &[u8], time_us: u64) -> Option<(Actuators, bool)> {
             let actuators = Actuators {
                 blower_cmd_kgs: c.blower_cmd_kgs,
             };
-            (actuators, c.release)
+            (actuators, c.release, c.cut)
         })
 }
 
@@ -102,7 +103,8 @@ pub struct LinkOptions {
     /// Pacing: `Some(x)` keeps sim time at most `x` times the wall time since the first
     /// set (1 = real time); `None` runs as fast as the autopilot answers.
     pub speed: Option<f64>,
-    /// Sim time to run for, s (rounded to whole steps); `None` runs until a burst.
+    /// Sim time to run for, s (rounded to whole steps); `None` runs until a burst or the
+    /// pod's landing after a cut-down.
     pub duration_s: Option<f64>,
     /// Wall time after which an unanswered set is sent again ([`RESEND_AFTER`]).
     pub resend_after: Duration,
@@ -126,6 +128,8 @@ pub enum LinkEnd {
     Duration,
     /// The envelope burst.
     Burst,
+    /// The pod landed after a cut-down.
+    Landed,
 }
 
 /// What a link run did.
@@ -143,6 +147,10 @@ pub struct LinkSummary {
     pub ignored: u64,
     /// Sim time at which the launch hold was released, s.
     pub released_at_s: Option<f64>,
+    /// Sim time of the cut-down, s.
+    pub cut_at_s: Option<f64>,
+    /// Where the pod landed after a cut-down.
+    pub landing: Option<crate::descent::Landing>,
 }
 
 /// Failures of the link (socket errors; bad input from the peer is ignored, not an error).
@@ -254,6 +262,8 @@ pub fn run_link(
         resends: 0,
         ignored: 0,
         released_at_s: None,
+        cut_at_s: None,
+        landing: None,
     };
     if sim.state.phase != Phase::Held {
         summary.released_at_s = Some(sim.time_s());
@@ -324,11 +334,14 @@ pub fn run_link(
             waiting = false;
         }
         summary.sets += 1;
-        let (actuators, release) = answer;
+        let (actuators, release, cut) = answer;
         sim.set_actuators(actuators);
         if release && summary.released_at_s.is_none() {
             sim.release();
             summary.released_at_s = Some(sim.time_s());
+        }
+        if cut && summary.cut_at_s.is_none() && sim.cut() {
+            summary.cut_at_s = Some(sim.time_s());
         }
         on_instant(sim).map_err(LinkError::Callback)?;
 
@@ -340,6 +353,12 @@ pub fn run_link(
         if phase == Phase::Burst {
             on_instant(sim).map_err(LinkError::Callback)?;
             summary.end = LinkEnd::Burst;
+            return Ok(summary);
+        }
+        if let Some(landing) = sim.landing() {
+            on_instant(sim).map_err(LinkError::Callback)?;
+            summary.landing = Some(landing);
+            summary.end = LinkEnd::Landed;
             return Ok(summary);
         }
     }
@@ -442,19 +461,28 @@ mod tests {
                     time_us,
                     blower_cmd_kgs,
                     release,
+                    cut: time_us == 300,
                 },
                 MavModeFlag::empty(),
             )
         };
         let mut sequence = 0;
         let datagram = encode_set(
-            &[answer(100, 0.3, false), answer(200, -0.1, true)],
+            &[
+                answer(100, 0.3, false),
+                answer(200, -0.1, true),
+                answer(300, 0.0, true),
+            ],
             &mut sequence,
         );
-        let (a, release) = answer_in(&datagram, 200).unwrap();
-        assert_eq!((a.blower_cmd_kgs, release), (f64::from(-0.1f32), true));
-        assert_eq!(answer_in(&datagram, 100).map(|(_, r)| r), Some(false));
-        assert!(answer_in(&datagram, 300).is_none());
+        let (a, release, cut) = answer_in(&datagram, 200).unwrap();
+        assert_eq!(
+            (a.blower_cmd_kgs, release, cut),
+            (f64::from(-0.1f32), true, false)
+        );
+        assert_eq!(answer_in(&datagram, 100).map(|(_, r, _)| r), Some(false));
+        assert_eq!(answer_in(&datagram, 300).map(|(_, _, c)| c), Some(true));
+        assert!(answer_in(&datagram, 400).is_none());
         assert!(answer_in(b"garbage", 200).is_none());
     }
 }

@@ -10,6 +10,8 @@
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
 //! - [`wind`]: wind profile and seeded turbulence.
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
+//! - [`descent`]: after a cut-down (flight termination): the pod under its parachute and
+//!   the freed balloon as point masses, and the landing point.
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
@@ -20,6 +22,7 @@
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
 pub mod config;
+pub mod descent;
 pub mod hil;
 pub mod model;
 pub mod sensors;

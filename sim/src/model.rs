@@ -91,6 +91,9 @@ pub enum Phase {
     Landed,
     /// The envelope burst: the flight is over, the state is frozen.
     Burst,
+    /// Flight terminated: the pod falls under its parachute (`crate::descent`); the
+    /// 8-DOF state is frozen at the cut. Ends in [`Phase::Landed`] when the pod lands.
+    Descending,
 }
 
 /// The full simulated state.

@@ -15,6 +15,21 @@ use crate::model::Outputs;
 /// Mean Earth radius for the local tangent-plane to latitude/longitude conversion, m.
 const EARTH_MEAN_RADIUS_M: f64 = 6_371_008.8;
 
+/// Latitude and longitude, deg, of the world-frame point `north_m`, `east_m` from the
+/// launch point `origin_lat_deg`, `origin_lon_deg` (local tangent plane, mean Earth radius;
+/// the longitude wrapped to [-180, 180)). The sensor model's GNSS position and the landing
+/// point of a cut-down both use it.
+pub fn lat_lon_deg(origin_lat_deg: f64, origin_lon_deg: f64, north_m: f64, east_m: f64) -> (f64, f64) {
+    let lat = origin_lat_deg + (north_m / EARTH_MEAN_RADIUS_M).to_degrees();
+    // Wrapped to [-180, 180): a long drift east must not run off the end of degE7.
+    let lon = (origin_lon_deg
+        + (east_m / (EARTH_MEAN_RADIUS_M * origin_lat_deg.to_radians().cos())).to_degrees()
+        + 180.0)
+        .rem_euclid(360.0)
+        - 180.0;
+    (lat, lon)
+}
+
 /// One set of sensor readings, in SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SensorReadings {
@@ -91,13 +106,7 @@ impl SensorModel {
     pub fn measure(&mut self, out: &Outputs) -> SensorReadings {
         let c = self.cfg.clone();
         let [north, east, _] = out.position_ned_m;
-        let lat = self.origin_lat_deg + (north / EARTH_MEAN_RADIUS_M).to_degrees();
-        // Wrapped to [-180, 180): a long drift east must not run off the end of degE7.
-        let lon = (self.origin_lon_deg
-            + (east / (EARTH_MEAN_RADIUS_M * self.origin_lat_deg.to_radians().cos())).to_degrees()
-            + 180.0)
-            .rem_euclid(360.0)
-            - 180.0;
+        let (lat, lon) = lat_lon_deg(self.origin_lat_deg, self.origin_lon_deg, north, east);
         let v = out.velocity_ned_mps;
         SensorReadings {
             time_s: out.time_s,

@@ -1,7 +1,18 @@
 //! A simulator: the model, its state, the gusts and the clock. Steps at the configured
 //! rate; actuator commands are held between control instants (zero-order hold).
+//!
+//! A cut-down ([`Simulator::cut`], the flight termination) separates the pod: from then on
+//! the pod and the freed balloon are stepped as the point masses of [`crate::descent`], the
+//! 8-DOF state stays as it was at the cut, and [`Simulator::outputs`] describes the pod (the
+//! sensors and the autopilot are in it): its position, velocity and ambient air; no
+//! envelope (pressure difference, volumes, gas masses, flows and the cable read 0; the gas
+//! temperature probes, left hanging on the pod, read the ambient temperature). The flight
+//! ends when the pod lands ([`Simulator::landing`]).
+
+use nalgebra::Vector3;
 
 use crate::config::Config;
+use crate::descent::{CutDown, Landing, PointMass};
 use crate::model::{Actuators, Model, Outputs, Phase, State};
 use crate::wind::Turbulence;
 
@@ -12,6 +23,7 @@ pub struct Simulator {
     pub actuators: Actuators,
     turbulence: Turbulence,
     step_s: f64,
+    cut: Option<CutDown>,
 }
 
 impl Simulator {
@@ -24,6 +36,7 @@ impl Simulator {
             model,
             state,
             actuators: Actuators::default(),
+            cut: None,
         }
     }
 
@@ -41,14 +54,115 @@ impl Simulator {
         self.actuators = actuators;
     }
 
-    /// Releases the vehicle from the launch hold.
+    /// Releases the vehicle from the launch hold (nothing after a cut-down).
     pub fn release(&mut self) {
-        self.model.release(&mut self.state);
+        if self.cut.is_none() {
+            self.model.release(&mut self.state);
+        }
+    }
+
+    /// Cuts the pod away (flight termination): see the module doc. Returns false (and
+    /// changes nothing) if it was cut already or the envelope burst.
+    pub fn cut(&mut self) -> bool {
+        if self.cut.is_some() || self.state.phase == Phase::Burst {
+            return false;
+        }
+        let out = self.outputs();
+        let cfg = &self.model.cfg;
+        let v_gas = out.helium_volume_m3 + out.ballonet_volume_m3;
+        let balloon_mass = cfg.envelope.structure_mass_kg + out.helium_mass_kg + out.ballonet_air_kg;
+        let sphere_area =
+            std::f64::consts::PI * (3.0 * v_gas / (4.0 * std::f64::consts::PI)).cbrt().powi(2);
+        let velocity = Vector3::from(out.velocity_ned_mps);
+        let held = self.state.phase == Phase::Held;
+        let pod = PointMass {
+            position_ned_m: Vector3::from(out.pod_ned_m),
+            velocity_ned_mps: if held { Vector3::zeros() } else { velocity },
+            mass_kg: cfg.pod.mass_kg,
+            inertial_mass_kg: cfg.pod.mass_kg,
+            drag_area_m2: cfg.pod.descent_drag_area_m2(),
+            volume_m3: 0.0,
+            reference_pressure_pa: out.ambient.pressure_pa,
+            max_volume_m3: 0.0,
+        };
+        let balloon = PointMass {
+            position_ned_m: Vector3::from(out.position_ned_m),
+            velocity_ned_mps: velocity,
+            mass_kg: balloon_mass,
+            inertial_mass_kg: balloon_mass
+                + cfg.envelope.virtual_mass_coefficient * out.ambient.density_kgm3 * v_gas,
+            drag_area_m2: cfg.envelope.drag_coefficient * sphere_area,
+            volume_m3: v_gas,
+            reference_pressure_pa: out.ambient.pressure_pa,
+            max_volume_m3: cfg.envelope.volume_m3,
+        };
+        self.cut = Some(CutDown {
+            at_s: self.state.time_s,
+            pod,
+            balloon,
+            landing: None,
+        });
+        self.state.phase = Phase::Descending;
+        // A pod cut at (or below) the ground lands at once.
+        self.check_touchdown();
+        true
+    }
+
+    /// The cut-down, once it happened: the pod, the freed balloon, the landing.
+    pub fn cut_down(&self) -> Option<&CutDown> {
+        self.cut.as_ref()
+    }
+
+    /// Where and when the pod landed after a cut-down.
+    pub fn landing(&self) -> Option<Landing> {
+        self.cut.and_then(|c| c.landing)
+    }
+
+    fn check_touchdown(&mut self) {
+        let ground = self.model.cfg.launch.ground_altitude_m;
+        let (lat0, lon0) = (
+            self.model.cfg.launch.latitude_deg,
+            self.model.cfg.launch.longitude_deg,
+        );
+        let time_s = self.state.time_s;
+        let Some(c) = &mut self.cut else {
+            return;
+        };
+        if c.landing.is_some() || c.pod.altitude_m() > ground {
+            return;
+        }
+        let p = &mut c.pod;
+        let descent_rate_mps = p.velocity_ned_mps.z.max(0.0);
+        p.position_ned_m.z = -ground;
+        p.velocity_ned_mps = Vector3::zeros();
+        let (north_m, east_m) = (p.position_ned_m.x, p.position_ned_m.y);
+        let (latitude_deg, longitude_deg) =
+            crate::sensors::lat_lon_deg(lat0, lon0, north_m, east_m);
+        c.landing = Some(Landing {
+            time_s,
+            latitude_deg,
+            longitude_deg,
+            north_m,
+            east_m,
+            descent_rate_mps,
+        });
+        self.state.phase = Phase::Landed;
     }
 
     /// One integration step.
     pub fn step(&mut self) -> Phase {
         self.state.gust_ned_mps = self.turbulence.advance(self.step_s);
+        if let Some(c) = &mut self.cut {
+            let (model, gust, dt) = (&self.model, self.state.gust_ned_mps, self.step_s);
+            let wind = |h: f64| model.wind.at(h) + gust;
+            if c.landing.is_none() {
+                c.pod.step(model.atmosphere(), wind, dt);
+            }
+            c.balloon.step(model.atmosphere(), wind, dt);
+            self.state.time_s += dt;
+            self.check_touchdown();
+            return self.state.phase;
+        }
         self.model
             .step(&mut self.state, &self.actuators, self.step_s)
     }
@@ -67,6 +181,55 @@ impl Simulator {
     }
 
     pub fn outputs(&self) -> Outputs {
-        self.model.outputs(&self.state, &self.actuators)
+        match &self.cut {
+            None => self.model.outputs(&self.state, &self.actuators),
+            Some(c) => self.pod_outputs(c),
+        }
+    }
+
+    /// What the pod's sensors see after a cut-down (see the module doc).
+    fn pod_outputs(&self, c: &CutDown) -> Outputs {
+        let mut o = self.model.outputs(&self.state, &Actuators::default());
+        let p = &c.pod;
+        let h = p.altitude_m();
+        let amb = self.model.atmosphere().at(h);
+        let wind = self.model.wind.at(h) + self.state.gust_ned_mps;
+        let acc = if c.landing.is_some() {
+            Vector3::zeros()
+        } else {
+            p.acceleration_now(self.model.atmosphere(), wind)
+        };
+        let weight_n = p.mass_kg * amb.gravity_mps2;
+        o.time_s = self.state.time_s;
+        o.phase = self.state.phase;
+        o.altitude_m = h;
+        o.position_ned_m = p.position_ned_m.into();
+        o.velocity_ned_mps = p.velocity_ned_mps.into();
+        o.acceleration_ned_mps2 = acc.into();
+        o.attitude_rpy_rad = [0.0; 3];
+        o.body_rates_rps = [0.0; 3];
+        o.ambient = amb;
+        o.wind_ned_mps = wind.into();
+        o.internal_pressure_pa = amb.pressure_pa;
+        o.dp_pa = 0.0;
+        o.helium_volume_m3 = 0.0;
+        o.ballonet_volume_m3 = 0.0;
+        o.helium_temperature_k = amb.temperature_k;
+        o.air_temperature_k = amb.temperature_k;
+        o.helium_mass_kg = 0.0;
+        o.ballonet_air_kg = 0.0;
+        o.blower_flow_kgs = 0.0;
+        o.relief_flow_kgs = 0.0;
+        o.buoyancy_n = 0.0;
+        o.weight_n = weight_n;
+        // m a_up = drag_up - weight.
+        o.drag_up_n = weight_n - p.mass_kg * acc.z;
+        o.net_lift_n = -weight_n;
+        o.cable_tension_n = 0.0;
+        o.pod_theta_rad = 0.0;
+        o.pod_phi_rad = 0.0;
+        o.pod_body_m = [0.0; 3];
+        o.pod_ned_m = p.position_ned_m.into();
+        o
     }
 }

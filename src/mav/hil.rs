@@ -92,6 +92,7 @@ impl Hil {
                 time_us: set.time_usec,
                 blower_cmd_kgs: cmd.blower_cmd_kgs,
                 release: cmd.release,
+                cut: cmd.cut,
             },
             super::modes::base_mode(ap.is_armed(), true),
         );

@@ -9,7 +9,7 @@
 use crate::dialect::{HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MavMessage};
 use crate::wire::euler_rpy_rad;
 use crate::{
-    ActuatorCommand, CONTROL_BLOWER, CONTROL_RELEASE, NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW,
+    ActuatorCommand, CONTROL_BLOWER, CONTROL_CUT, CUT_THRESHOLD, CONTROL_RELEASE, NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW,
     NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE, NAME_POD_PHI, NAME_POD_THETA, RELEASE_THRESHOLD,
 };
 
@@ -40,6 +40,7 @@ pub fn parse_actuators(msg: &MavMessage) -> Option<ActuatorCommand> {
                 time_us: c.time_usec,
                 blower_cmd_kgs: if cmd.is_finite() { cmd } else { 0.0 },
                 release: c.controls[CONTROL_RELEASE] >= RELEASE_THRESHOLD,
+                cut: c.controls[CONTROL_CUT] >= CUT_THRESHOLD,
             })
         }
         _ => None,
@@ -287,7 +288,24 @@ mod tests {
             time_us,
             blower_cmd_kgs,
             release,
+            cut: false,
         })
+    }
+
+    #[test]
+    fn the_cut_down_is_controls_2_at_or_above_one_half() {
+        let with_cut = |c2: f32| {
+            let MavMessage::HIL_ACTUATOR_CONTROLS(mut d) = controls(9, 0.0, 1.0) else {
+                unreachable!()
+            };
+            d.controls[2] = c2;
+            parse_actuators(&MavMessage::HIL_ACTUATOR_CONTROLS(d)).map(|c| c.cut)
+        };
+        assert_eq!(with_cut(1.0), Some(true));
+        assert_eq!(with_cut(0.5), Some(true));
+        assert_eq!(with_cut(0.49), Some(false));
+        assert_eq!(with_cut(f32::NAN), Some(false), "a NaN does not cut");
+        assert_eq!(with_cut(0.0), Some(false));
     }
 
     #[test]

@@ -12,7 +12,7 @@ use crate::dialect::{
 };
 use crate::wire::{cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms};
 use crate::{
-    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_RELEASE, NAME_AIR_TEMPERATURE,
+    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE, NAME_AIR_TEMPERATURE,
     NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE, NAME_POD_PHI, NAME_POD_THETA,
     SENSOR_FIELDS, SYSTEM_ID, SensorSet, TruthState,
 };
@@ -113,6 +113,7 @@ pub fn actuator_message(cmd: &ActuatorCommand, base_mode: MavModeFlag) -> MavMes
     let mut controls = [0.0f32; 16];
     controls[CONTROL_BLOWER] = cmd.blower_cmd_kgs as f32;
     controls[CONTROL_RELEASE] = if cmd.release { 1.0 } else { 0.0 };
+    controls[CONTROL_CUT] = if cmd.cut { 1.0 } else { 0.0 };
     MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
         time_usec: cmd.time_us,
         controls,
@@ -314,6 +315,7 @@ mod tests {
             time_us: 12_300_000,
             blower_cmd_kgs: -0.25,
             release: true,
+            cut: false,
         };
         let mode = MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
         let MavMessage::HIL_ACTUATOR_CONTROLS(c) = actuator_message(&cmd, mode) else {
@@ -322,6 +324,13 @@ mod tests {
         assert_eq!(c.time_usec, 12_300_000);
         assert_eq!(c.controls[..2], [-0.25, 1.0]);
         assert!(c.controls[2..].iter().all(|&x| x == 0.0));
+        let MavMessage::HIL_ACTUATOR_CONTROLS(c) =
+            actuator_message(&ActuatorCommand { cut: true, ..cmd }, mode)
+        else {
+            panic!()
+        };
+        assert_eq!(c.controls[..3], [-0.25, 1.0, 1.0], "the cut-down is controls[2]");
+        assert!(c.controls[3..].iter().all(|&x| x == 0.0));
         assert_eq!(c.mode, mode);
         assert_eq!(c.flags.bits(), 1);
         let held = actuator_message(

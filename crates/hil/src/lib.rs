@@ -73,8 +73,10 @@
 //! [-1, 1]** (positive inflates; the model clamps it to the blower's limit; a non-finite
 //! value reads as 0); `controls[1]` ([`CONTROL_RELEASE`]) >= [`RELEASE_THRESHOLD`] (0.5)
 //! releases the launch hold (the autopilot sends 1.0; the simulator latches the release:
-//! once released, the vehicle stays released whatever later answers say); the other
-//! controls are 0; `mode` = the autopilot's base mode (not used by the simulator); `flags`
+//! once released, the vehicle stays released whatever later answers say); `controls[2]`
+//! ([`CONTROL_CUT`]) >= [`CUT_THRESHOLD`] (0.5) cuts the pod away (flight termination;
+//! the autopilot sends 1.0 from the termination on; the simulator latches the cut as it
+//! latches the release); the other controls are 0; `mode` = the autopilot's base mode (not used by the simulator); `flags`
 //! = LOCKSTEP (1; not used by the simulator either). MAVLink 1 answers are accepted too;
 //! anything else (other messages, garbage, bad CRCs) is ignored ([`parse_actuators`]).
 //!
@@ -128,6 +130,12 @@ pub const SENSOR_FIELDS: u32 = 0x200 | 0x400 | 0x800 | 0x1000;
 pub const CONTROL_BLOWER: usize = 0;
 /// `HIL_ACTUATOR_CONTROLS.controls` index of the launch release (>= [`RELEASE_THRESHOLD`]).
 pub const CONTROL_RELEASE: usize = 1;
+/// `HIL_ACTUATOR_CONTROLS.controls` index of the cut-down (flight termination: the pod is
+/// cut away under its parachute) (>= [`CUT_THRESHOLD`]).
+pub const CONTROL_CUT: usize = 2;
+/// `controls[2]` at or above this cuts the pod away: the same halfway rule as
+/// [`RELEASE_THRESHOLD`].
+pub const CUT_THRESHOLD: f32 = 0.5;
 
 /// `NAMED_VALUE_FLOAT` name of the helium temperature, K.
 pub const NAME_HELIUM_TEMPERATURE: &str = "SIM_THE";
@@ -212,6 +220,8 @@ pub struct ActuatorCommand {
     pub blower_cmd_kgs: f64,
     /// Release the launch hold.
     pub release: bool,
+    /// Cut the pod away (flight termination).
+    pub cut: bool,
 }
 
 /// One instant of the default simulator configuration (released, blower 0.2 kg/s, 12.3 s

@@ -145,9 +145,10 @@ proptest! {
 
     #[test]
     fn an_answer_comes_back_as_the_same_command(
-        time_us in any::<u64>(), blower in -2.0..2.0f64, release in any::<bool>()
+        time_us in any::<u64>(), blower in -2.0..2.0f64, release in any::<bool>(),
+        cut in any::<bool>()
     ) {
-        let cmd = ActuatorCommand { time_us, blower_cmd_kgs: blower, release };
+        let cmd = ActuatorCommand { time_us, blower_cmd_kgs: blower, release, cut };
         let msg = actuator_message(&cmd, MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED);
         let mut sequence = 0;
         let back = decode_datagram(&encode_set(&[msg], &mut sequence));
@@ -155,6 +156,7 @@ proptest! {
         let got = parse_actuators(&back[0]).unwrap();
         prop_assert_eq!(got.time_us, time_us);
         prop_assert_eq!(got.release, release);
+        prop_assert_eq!(got.cut, cut);
         prop_assert_eq!(got.blower_cmd_kgs, f64::from(blower as f32));
     }
 }

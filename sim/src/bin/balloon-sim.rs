@@ -386,9 +386,9 @@ fn link(
     );
     let mut instant = 0u64;
     let summary = balloon_sim::hil::run_link(&mut sim, &mut sensors, &socket, &opts, |sim| {
-        let burst = sim.state.phase == Phase::Burst;
+        let end = sim.state.phase == Phase::Burst || sim.landing().is_some();
         if let Some(csv) = csv.as_mut()
-            && (burst || instant.is_multiple_of(sample_every))
+            && (end || instant.is_multiple_of(sample_every))
         {
             csv.row(sim).map_err(std::io::Error::other)?;
         }
@@ -404,6 +404,12 @@ fn link(
         summary.steps,
         summary.resends
     );
+    if let Some(l) = summary.landing {
+        eprintln!(
+            "balloon-sim: pod landed at t = {:.1} s at {:.6}, {:.6} ({:.1} m/s)",
+            l.time_s, l.latitude_deg, l.longitude_deg, l.descent_rate_mps
+        );
+    }
     if summary.end == LinkEnd::Burst {
         eprintln!(
             "balloon-sim: envelope burst at t = {:.1} s (dp > {} Pa)",
@@ -423,6 +429,7 @@ fn write_row(w: &mut impl Write, sim: &Simulator) -> Result<()> {
         Phase::Flying => 1,
         Phase::Landed => 2,
         Phase::Burst => 3,
+        Phase::Descending => 4,
     };
     let regime = match o.regime {
         balloon_sim::model::Regime::Slack => 0,
