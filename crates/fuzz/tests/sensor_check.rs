@@ -284,7 +284,6 @@ fn set_at(t: f64, alt: f64) -> (SensorSet, TruthState) {
         helium_temperature_k: b.helium_temperature_k,
         air_temperature_k: b.air_temperature_k,
         blower_flow_kgs: b.blower_flow_kgs,
-        gps_horizontal: None,
         cable_tension_n: 297.2,
         pod_theta_rad: -0.0019,
         pod_phi_rad: 0.0126,

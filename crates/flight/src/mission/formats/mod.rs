@@ -51,6 +51,7 @@ use super::validate::{MissionError, MissionLimits, Plan, validate};
 
 pub use qgc_plan::{
     PLAN_FIRMWARE_TYPE, PLAN_SPEED_MPS, PLAN_VEHICLE_TYPE, parse_plan_json, to_plan_json,
+    to_plan_json_with_fence,
 };
 pub use wpl::{WPL_HEADER, parse_wpl, to_wpl};
 
@@ -79,6 +80,10 @@ pub struct MissionFile {
     pub items: Vec<MissionItem>,
     /// Where each item came from in the file (same length as `items`).
     pub sources: Vec<Location>,
+    /// The geofence, as fence items (`MISSION_TYPE_FENCE`, commands 5001-5004, numbered
+    /// from 0; [`crate::fence`]): a `.plan`'s `geoFence`; always empty for WPL (MAVProxy
+    /// keeps fences in files of their own, loaded with `fence load`).
+    pub fence: Vec<MissionItem>,
 }
 
 /// A place in a mission file.

@@ -6,7 +6,18 @@
 //! `items`. Only what is flown is kept.
 //!
 //! - Items must be `SimpleItem`s; complex items (surveys, corridor scans) are refused, and
-//!   so are geofences and rally points: a balloon cannot steer horizontally to honour them.
+//!   so are rally points: a balloon cannot steer horizontally to reach them.
+//! - `geoFence` (version 2, as QGroundControl's `GeoFenceController` writes it) is read into
+//!   fence items ([`MissionFile::fence`], [`crate::fence`]): each of `polygons`
+//!   (`{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}`) becomes its
+//!   vertices as `NAV_FENCE_POLYGON_VERTEX_INCLUSION` / `_EXCLUSION` items (param1 = the
+//!   vertex count), each of `circles` (`{"circle": {"center": [lat, lon], "radius": m},
+//!   "inclusion": bool, "version": 1}`) one `NAV_FENCE_CIRCLE_INCLUSION` / `_EXCLUSION`
+//!   item, polygons first, in frame `GLOBAL` with z = 0, as QGroundControl uploads them.
+//!   Newer QGroundControl's per-zone `fenceAction` and `maxAltitude` are read and ignored
+//!   (the breach action is the vehicle's `GF_ACTION`); a `breachReturn` point is refused (a
+//!   balloon cannot fly back). The items are checked by [`crate::fence::validate_fence`]
+//!   when they are installed; a malformed section is an error naming `geoFence`.
 //! - Unknown keys are refused (`deny_unknown_fields`), so a misspelt key is an error, not
 //!   a default. QGroundControl's editing aids (`Altitude`, `AltitudeMode`, ...) are read
 //!   and ignored.
@@ -25,7 +36,8 @@ use super::{
     FileFormat, HomePosition, Location, MissionFile, ParseError, ParseReason, at, file_to_int,
     jump_param_out, without_bom,
 };
-use crate::mission::item::{MissionItem, cmd, has_location};
+use crate::fence::cmd as fence_cmd;
+use crate::mission::item::{MissionItem, cmd, frame, has_location};
 
 /// `.plan` `firmwareType` written: `MAV_AUTOPILOT_GENERIC`, which also tells QGroundControl
 /// not to upload a home item.
@@ -65,6 +77,152 @@ struct MissionIn {
     _global_plan_altitude_mode: Option<IgnoredAny>,
     planned_home_position: Option<Vec<Option<f64>>>,
     items: Vec<Value>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct GeoFenceIn {
+    version: i64,
+    #[serde(default)]
+    polygons: Vec<FencePolygonIn>,
+    #[serde(default)]
+    circles: Vec<FenceCircleIn>,
+    breach_return: Option<Value>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct FencePolygonIn {
+    inclusion: bool,
+    polygon: Vec<[f64; 2]>,
+    #[serde(rename = "version")]
+    _version: Option<IgnoredAny>,
+    #[serde(rename = "fenceAction")]
+    _fence_action: Option<IgnoredAny>,
+    #[serde(rename = "maxAltitude")]
+    _max_altitude: Option<IgnoredAny>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CircleIn {
+    center: [f64; 2],
+    radius: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct FenceCircleIn {
+    circle: CircleIn,
+    inclusion: bool,
+    #[serde(rename = "version")]
+    _version: Option<IgnoredAny>,
+    #[serde(rename = "fenceAction")]
+    _fence_action: Option<IgnoredAny>,
+    #[serde(rename = "maxAltitude")]
+    _max_altitude: Option<IgnoredAny>,
+}
+
+/// A fence point: degrees to degE7 (range checks are the fence validation's).
+fn fence_item(command: u16, param1: f64, [lat, lon]: [f64; 2]) -> Result<MissionItem, ParseError> {
+    let deg_e7 = |v: f64, what| {
+        let e7 = (v * 1e7).round();
+        if e7.is_finite() && e7.abs() <= f64::from(i32::MAX) {
+            Ok(e7 as i32)
+        } else {
+            Err(at(
+                Location::Key("geoFence"),
+                ParseReason::OutOfRange {
+                    field: what,
+                    value: v,
+                },
+            ))
+        }
+    };
+    Ok(MissionItem {
+        seq: 0,
+        frame: frame::GLOBAL,
+        command,
+        current: false,
+        autocontinue: true,
+        param1: param1 as f32,
+        x: deg_e7(lat, "geoFence latitude")?,
+        y: deg_e7(lon, "geoFence longitude")?,
+        ..Default::default()
+    })
+}
+
+/// The `geoFence` section as fence items (see the module doc).
+fn parse_geofence(section: Option<Value>) -> Result<Vec<MissionItem>, ParseError> {
+    let Some(section) = section else {
+        return Ok(Vec::new());
+    };
+    let bad = |m: String| at(Location::Key("geoFence"), ParseReason::NotAPlan(m));
+    let fence: GeoFenceIn =
+        serde_json::from_value(section).map_err(|e| bad(format!("geoFence: {e}")))?;
+    if fence.version != 2 {
+        return Err(bad(format!("geoFence version {}, expected 2", fence.version)));
+    }
+    if fence.breach_return.as_ref().is_some_and(|v| !v.is_null()) {
+        return Err(at(
+            Location::Key("geoFence"),
+            ParseReason::Horizontal("a geofence breach return point"),
+        ));
+    }
+    let mut items = Vec::new();
+    for p in &fence.polygons {
+        let command = if p.inclusion {
+            fence_cmd::POLYGON_VERTEX_INCLUSION
+        } else {
+            fence_cmd::POLYGON_VERTEX_EXCLUSION
+        };
+        for v in &p.polygon {
+            items.push(fence_item(command, p.polygon.len() as f64, *v)?);
+        }
+    }
+    for c in &fence.circles {
+        let command = if c.inclusion {
+            fence_cmd::CIRCLE_INCLUSION
+        } else {
+            fence_cmd::CIRCLE_EXCLUSION
+        };
+        items.push(fence_item(command, c.circle.radius, c.circle.center)?);
+    }
+    for (seq, it) in items.iter_mut().enumerate() {
+        it.seq = u16::try_from(seq).map_err(|_| bad("more than 65535 fence items".into()))?;
+    }
+    Ok(items)
+}
+
+/// The `geoFence` section of fence items (the reverse of [`parse_geofence`]).
+fn geofence_json(fence: &[MissionItem]) -> Value {
+    let point = |it: &MissionItem| json!([f64::from(it.x) / 1e7, f64::from(it.y) / 1e7]);
+    let mut polygons = Vec::new();
+    let mut circles = Vec::new();
+    let mut i = 0;
+    while i < fence.len() {
+        let it = &fence[i];
+        match it.command {
+            fence_cmd::POLYGON_VERTEX_INCLUSION | fence_cmd::POLYGON_VERTEX_EXCLUSION => {
+                let n = (it.param1.max(1.0) as usize).min(fence.len() - i);
+                polygons.push(json!({
+                    "inclusion": it.command == fence_cmd::POLYGON_VERTEX_INCLUSION,
+                    "polygon": fence[i..i + n].iter().map(point).collect::<Vec<_>>(),
+                    "version": 1,
+                }));
+                i += n;
+            }
+            _ => {
+                circles.push(json!({
+                    "circle": { "center": point(it), "radius": f32_json(it.param1) },
+                    "inclusion": it.command == fence_cmd::CIRCLE_INCLUSION,
+                    "version": 1,
+                }));
+                i += 1;
+            }
+        }
+    }
+    json!({ "circles": circles, "polygons": polygons, "version": 2 })
 }
 
 /// A `SimpleItem`. `Altitude`, `AltitudeMode` and `AMSLAltAboveTerrain` are QGroundControl's
@@ -109,12 +267,7 @@ pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
             format!("mission version {}, expected 2", plan.mission.version),
         ));
     }
-    if has_entries(&plan.geo_fence, &["circles", "polygons"]) {
-        return Err(at(
-            Location::Key("geoFence"),
-            ParseReason::Horizontal("a geofence"),
-        ));
-    }
+    let fence = parse_geofence(plan.geo_fence)?;
     if has_entries(&plan.rally_points, &["points"]) {
         return Err(at(
             Location::Key("rallyPoints"),
@@ -214,6 +367,7 @@ pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
         home,
         items,
         sources,
+        fence,
     })
 }
 
@@ -250,6 +404,15 @@ fn json_to_f32(value: Option<f64>) -> f32 {
 
 /// Render `items` (a mission numbered from 0) as a QGroundControl `.plan`.
 pub fn to_plan_json(items: &[MissionItem], home: &HomePosition) -> String {
+    to_plan_json_with_fence(items, &[], home)
+}
+
+/// Render a mission and its geofence (fence items, [`MissionFile::fence`]) as a `.plan`.
+pub fn to_plan_json_with_fence(
+    items: &[MissionItem],
+    fence: &[MissionItem],
+    home: &HomePosition,
+) -> String {
     let items: Vec<Value> = items
         .iter()
         .enumerate()
@@ -275,7 +438,7 @@ pub fn to_plan_json(items: &[MissionItem], home: &HomePosition) -> String {
         .collect();
     let plan = json!({
         "fileType": "Plan",
-        "geoFence": { "circles": [], "polygons": [], "version": 2 },
+        "geoFence": geofence_json(fence),
         "groundStation": "balloon-autopilot",
         "mission": {
             "cruiseSpeed": f64_json(PLAN_SPEED_MPS),
@@ -395,14 +558,21 @@ mod tests {
             Some(Location::Key("fileType"))
         );
 
-        let fenced = minimal("").replace(
+        let returning = minimal("").replace(
             "\"version\": 1,",
-            r#""version": 1, "geoFence": {"circles": [{"circle": {"center": [0, 0], "radius": 10}, "inclusion": true}], "polygons": [], "version": 2},"#,
+            r#""version": 1, "geoFence": {"breachReturn": [40, 116, 100], "circles": [], "polygons": [], "version": 2},"#,
         );
         assert_eq!(
-            parse(&fenced).unwrap_err().reason,
-            ParseReason::Horizontal("a geofence")
+            parse(&returning).unwrap_err().reason,
+            ParseReason::Horizontal("a geofence breach return point")
         );
+        let typo = minimal("").replace(
+            "\"version\": 1,",
+            r#""version": 1, "geoFence": {"circles": [{"circle": {"centre": [0, 0], "radius": 10}, "inclusion": true}], "version": 2},"#,
+        );
+        let error = parse(&typo).unwrap_err();
+        assert_eq!(error.location, Some(Location::Key("geoFence")));
+        assert!(error.to_string().contains("centre"), "{error}");
     }
 
     #[test]
@@ -432,5 +602,42 @@ mod tests {
         );
         assert_eq!(file.items[1].param1, 0.0);
         assert_eq!(file.items[1].seq, 1);
+    }
+
+    /// A `geoFence` as QGroundControl writes it (an inclusion polygon, an exclusion circle,
+    /// with the newer per-zone keys) becomes fence items and comes back the same.
+    #[test]
+    fn plan_geofence_becomes_fence_items_and_round_trips() {
+        let text = r#"{
+          "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+          "geoFence": {
+            "circles": [
+              {"circle": {"center": [40.05, 116.05], "radius": 2500.5}, "inclusion": false,
+               "version": 1, "fenceAction": 2, "maxAltitude": 0}
+            ],
+            "polygons": [
+              {"inclusion": true, "version": 1,
+               "polygon": [[39.9, 115.9], [39.9, 116.1], [40.1, 116.1], [40.1, 115.9]]}
+            ],
+            "version": 2
+          },
+          "rallyPoints": {"points": [], "version": 2},
+          "mission": {"version": 2, "items": []}
+        }"#;
+        let file = parse(text).unwrap();
+        let f = &file.fence;
+        assert_eq!(f.len(), 5);
+        assert!(f[..4].iter().all(|v| v.command == fence_cmd::POLYGON_VERTEX_INCLUSION
+            && v.param1 == 4.0
+            && v.frame == frame::GLOBAL));
+        assert_eq!((f[1].x, f[1].y), (399_000_000, 1_161_000_000));
+        assert_eq!(
+            (f[4].command, f[4].param1, f[4].x, f[4].y, f[4].seq),
+            (fence_cmd::CIRCLE_EXCLUSION, 2500.5, 400_500_000, 1_160_500_000, 4)
+        );
+        let fence = crate::fence::validate_fence(f).unwrap();
+        assert_eq!(fence.zones.len(), 2);
+        let again = parse(&to_plan_json_with_fence(&[], f, &home())).unwrap();
+        assert_eq!(&again.fence, f);
     }
 }

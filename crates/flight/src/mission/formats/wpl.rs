@@ -41,6 +41,7 @@ pub fn parse_wpl(text: &str) -> Result<MissionFile, ParseError> {
         home: None,
         items: Vec::new(),
         sources: Vec::new(),
+        fence: Vec::new(),
     };
     let mut rows = 0usize;
     for (number, line) in lines {
