@@ -10,6 +10,13 @@
 //! simulator's truth ([`TRUTH_COLUMNS`]) and the autopilot's estimates and commands
 //! ([`balloon_flight::flight_record::AUTOPILOT_COLUMNS`]). A two-process run records them in two
 //! files, which [`join_records`] puts together; [`summarise`] measures either.
+//!
+//! A flight may carry a geofence ([`run_in_process_fenced`]) with its `GF_ACTION`
+//! ([`RunOptions::fence_action`]). When the autopilot terminates the flight its cut-down
+//! reaches the simulator at once ([`Simulator::cut`]); the run then ends when the pod lands,
+//! and the summary's `extra.termination` ([`termination_summary`]) holds the cause, the cut,
+//! the landing point predicted at the cut and the simulator's actual landing point, with the
+//! distance between them.
 
 use std::path::Path;
 use std::time::Instant;
@@ -23,7 +30,7 @@ use serde::Serialize;
 use crate::report::{
     CsvTable, ReportError, Summary, TargetCriteria, TimeSeries, target_summaries_of,
 };
-use balloon_flight::autopilot::{Autopilot, MissionState, Settings};
+use balloon_flight::autopilot::{Autopilot, FenceAction, MissionState, Settings};
 use balloon_flight::control::ControllerKind;
 use balloon_flight::flight_record::{AUTOPILOT_COLUMNS, autopilot_values};
 use balloon_flight::mission::MissionItem;
@@ -39,6 +46,8 @@ pub struct RunOptions {
     pub tail_s: f64,
     /// Time-series sample period, s.
     pub sample_period_s: f64,
+    /// What a geofence breach does (`GF_ACTION`).
+    pub fence_action: FenceAction,
 }
 
 impl Default for RunOptions {
@@ -48,6 +57,7 @@ impl Default for RunOptions {
             max_time_s: 40_000.0,
             tail_s: 0.0,
             sample_period_s: 1.0,
+            fence_action: FenceAction::default(),
         }
     }
 }
@@ -276,15 +286,78 @@ pub fn run_in_process(
     mission_name: &str,
     opts: &RunOptions,
 ) -> Result<Run, balloon_flight::autopilot::Refusal> {
+    run_in_process_fenced(cfg, items, Vec::new(), mission_name, opts)
+}
+
+/// `extra.termination` of a summary: the autopilot's termination (cause, cut, predicted
+/// landing) and the simulator's landing, with the prediction's error, m.
+pub fn termination_summary(
+    termination: &balloon_flight::autopilot::Termination,
+    landing: Option<&balloon_sim::descent::Landing>,
+) -> serde_json::Value {
+    let predicted = termination.predicted_landing.map(|l| {
+        serde_json::json!({
+            "latitude_deg": l.point.latitude_deg,
+            "longitude_deg": l.point.longitude_deg,
+            "descent_time_s": l.descent_time_s,
+            "drift_m": l.drift_m,
+            "ground_rate_mps": l.ground_rate_mps,
+        })
+    });
+    let actual = landing.map(|l| {
+        serde_json::json!({
+            "latitude_deg": l.latitude_deg,
+            "longitude_deg": l.longitude_deg,
+            "time_s": l.time_s,
+            "descent_time_s": l.time_s - termination.time_s,
+            "descent_rate_mps": l.descent_rate_mps,
+        })
+    });
+    let error_m = match (termination.predicted_landing, landing) {
+        (Some(p), Some(l)) => Some(balloon_flight::fence::distance_m(
+            p.point,
+            balloon_flight::fence::LatLon {
+                latitude_deg: l.latitude_deg,
+                longitude_deg: l.longitude_deg,
+            },
+        )),
+        _ => None,
+    };
+    serde_json::json!({
+        "cause": termination.cause.to_string(),
+        "time_s": termination.time_s,
+        "altitude_m": termination.altitude_m,
+        "position": termination.position.map(|p| serde_json::json!({
+            "latitude_deg": p.latitude_deg,
+            "longitude_deg": p.longitude_deg,
+        })),
+        "predicted_landing": predicted,
+        "actual_landing": actual,
+        "prediction_error_m": error_m,
+    })
+}
+
+/// [`run_in_process`] with a geofence (fence items, [`balloon_flight::fence`]) installed
+/// before the start; its breach action is [`RunOptions::fence_action`].
+pub fn run_in_process_fenced(
+    cfg: &Config,
+    items: Vec<MissionItem>,
+    fence: Vec<MissionItem>,
+    mission_name: &str,
+    opts: &RunOptions,
+) -> Result<Run, balloon_flight::autopilot::Refusal> {
     let started = Instant::now();
     let mut sim = Simulator::new(cfg);
     let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
     let params = VehicleParams::from_description(&cfg.vehicle());
     let settings = Settings {
         controller: opts.controller,
+        fence_action: opts.fence_action,
         ..Settings::default()
     };
     let mut ap = Autopilot::new(params, settings);
+    ap.replace_fence(fence)
+        .map_err(|e| balloon_flight::autopilot::Refusal::Mission(e.to_string()))?;
     ap.set_mission(items)?;
     ap.arm(true)?;
     ap.start_mission()?;
@@ -301,6 +374,9 @@ pub fn run_in_process(
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
             sim.release();
+        }
+        if cmd.cut && sim.cut_down().is_none() {
+            sim.cut();
         }
         sim.set_actuators(Actuators {
             blower_cmd_kgs: cmd.blower_cmd_kgs,
@@ -322,6 +398,20 @@ pub fn run_in_process(
         if done || sim.time_s() >= opts.max_time_s {
             break;
         }
+        if let Some(l) = sim.landing() {
+            events.push(format!(
+                "t={:.1} s: pod landed at {:.6}, {:.6} ({:.1} m/s)",
+                l.time_s, l.latitude_deg, l.longitude_deg, l.descent_rate_mps
+            ));
+            if !step.is_multiple_of(sample_every) {
+                row.clear();
+                row.push(out.time_s);
+                row.extend_from_slice(&truth_values(&out));
+                row.extend_from_slice(&autopilot_values(&ap, readings.dp_pa));
+                let _ = series.push_row(&row);
+            }
+            break;
+        }
         if sim.step() == Phase::Burst {
             events.push(format!(
                 "t={:.1} s: envelope burst (dp above {} Pa)",
@@ -339,6 +429,12 @@ pub fn run_in_process(
     summary.sim_time_s = sim.time_s();
     summary.events = events;
     summary.wall_time_s = started.elapsed().as_secs_f64();
+    if let Some(t) = ap.termination() {
+        summary.extra.insert(
+            "termination".into(),
+            termination_summary(t, sim.landing().as_ref()),
+        );
+    }
     summary.extra.insert(
         "speedup".into(),
         serde_json::json!(summary.sim_time_s / summary.wall_time_s.max(1e-9)),

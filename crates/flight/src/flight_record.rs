@@ -32,10 +32,15 @@ pub const AUTOPILOT_COLUMNS: &[(&str, &str)] = &[
     ("protection", "code"),
     ("mission_seq", "n"),
     ("mission_state", "code"),
+    // Flight termination (appended last, so the columns before keep their places): 1 from
+    // the cut on, and the landing point predicted at the cut (NaN before, or without a fix).
+    ("terminated", "bool"),
+    ("predicted_landing_lat", "deg"),
+    ("predicted_landing_lon", "deg"),
 ];
 
 /// Number of [`AUTOPILOT_COLUMNS`].
-pub const AUTOPILOT_COLUMN_COUNT: usize = 15;
+pub const AUTOPILOT_COLUMN_COUNT: usize = 18;
 const _: () = assert!(AUTOPILOT_COLUMNS.len() == AUTOPILOT_COLUMN_COUNT);
 
 /// `protection` column: 0 none, 1 clamped, 2 hold, 3 deflate, 4 empty, 5 invalid input.
@@ -85,5 +90,14 @@ pub fn autopilot_values(ap: &Autopilot, dp_measured_pa: f64) -> [f64; AUTOPILOT_
         protection_code(ap.protection_action()),
         f64::from(ap.mission_current()),
         mission_state_code(ap.mission_state()),
+        if ap.is_terminated() { 1.0 } else { 0.0 },
+        predicted(ap).map_or(f64::NAN, |p| p.latitude_deg),
+        predicted(ap).map_or(f64::NAN, |p| p.longitude_deg),
     ]
+}
+
+fn predicted(ap: &Autopilot) -> Option<crate::fence::LatLon> {
+    ap.termination()
+        .and_then(|t| t.predicted_landing)
+        .map(|l| l.point)
 }
