@@ -91,7 +91,10 @@ mod tests {
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 4, "{text}");
         assert!(lines[0].starts_with("time_s,target_altitude_m,est_altitude_m,"));
-        assert!(lines[0].ends_with(",mission_seq_n,mission_state_code"));
+        assert!(lines[0].ends_with(
+            ",mission_seq_n,mission_state_code,terminated_bool,predicted_landing_lat_deg,\
+             predicted_landing_lon_deg"
+        ));
         let row: Vec<&str> = lines[2].split(',').collect();
         assert_eq!(row.len(), 1 + AUTOPILOT_COLUMN_COUNT);
         assert_eq!(row[0], "1.0");

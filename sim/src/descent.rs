@@ -70,7 +70,8 @@ impl PointMass {
         let a = atm.at(altitude_m);
         let rel = v - wind;
         let drag = -0.5 * a.density_kgm3 * self.drag_area_m2 * rel.norm() * rel;
-        let lift_n = (a.density_kgm3 * self.volume_at(a.pressure_pa) - self.mass_kg) * a.gravity_mps2;
+        let lift_n =
+            (a.density_kgm3 * self.volume_at(a.pressure_pa) - self.mass_kg) * a.gravity_mps2;
         // NED: up is -z.
         (drag + Vector3::new(0.0, 0.0, -lift_n)) / self.inertial_mass_kg
     }
@@ -157,17 +158,22 @@ mod tests {
         for from_m in [1_000.0, 10_000.0, 20_000.0] {
             let p = fall(from_m + 300.0);
             let a = atm.at(p.altitude_m());
-            let v_t = (2.0 * d.mass_kg * a.gravity_mps2 / (a.density_kgm3 * d.descent_drag_area_m2()))
-                .sqrt();
+            let v_t = (2.0 * d.mass_kg * a.gravity_mps2
+                / (a.density_kgm3 * d.descent_drag_area_m2()))
+            .sqrt();
             let v = p.velocity_ned_mps.z;
             // The rate lags the slowly changing terminal rate by a fraction of a percent.
-            assert!((v / v_t - 1.0).abs() < 0.01, "at {}: {v} vs {v_t}", p.altitude_m());
+            assert!(
+                (v / v_t - 1.0).abs() < 0.01,
+                "at {}: {v} vs {v_t}",
+                p.altitude_m()
+            );
             assert!(p.velocity_ned_mps.xy().norm() < 1e-9);
         }
         // At sea level the defaults land a 30 kg pod at about 5.5 m/s.
         let a = atm.at(0.0);
-        let v0 = (2.0 * d.mass_kg * a.gravity_mps2 / (a.density_kgm3 * d.descent_drag_area_m2()))
-            .sqrt();
+        let v0 =
+            (2.0 * d.mass_kg * a.gravity_mps2 / (a.density_kgm3 * d.descent_drag_area_m2())).sqrt();
         assert!((5.0..6.0).contains(&v0), "{v0}");
     }
 

@@ -19,7 +19,12 @@ const EARTH_MEAN_RADIUS_M: f64 = 6_371_008.8;
 /// launch point `origin_lat_deg`, `origin_lon_deg` (local tangent plane, mean Earth radius;
 /// the longitude wrapped to [-180, 180)). The sensor model's GNSS position and the landing
 /// point of a cut-down both use it.
-pub fn lat_lon_deg(origin_lat_deg: f64, origin_lon_deg: f64, north_m: f64, east_m: f64) -> (f64, f64) {
+pub fn lat_lon_deg(
+    origin_lat_deg: f64,
+    origin_lon_deg: f64,
+    north_m: f64,
+    east_m: f64,
+) -> (f64, f64) {
     let lat = origin_lat_deg + (north_m / EARTH_MEAN_RADIUS_M).to_degrees();
     // Wrapped to [-180, 180): a long drift east must not run off the end of degE7.
     let lon = (origin_lon_deg

@@ -70,7 +70,8 @@ impl Simulator {
         let out = self.outputs();
         let cfg = &self.model.cfg;
         let v_gas = out.helium_volume_m3 + out.ballonet_volume_m3;
-        let balloon_mass = cfg.envelope.structure_mass_kg + out.helium_mass_kg + out.ballonet_air_kg;
+        let balloon_mass =
+            cfg.envelope.structure_mass_kg + out.helium_mass_kg + out.ballonet_air_kg;
         let sphere_area =
             std::f64::consts::PI * (3.0 * v_gas / (4.0 * std::f64::consts::PI)).cbrt().powi(2);
         let velocity = Vector3::from(out.velocity_ned_mps);

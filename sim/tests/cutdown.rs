@@ -51,7 +51,10 @@ fn the_pod_lands_under_its_parachute_downwind_at_the_drag_limited_rate() {
     assert_eq!(sim.state.phase, Phase::Descending);
     let start = sim.outputs();
     let pod_start_m = start.altitude_m;
-    assert!(pod_start_m < before.altitude_m, "the sensors are on the pod, below");
+    assert!(
+        pod_start_m < before.altitude_m,
+        "the sensors are on the pod, below"
+    );
     assert_eq!((start.dp_pa, start.cable_tension_n), (0.0, 0.0));
     let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
     let mut max_rate: f64 = 0.0;
@@ -72,10 +75,16 @@ fn the_pod_lands_under_its_parachute_downwind_at_the_drag_limited_rate() {
     let dn = l.north_m - start.position_ned_m[0];
     let de = l.east_m - start.position_ned_m[1];
     assert!((de / e - 1.0).abs() < 0.05, "east drift {de} vs {e}");
-    assert!((dn - n).abs() < 0.05 * n.abs() + 50.0, "north drift {dn} vs {n}");
+    assert!(
+        (dn - n).abs() < 0.05 * n.abs() + 50.0,
+        "north drift {dn} vs {n}"
+    );
     // The touchdown rate is the sea-level terminal rate of the defaults (~5.5 m/s).
     assert!((5.0..6.0).contains(&l.descent_rate_mps), "{l:?}");
-    assert!(max_rate > 10.0, "faster in the thin air up high: {max_rate}");
+    assert!(
+        max_rate > 10.0,
+        "faster in the thin air up high: {max_rate}"
+    );
     // The landing point is the sensor model's position of the landing.
     let (lat, lon) = balloon_sim::sensors::lat_lon_deg(
         cfg.launch.latitude_deg,
@@ -86,7 +95,11 @@ fn the_pod_lands_under_its_parachute_downwind_at_the_drag_limited_rate() {
     assert_eq!((lat, lon), (l.latitude_deg, l.longitude_deg));
     // The freed balloon, 30 kg lighter, rose above where it was cut.
     let b = sim.cut_down().unwrap().balloon;
-    assert!(b.altitude_m() > before.altitude_m + 300.0, "{}", b.altitude_m());
+    assert!(
+        b.altitude_m() > before.altitude_m + 300.0,
+        "{}",
+        b.altitude_m()
+    );
     // Nothing releases a landed pod again.
     sim.release();
     sim.step();

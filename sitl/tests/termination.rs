@@ -75,15 +75,26 @@ fn a_fence_breach_with_gf_action_4_ends_in_a_parachute_landing_near_the_predicti
     let actual = ll(&t["actual_landing"]);
     let error_m = distance_m(predicted, actual);
     assert_eq!(t["prediction_error_m"].as_f64(), Some(error_m));
-    assert!(error_m < LANDING_BOUND_M, "landing {error_m:.0} m from the prediction");
+    assert!(
+        error_m < LANDING_BOUND_M,
+        "landing {error_m:.0} m from the prediction"
+    );
     // The pod drifted downwind (east) from the cut, on the ground at a parachute's rate.
     assert!(actual.longitude_deg > cut.longitude_deg);
     let rate = t["actual_landing"]["descent_rate_mps"].as_f64().unwrap();
     assert!((4.5..6.5).contains(&rate), "{rate}");
     // The run ended at the landing, with the events the operator saw.
     let landed_at = t["actual_landing"]["time_s"].as_f64().unwrap();
-    assert!((s.sim_time_s - landed_at).abs() < 0.2, "{} vs {landed_at}", s.sim_time_s);
-    assert!(s.events.iter().any(|e| e.contains("Flight termination (geofence breach")));
+    assert!(
+        (s.sim_time_s - landed_at).abs() < 0.2,
+        "{} vs {landed_at}",
+        s.sim_time_s
+    );
+    assert!(
+        s.events
+            .iter()
+            .any(|e| e.contains("Flight termination (geofence breach"))
+    );
     assert!(s.events.iter().any(|e| e.contains("Predicted landing")));
     assert!(s.events.iter().any(|e| e.contains("pod landed at")));
     // The time series: the termination flag and the predicted point from the cut on; the

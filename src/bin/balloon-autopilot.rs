@@ -153,9 +153,14 @@ async fn run(cli: Cli) -> Result<()> {
     let (vehicle, params, mut ap) = autopilot(cli.config.as_deref(), cli.params.as_deref())?;
     let mut warnings = Vec::new();
     if let Some(m) = &cli.mission {
-        let items = balloon_flight::mission::load_file(m).map_err(|e| usage_of(&e))?;
-        ap.set_mission(items)
+        let file = balloon_flight::mission::read_file(m).map_err(|e| usage_of(&e))?;
+        ap.set_mission(file.items)
             .map_err(|e| usage(format!("{}: {e}", m.display())))?;
+        // A `.plan`'s geoFence; a WPL file has none (and then the stored fence, if any, stays).
+        if !file.fence.is_empty() {
+            ap.replace_fence(file.fence)
+                .map_err(|e| usage(format!("{}: geoFence: {e}", m.display())))?;
+        }
         if let Some(path) = &cli.mission_store {
             let mission = StoredMission {
                 items: ap.mission_items().to_vec(),
@@ -190,6 +195,35 @@ async fn run(cli: Cli) -> Result<()> {
                 }
             }
             Err(e) => warnings.push(format!("{e}: ignored, no mission")),
+        }
+    }
+    if let Some(path) = cli.mission_store.as_deref().map(store::fence_path) {
+        if ap.fence_items().is_empty() {
+            match store::load(&path) {
+                Ok(Some(stored)) if !stored.items.is_empty() => {
+                    let n = stored.items.len();
+                    match ap.replace_fence(stored.items) {
+                        Ok(()) => eprintln!(
+                            "balloon-autopilot: geofence of {n} items restored from {}",
+                            path.display()
+                        ),
+                        Err(e) => warnings.push(format!(
+                            "geofence store {}: {e}: ignored, no geofence",
+                            path.display()
+                        )),
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => warnings.push(format!("{e}: ignored, no geofence")),
+            }
+        } else {
+            let fence = StoredMission {
+                items: ap.fence_items().to_vec(),
+                current: 0,
+            };
+            if let Err(e) = store::save(&path, &fence) {
+                warnings.push(format!("{e}: the geofence will not survive a restart"));
+            }
         }
     }
     let cfg = ServerConfig {

@@ -17,6 +17,7 @@
 //! | `MISSION_START` | | core |
 //! | `DO_SET_MISSION_CURRENT` | p1 item, p2 reset | the mission protocol's |
 //! | `USER_1` | p1 blower flow kg/s (MANUAL only) | core |
+//! | `DO_FLIGHTTERMINATION` | p1 > 0.5 terminates: the pod is cut away ([`Autopilot::terminate`]; again when terminated: ACCEPTED, nothing changes) | ACCEPTED; p1 <= 0.5 or NaN: FAILED, nothing happens (the spec's answer; it is how a ground station probes for support) |
 //! | `REQUEST_MESSAGE` | p1 message id (p2 mode index for `AVAILABLE_MODES`) | TEMPORARILY_REJECTED with nothing to report yet, UNSUPPORTED for a message the vehicle does not produce |
 //! | `REQUEST_AUTOPILOT_CAPABILITIES`, `GET_HOME_POSITION` | | ACCEPTED and the message |
 //! | `SET_MESSAGE_INTERVAL` | p1 message id, p2 interval us (-1 off, 0 default) | DENIED for a non-finite interval, UNSUPPORTED for a message the vehicle does not produce |
@@ -43,7 +44,7 @@ use super::dialect::*;
 use super::modes;
 use super::statustext::StatusSeverity;
 use super::streams::{self, Availability};
-use balloon_flight::autopilot::{Autopilot, FlightMode, Refusal};
+use balloon_flight::autopilot::{Autopilot, FlightMode, Refusal, TerminationCause};
 use balloon_flight::mission::frame::to_amsl_m;
 use balloon_flight::mission::item::frame;
 use mavlink::MessageData;
@@ -113,6 +114,8 @@ pub enum CoreRequest {
     ManualBlower {
         flow_kgs: f64,
     },
+    /// Flight termination by the operator (never refused; idempotent).
+    Terminate,
 }
 
 impl CoreRequest {
@@ -130,6 +133,10 @@ impl CoreRequest {
             Self::SetMode(mode) => ap.set_mode(mode),
             Self::StartMission => ap.start_mission(),
             Self::ManualBlower { flow_kgs } => ap.manual_blower(flow_kgs),
+            Self::Terminate => {
+                ap.terminate(TerminationCause::Command);
+                Ok(())
+            }
         }
     }
 }
@@ -252,6 +259,9 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
             None => done(MavResult::MAV_RESULT_FAILED, Vec::new()),
         },
         MavCmd::MAV_CMD_MISSION_START => core(CoreRequest::StartMission),
+        // `p[0] > 0.5` is false for NaN: a NaN does not terminate.
+        MavCmd::MAV_CMD_DO_FLIGHTTERMINATION if p[0] > 0.5 => core(CoreRequest::Terminate),
+        MavCmd::MAV_CMD_DO_FLIGHTTERMINATION => done(MavResult::MAV_RESULT_FAILED, Vec::new()),
         MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => Decision::SetMissionCurrent {
             seq_param: p[0],
             reset_param: p[1],
@@ -1138,5 +1148,43 @@ mod tests {
         }
         // Not a command: not this room's to filter.
         assert!(for_us(&MavMessage::HEARTBEAT(Default::default()), us));
+    }
+
+    // ---- DO_FLIGHTTERMINATION ----
+    #[test]
+    fn flight_termination_needs_param1_above_one_half_and_then_refuses_to_fly() {
+        let c = MavCmd::MAV_CMD_DO_FLIGHTTERMINATION;
+        let mut ap = autopilot();
+        run(
+            &mut ap,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            p12(1.0, 0.0),
+            None,
+        );
+        for p1 in [0.0, 0.5, -1.0, NAN] {
+            let (r, _) = run(&mut ap, c, p12(p1, 0.0), None);
+            assert_eq!(r, MavResult::MAV_RESULT_FAILED, "{p1}");
+            assert!(!ap.is_terminated());
+        }
+        let (r, _) = run(&mut ap, c, p12(1.0, 0.0), None);
+        assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+        assert!(ap.is_terminated() && ap.command().cut);
+        // A resend (MAVSDK resends without confirmation++) is accepted again, no change.
+        let (r, _) = run(&mut ap, c, p12(1.0, 0.0), None);
+        assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+        let (r, notes) = run(&mut ap, MavCmd::MAV_CMD_NAV_TAKEOFF, p7(15_000.0), None);
+        assert_eq!(r, MavResult::MAV_RESULT_DENIED);
+        assert!(notes_say(&notes, "flight terminated"), "{notes:?}");
+        let (r, _) = run(
+            &mut ap,
+            MavCmd::MAV_CMD_DO_CHANGE_ALTITUDE,
+            p12(12_000.0, 0.0),
+            None,
+        );
+        assert_eq!(r, MavResult::MAV_RESULT_DENIED);
+    }
+
+    fn notes_say(effects: &[Effect], what: &str) -> bool {
+        notices(effects).iter().any(|(_, t)| t.contains(what))
     }
 }

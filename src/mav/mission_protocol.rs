@@ -3,7 +3,9 @@
 //! passes wall-clock time in seconds and calls [`MissionProtocol::tick`] periodically for the
 //! timeouts. The vehicle's mission is reached through [`MissionHost`] (the autopilot core).
 //!
-//! What it does, for `mission_type` MISSION:
+//! What it does, for `mission_type` MISSION and FENCE (one state machine for both: every
+//! upload, download and clear below is the same for the geofence, with the fence's own items,
+//! checks and store; [`List`] says which list a transfer is about):
 //! - **Upload** (GCS `MISSION_COUNT`, then the vehicle requests every item with
 //!   `MISSION_REQUEST_INT` in order, then `MISSION_ACK`). Every item is checked as it arrives
 //!   ([`MissionHost::check_item`]), the whole list once complete
@@ -34,10 +36,18 @@
 //! - **Store before ack**: a change of the mission ([`Output::MissionChanged`]) always comes
 //!   before the `MISSION_ACK` that accepts it, so a caller that carries out outputs in order
 //!   has written the mission store when the ground station hears "accepted".
-//! - Fence and rally types: downloads are empty (`MISSION_COUNT` 0), uploads of items are
-//!   `MAV_MISSION_UNSUPPORTED` (a balloon cannot steer to stay inside a fence), empty uploads
-//!   and clears are accepted. QGroundControl only asks for them when the vehicle advertises
-//!   the FENCE/RALLY capabilities, which this one does not.
+//! - Fence (`MAV_MISSION_TYPE_FENCE`): the items are the geofence's
+//!   (`balloon_flight::fence`: 5001-5004; a return point 5000 is `MAV_MISSION_UNSUPPORTED`),
+//!   each checked as it arrives ([`MissionHost::check_fence_item`]) and the whole fence once
+//!   complete ([`MissionHost::replace_fence`]: vertex counts, closed polygons), with the
+//!   `MAV_MISSION_RESULT` of the problem and a STATUSTEXT naming the fence item; a change is
+//!   [`Output::FenceChanged`] (persist the fence store) before its ack. Fence items have no
+//!   current item (`current` 0). `MISSION_CLEAR_ALL` with ALL clears the mission and the fence.
+//!   The vehicle advertises `MAV_PROTOCOL_CAPABILITY_MISSION_FENCE`.
+//! - Rally points: downloads are empty (`MISSION_COUNT` 0), uploads of items are
+//!   `MAV_MISSION_UNSUPPORTED` (a balloon cannot fly to a rally point), empty uploads and
+//!   clears are accepted. QGroundControl only asks for them when the vehicle advertises the
+//!   RALLY capability, which this one does not.
 //! - Partial lists (`MISSION_WRITE_PARTIAL_LIST`, `MISSION_REQUEST_PARTIAL_LIST`, which
 //!   MAVProxy's `wp move`/`wp changealt` use) are `MAV_MISSION_UNSUPPORTED`: upload the whole
 //!   mission instead.
@@ -62,6 +72,7 @@ use super::dialect::{
 };
 use super::statustext::StatusSeverity;
 use balloon_flight::autopilot::Autopilot;
+use balloon_flight::fence::{FenceError, validate_fence_item};
 use balloon_flight::mission::item::{MissionItem, has_location};
 use balloon_flight::mission::validate::mav_mission_result as result;
 use balloon_flight::mission::{MissionError, validate_item};
@@ -90,6 +101,64 @@ pub mod mission_type {
     pub const FENCE: u8 = 1;
     pub const RALLY: u8 = 2;
     pub const ALL: u8 = 255;
+}
+
+/// The lists the protocol transfers: the mission and the geofence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum List {
+    Mission,
+    Fence,
+}
+
+impl List {
+    /// The list of a `mission_type`; `None` for rally points and unknown types.
+    pub fn of(mission_type: u8) -> Option<Self> {
+        match mission_type {
+            mission_type::MISSION => Some(Self::Mission),
+            mission_type::FENCE => Some(Self::Fence),
+            _ => None,
+        }
+    }
+
+    pub fn mission_type(self) -> u8 {
+        match self {
+            Self::Mission => mission_type::MISSION,
+            Self::Fence => mission_type::FENCE,
+        }
+    }
+
+    /// The word for it in the operator's messages.
+    fn noun(self) -> &'static str {
+        match self {
+            Self::Mission => "mission",
+            Self::Fence => "fence",
+        }
+    }
+}
+
+/// Why a list or one of its items was refused: the `MAV_MISSION_RESULT` and the reason.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refused {
+    pub code: u8,
+    pub text: String,
+}
+
+impl From<&MissionError> for Refused {
+    fn from(e: &MissionError) -> Self {
+        Self {
+            code: e.to_mav_mission_result(),
+            text: e.to_string(),
+        }
+    }
+}
+
+impl From<&FenceError> for Refused {
+    fn from(e: &FenceError) -> Self {
+        Self {
+            code: e.mav_mission_result,
+            text: e.to_string(),
+        }
+    }
 }
 
 /// Who a request came from and where replies go. `R` is the caller's route (for the vehicle:
@@ -313,6 +382,8 @@ pub enum Output<R> {
     MissionCurrent,
     /// The vehicle's mission was replaced or cleared: persist it.
     MissionChanged,
+    /// The vehicle's geofence was replaced or cleared: persist it.
+    FenceChanged,
     /// Tell the operator (STATUSTEXT).
     Notice {
         severity: StatusSeverity,
@@ -337,6 +408,88 @@ pub trait MissionHost {
     fn replace_mission(&mut self, items: Vec<MissionItem>) -> Result<(), MissionError>;
     fn clear_mission(&mut self);
     fn set_mission_current(&mut self, seq: u16) -> Result<(), String>;
+    /// The geofence in force, as fence items. A host without a fence has none.
+    fn fence_items(&self) -> &[MissionItem] {
+        &[]
+    }
+    /// Check fence item `index` on its own. A host without a fence refuses every item.
+    fn check_fence_item(&self, index: usize, _item: &MissionItem) -> Result<(), Refused> {
+        Err(Refused {
+            code: result::UNSUPPORTED,
+            text: format!("fence item {index}: this vehicle has no geofence"),
+        })
+    }
+    /// Replace the geofence with a complete upload if it is valid (empty: clear it).
+    fn replace_fence(&mut self, items: Vec<MissionItem>) -> Result<(), Refused> {
+        if items.is_empty() {
+            Ok(())
+        } else {
+            Err(Refused {
+                code: result::UNSUPPORTED,
+                text: "this vehicle has no geofence".into(),
+            })
+        }
+    }
+}
+
+/// The items of `list`.
+fn list_items<H: MissionHost>(host: &H, list: List) -> &[MissionItem] {
+    match list {
+        List::Mission => host.mission_items(),
+        List::Fence => host.fence_items(),
+    }
+}
+
+/// The item a download marks `current`: the mission's current item; none in a fence.
+fn list_current<H: MissionHost>(host: &H, list: List) -> Option<u16> {
+    match list {
+        List::Mission => Some(host.mission_current()),
+        List::Fence => None,
+    }
+}
+
+fn check_list_item<H: MissionHost>(
+    host: &H,
+    list: List,
+    index: usize,
+    item: &MissionItem,
+    count: usize,
+) -> Result<(), Refused> {
+    match list {
+        List::Mission => host
+            .check_item(index, item, count)
+            .map_err(|e| Refused::from(&e)),
+        List::Fence => host.check_fence_item(index, item),
+    }
+}
+
+fn replace_list<H: MissionHost>(
+    host: &mut H,
+    list: List,
+    items: Vec<MissionItem>,
+) -> Result<(), Refused> {
+    match list {
+        List::Mission => host.replace_mission(items).map_err(|e| Refused::from(&e)),
+        List::Fence => host.replace_fence(items),
+    }
+}
+
+fn clear_list<H: MissionHost>(host: &mut H, list: List) {
+    match list {
+        List::Mission => host.clear_mission(),
+        List::Fence => {
+            // Clearing cannot fail: an empty fence is valid.
+            let _ = host.replace_fence(Vec::new());
+        }
+    }
+}
+
+/// The output that persists `list`.
+fn changed<R>(list: List) -> Output<R> {
+    match list {
+        List::Mission => Output::MissionChanged,
+        List::Fence => Output::FenceChanged,
+    }
 }
 
 impl MissionHost for Autopilot {
@@ -362,6 +515,15 @@ impl MissionHost for Autopilot {
     }
     fn set_mission_current(&mut self, seq: u16) -> Result<(), String> {
         Autopilot::set_mission_current(self, seq).map_err(|e| e.to_string())
+    }
+    fn fence_items(&self) -> &[MissionItem] {
+        Autopilot::fence_items(self)
+    }
+    fn check_fence_item(&self, index: usize, item: &MissionItem) -> Result<(), Refused> {
+        validate_fence_item(index, item).map_err(|e| Refused::from(&e))
+    }
+    fn replace_fence(&mut self, items: Vec<MissionItem>) -> Result<(), Refused> {
+        Autopilot::replace_fence(self, items).map_err(|e| Refused::from(&e))
     }
 }
 
@@ -392,6 +554,7 @@ pub fn mission_id(items: &[MissionItem]) -> u32 {
 
 #[derive(Debug, Clone)]
 struct Upload<R> {
+    list: List,
     partner: Peer<R>,
     count: u16,
     items: Vec<MissionItem>,
@@ -404,6 +567,7 @@ struct Upload<R> {
 /// The last upload that ended with our ack, to repeat the ack if the partner resends.
 #[derive(Debug, Clone)]
 struct Finished<R> {
+    list: List,
     partner: Peer<R>,
     last_seq: u16,
     result: u8,
@@ -413,9 +577,10 @@ struct Finished<R> {
 
 #[derive(Debug, Clone)]
 struct Download<R> {
+    list: List,
     partner: Peer<R>,
     items: Vec<MissionItem>,
-    current: u16,
+    current: Option<u16>,
     last_s: f64,
 }
 
@@ -599,26 +764,32 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 let seq = up.items.len();
                 let count = up.count;
                 let partner = up.partner.clone();
+                let list = up.list;
                 self.upload = None;
                 ack(
                     &mut out,
                     partner,
                     result::OPERATION_CANCELLED,
-                    mission_type::MISSION,
+                    list.mission_type(),
                     0,
                 );
+                let noun = list.noun();
                 notice(
                     &mut out,
                     StatusSeverity::Warning,
                     format!(
-                        "mission upload timed out waiting for item {seq} of {count} \
-                         ({MAX_RETRIES} re-requests); the previous mission stays"
+                        "{noun} upload timed out waiting for item {seq} of {count} \
+                         ({MAX_RETRIES} re-requests); the previous {noun} stays"
                     ),
                 );
             } else {
                 up.retries += 1;
                 up.requested_at_s = now_s;
-                out.push(request_item(up.partner.clone(), up.items.len() as u16));
+                out.push(request_item(
+                    up.partner.clone(),
+                    up.items.len() as u16,
+                    up.list,
+                ));
             }
         }
         self.downloads
@@ -642,9 +813,9 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         host: &mut H,
         out: &mut Vec<Output<R>>,
     ) {
-        match mission_type {
-            mission_type::MISSION => {}
-            mission_type::FENCE | mission_type::RALLY => {
+        let list = match (List::of(mission_type), mission_type) {
+            (Some(list), _) => list,
+            (None, mission_type::RALLY) => {
                 if count == 0 {
                     ack(out, from, result::ACCEPTED, mission_type, 0);
                 } else {
@@ -652,31 +823,32 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                     notice(
                         out,
                         StatusSeverity::Warning,
-                        "geofence and rally points refused: a balloon cannot steer horizontally",
+                        "rally points refused: a balloon cannot steer horizontally",
                     );
                 }
                 return;
             }
-            other => {
+            (None, other) => {
                 ack(out, from, result::UNSUPPORTED, other, 0);
                 return;
             }
-        }
-        if self.busy_for(&from, "mission upload", Some(mission_type), out) {
+        };
+        let noun = list.noun();
+        if self.busy_for(&from, &format!("{noun} upload"), Some(mission_type), out) {
             return;
         }
         if self.upload.take().is_some() {
             notice(
                 out,
                 StatusSeverity::Notice,
-                "mission upload restarted by a new MISSION_COUNT",
+                format!("{noun} upload restarted by a new MISSION_COUNT"),
             );
         }
         self.finished = None;
         if count == 0 {
-            host.clear_mission();
-            // Stored before it is acknowledged: an ack promises the mission survives a crash.
-            out.push(Output::MissionChanged);
+            clear_list(host, list);
+            // Stored before it is acknowledged: an ack promises the list survives a crash.
+            out.push(changed(list));
             ack(out, from, result::ACCEPTED, mission_type, 0);
             return;
         }
@@ -686,14 +858,15 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 out,
                 StatusSeverity::Warning,
                 format!(
-                    "mission of {count} items refused: at most {MAX_MISSION_ITEMS}; \
-                     the previous mission stays"
+                    "{noun} of {count} items refused: at most {MAX_MISSION_ITEMS}; \
+                     the previous {noun} stays"
                 ),
             );
             return;
         }
-        out.push(request_item(from.clone(), 0));
+        out.push(request_item(from.clone(), 0, list));
         self.upload = Some(Upload {
+            list,
             partner: from,
             count,
             items: Vec::with_capacity(usize::from(count)),
@@ -711,13 +884,15 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         host: &mut H,
         out: &mut Vec<Output<R>>,
     ) {
-        if mission_type != mission_type::MISSION {
+        let Some(list) = List::of(mission_type) else {
             ack(out, from, result::UNSUPPORTED, mission_type, 0);
             return;
-        }
+        };
+        let noun = list.noun();
         let Some(up) = self.upload.as_mut() else {
             // No upload: if our final ack was lost, the partner resends its last item.
             if let Some(f) = &self.finished
+                && f.list == list
                 && f.partner == from
                 && f.last_seq == item.seq
                 && now_s - f.at_s <= FINAL_ACK_MEMORY_S
@@ -726,7 +901,7 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
             }
             return;
         };
-        if up.partner != from {
+        if up.partner != from || up.list != list {
             ack(out, from, result::DENIED, mission_type, 0);
             return;
         }
@@ -739,8 +914,8 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 out,
                 StatusSeverity::Warning,
                 format!(
-                    "mission upload refused: item seq {} but MISSION_COUNT said {count} items; \
-                     the previous mission stays",
+                    "{noun} upload refused: item seq {} but MISSION_COUNT said {count} items; \
+                     the previous {noun} stays",
                     item.seq
                 ),
             );
@@ -758,20 +933,26 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                     out,
                     StatusSeverity::Warning,
                     format!(
-                        "mission upload refused: items keep arriving out of order (got {}, \
-                         expected {expected}); the previous mission stays",
+                        "{noun} upload refused: items keep arriving out of order (got {}, \
+                         expected {expected}); the previous {noun} stays",
                         item.seq
                     ),
                 );
             } else {
                 up.requested_at_s = now_s;
-                out.push(request_item(from, expected));
+                out.push(request_item(from, expected, list));
             }
             return;
         }
-        if let Err(e) = host.check_item(usize::from(item.seq), &item, usize::from(up.count)) {
+        if let Err(e) = check_list_item(
+            host,
+            list,
+            usize::from(item.seq),
+            &item,
+            usize::from(up.count),
+        ) {
             self.upload = None;
-            refuse(out, from, &e);
+            refuse(out, from, list, &e);
             return;
         }
         up.items.push(item);
@@ -779,35 +960,36 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         up.requested_at_s = now_s;
         if up.items.len() < usize::from(up.count) {
             let next = up.items.len() as u16;
-            out.push(request_item(from, next));
+            out.push(request_item(from, next, list));
             return;
         }
         let Some(up) = self.upload.take() else {
             return;
         };
         let n = up.items.len();
-        let (code, opaque_id) = match host.replace_mission(up.items) {
+        let (code, opaque_id) = match replace_list(host, list, up.items) {
             Ok(()) => {
-                let id = mission_id(host.mission_items());
-                // Stored before it is acknowledged: an ack promises the mission survives a
-                // crash (if the store cannot be written the vehicle flies the mission anyway
-                // and says so; the caller's MissionChanged handling sends that notice).
-                out.push(Output::MissionChanged);
+                let id = mission_id(list_items(host, list));
+                // Stored before it is acknowledged: an ack promises the list survives a
+                // crash (if the store cannot be written the vehicle flies it anyway and says
+                // so; the caller's MissionChanged / FenceChanged handling sends that notice).
+                out.push(changed(list));
                 ack(out, from.clone(), result::ACCEPTED, mission_type, id);
                 notice(
                     out,
                     StatusSeverity::Info,
-                    format!("mission upload of {n} items complete"),
+                    format!("{noun} upload of {n} items complete"),
                 );
                 (result::ACCEPTED, id)
             }
             Err(e) => {
-                let code = e.to_mav_mission_result();
-                refuse(out, from.clone(), &e);
+                let code = e.code;
+                refuse(out, from.clone(), list, &e);
                 (code, 0)
             }
         };
         self.finished = Some(Finished {
+            list,
             partner: from,
             last_seq: up.count - 1,
             result: code,
@@ -824,32 +1006,34 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         host: &H,
         out: &mut Vec<Output<R>>,
     ) {
-        match mission_type {
-            mission_type::MISSION => {
-                let items = host.mission_items().to_vec();
+        match (List::of(mission_type), mission_type) {
+            (Some(list), _) => {
+                let items = list_items(host, list).to_vec();
                 let id = mission_id(&items);
                 out.push(Output::Reply {
                     to: from.clone(),
                     message: count_message(&from, items.len() as u16, mission_type, id),
                 });
-                self.downloads.retain(|d| d.partner != from);
+                self.downloads
+                    .retain(|d| d.partner != from || d.list != list);
                 if !items.is_empty() {
                     if self.downloads.len() >= MAX_DOWNLOADS {
                         self.downloads.remove(0);
                     }
                     self.downloads.push(Download {
+                        list,
                         partner: from,
                         items,
-                        current: host.mission_current(),
+                        current: list_current(host, list),
                         last_s: now_s,
                     });
                 }
             }
-            mission_type::FENCE | mission_type::RALLY => out.push(Output::Reply {
+            (None, mission_type::RALLY) => out.push(Output::Reply {
                 to: from.clone(),
                 message: count_message(&from, 0, mission_type, 0),
             }),
-            other => ack(out, from, result::UNSUPPORTED, other, 0),
+            (None, other) => ack(out, from, result::UNSUPPORTED, other, 0),
         }
     }
 
@@ -862,27 +1046,32 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         host: &H,
         out: &mut Vec<Output<R>>,
     ) {
-        if mission_type != mission_type::MISSION {
-            // Fence and rally lists are empty: there is no item to send.
+        let Some(list) = List::of(mission_type) else {
+            // The rally list is empty: there is no item to send.
             ack(out, from, result::INVALID_SEQUENCE, mission_type, 0);
             return;
-        }
-        let (items, current) = match self.downloads.iter_mut().find(|d| d.partner == from) {
+        };
+        let noun = list.noun();
+        let (items, current) = match self
+            .downloads
+            .iter_mut()
+            .find(|d| d.partner == from && d.list == list)
+        {
             Some(d) => {
                 d.last_s = now_s;
                 (&d.items[..], d.current)
             }
-            None => (host.mission_items(), host.mission_current()),
+            None => (list_items(host, list), list_current(host, list)),
         };
         match items.get(usize::from(seq)) {
-            Some(item) => match item_message(&from, item, seq == current) {
+            Some(item) => match item_message(&from, item, Some(seq) == current, list) {
                 Some(message) => out.push(Output::Reply { to: from, message }),
                 None => {
                     ack(out, from, result::ERROR, mission_type, 0);
                     notice(
                         out,
                         StatusSeverity::Error,
-                        format!("mission item {seq} cannot be encoded in this dialect"),
+                        format!("{noun} item {seq} cannot be encoded in this dialect"),
                     );
                 }
             },
@@ -892,29 +1081,34 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
                 notice(
                     out,
                     StatusSeverity::Warning,
-                    format!("mission item {seq} requested: the mission has {n} items"),
+                    format!("{noun} item {seq} requested: the {noun} has {n} items"),
                 );
             }
         }
     }
 
     fn on_ack(&mut self, from: Peer<R>, code: u8, mission_type: u8, out: &mut Vec<Output<R>>) {
-        if mission_type == mission_type::MISSION
-            && self.upload.as_ref().is_some_and(|u| u.partner == from)
+        let list = List::of(mission_type);
+        if let Some(up) = self
+            .upload
+            .as_ref()
+            .filter(|u| u.partner == from && Some(u.list) == list)
         {
+            let noun = up.list.noun();
             self.upload = None;
             notice(
                 out,
                 StatusSeverity::Notice,
                 format!(
-                    "mission upload cancelled by the ground station (MISSION_ACK {code}); \
-                     the previous mission stays"
+                    "{noun} upload cancelled by the ground station (MISSION_ACK {code}); \
+                     the previous {noun} stays"
                 ),
             );
             return;
         }
         // The end of a download.
-        self.downloads.retain(|d| d.partner != from);
+        self.downloads
+            .retain(|d| d.partner != from || Some(d.list) != list);
     }
 
     fn on_clear_all<H: MissionHost>(
@@ -925,20 +1119,25 @@ impl<R: Clone + PartialEq> MissionProtocol<R> {
         out: &mut Vec<Output<R>>,
     ) {
         match mission_type {
-            mission_type::MISSION | mission_type::ALL => {
-                if self.busy_for(&from, "mission clear", Some(mission_type), out) {
+            mission_type::MISSION | mission_type::FENCE | mission_type::ALL => {
+                let lists: &[List] = match mission_type {
+                    mission_type::MISSION => &[List::Mission],
+                    mission_type::FENCE => &[List::Fence],
+                    _ => &[List::Mission, List::Fence],
+                };
+                if self.busy_for(&from, "clear", Some(mission_type), out) {
                     return;
                 }
                 // The uploading partner's own clear cancels its upload.
                 self.upload = None;
-                host.clear_mission();
                 self.finished = None;
-                out.push(Output::MissionChanged); // stored before it is acknowledged
+                for &list in lists {
+                    clear_list(host, list);
+                    out.push(changed(list)); // stored before it is acknowledged
+                }
                 ack(out, from, result::ACCEPTED, mission_type, 0);
             }
-            mission_type::FENCE | mission_type::RALLY => {
-                ack(out, from, result::ACCEPTED, mission_type, 0)
-            }
+            mission_type::RALLY => ack(out, from, result::ACCEPTED, mission_type, 0),
             other => ack(out, from, result::UNSUPPORTED, other, 0),
         }
     }
@@ -951,13 +1150,18 @@ fn notice<R>(out: &mut Vec<Output<R>>, severity: StatusSeverity, text: impl Into
     });
 }
 
-/// The ack refusing an upload for `e`, and the STATUSTEXT naming the item and the reason.
-fn refuse<R>(out: &mut Vec<Output<R>>, to: Peer<R>, e: &MissionError) {
-    ack(out, to, e.to_mav_mission_result(), mission_type::MISSION, 0);
+/// The ack refusing an upload of `list` for `e`, and the STATUSTEXT naming the item and the
+/// reason.
+fn refuse<R>(out: &mut Vec<Output<R>>, to: Peer<R>, list: List, e: &Refused) {
+    ack(out, to, e.code, list.mission_type(), 0);
+    let noun = list.noun();
     notice(
         out,
         StatusSeverity::Warning,
-        format!("mission upload refused: {e}; the previous mission stays"),
+        format!(
+            "{noun} upload refused: {}; the previous {noun} stays",
+            e.text
+        ),
     );
 }
 
@@ -976,12 +1180,12 @@ fn ack<R>(out: &mut Vec<Output<R>>, to: Peer<R>, code: u8, mission_type: u8, opa
     out.push(Output::Reply { to, message });
 }
 
-fn request_item<R>(to: Peer<R>, seq: u16) -> Output<R> {
+fn request_item<R>(to: Peer<R>, seq: u16, list: List) -> Output<R> {
     let message = MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
         seq,
         target_system: to.system_id,
         target_component: to.component_id,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: mission_type_enum(list.mission_type()),
     });
     Output::Reply { to, message }
 }
@@ -998,7 +1202,12 @@ fn count_message<R>(to: &Peer<R>, count: u16, mission_type: u8, opaque_id: u32) 
 
 /// `MISSION_ITEM_INT` for a stored item; `None` if its command or frame is not in the
 /// dialect (validation admits only commands and frames that are).
-fn item_message<R>(to: &Peer<R>, item: &MissionItem, current: bool) -> Option<MavMessage> {
+fn item_message<R>(
+    to: &Peer<R>,
+    item: &MissionItem,
+    current: bool,
+    list: List,
+) -> Option<MavMessage> {
     Some(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
         param1: item.param1,
         param2: item.param2,
@@ -1014,7 +1223,7 @@ fn item_message<R>(to: &Peer<R>, item: &MissionItem, current: bool) -> Option<Ma
         frame: MavFrame::from_u8(item.frame)?,
         current: u8::from(current),
         autocontinue: u8::from(item.autocontinue),
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: mission_type_enum(list.mission_type()),
     }))
 }
 
@@ -1558,45 +1767,259 @@ mod tests {
     }
 
     #[test]
-    fn fence_and_rally_are_empty_downloads_and_refused_uploads() {
+    fn rally_is_an_empty_download_and_a_refused_upload() {
         let (mut p, mut ap) = vehicle();
-        for (t, e) in [
-            (mission_type::FENCE, MavMissionType::MAV_MISSION_TYPE_FENCE),
-            (mission_type::RALLY, MavMissionType::MAV_MISSION_TYPE_RALLY),
-        ] {
+        let (t, e) = (mission_type::RALLY, MavMissionType::MAV_MISSION_TYPE_RALLY);
+        let out = p.handle(
+            0.0,
+            gcs(0),
+            US,
+            Request::RequestList { mission_type: t },
+            &mut ap,
+        );
+        let [(_, MavMessage::MISSION_COUNT(c))] = &replies(&out)[..] else {
+            panic!("{out:?}")
+        };
+        assert_eq!((c.count, c.mission_type), (0, e));
+        let up = Request::Count {
+            count: 4,
+            mission_type: t,
+        };
+        let out = p.handle(0.0, gcs(0), US, up, &mut ap);
+        assert_eq!(acked(&out), (MavMissionResult::MAV_MISSION_UNSUPPORTED, e));
+        assert!(!p.uploading());
+        let empty = Request::Count {
+            count: 0,
+            mission_type: t,
+        };
+        assert_eq!(
+            acked(&p.handle(0.0, gcs(0), US, empty, &mut ap)),
+            (ACCEPTED, e)
+        );
+        let clear = Request::ClearAll { mission_type: t };
+        assert_eq!(
+            acked(&p.handle(0.0, gcs(0), US, clear, &mut ap)),
+            (ACCEPTED, e)
+        );
+        assert!(ap.mission_items().is_empty());
+    }
+
+    /// A square inclusion polygon (4 vertices) and an exclusion circle, as fence items.
+    fn fence_items() -> Vec<MissionItem> {
+        use balloon_flight::fence::cmd as f;
+        let mut v: Vec<MissionItem> = [(399, 1159), (399, 1161), (401, 1161), (401, 1159)]
+            .iter()
+            .enumerate()
+            .map(|(i, &(la, lo))| MissionItem {
+                seq: i as u16,
+                frame: frame::GLOBAL,
+                command: f::POLYGON_VERTEX_INCLUSION,
+                autocontinue: true,
+                param1: 4.0,
+                x: la * 100_000,
+                y: lo * 100_000,
+                ..Default::default()
+            })
+            .collect();
+        v.push(MissionItem {
+            seq: 4,
+            frame: frame::GLOBAL,
+            command: f::CIRCLE_EXCLUSION,
+            autocontinue: true,
+            param1: 500.0,
+            x: 400_000_000,
+            y: 1_160_000_000,
+            ..Default::default()
+        });
+        v
+    }
+
+    /// Uploads `items` as a fence from route 0; the outputs of the last item.
+    fn upload_fence(
+        p: &mut MissionProtocol<u8>,
+        ap: &mut Autopilot,
+        items: &[MissionItem],
+    ) -> Vec<Out> {
+        let t = mission_type::FENCE;
+        let out = p.handle(
+            0.0,
+            gcs(0),
+            US,
+            Request::Count {
+                count: items.len() as u16,
+                mission_type: t,
+            },
+            ap,
+        );
+        let mut last = out;
+        for (i, it) in items.iter().enumerate() {
+            match replies(&last).as_slice() {
+                [(0, MavMessage::MISSION_REQUEST_INT(d))] => {
+                    assert_eq!(
+                        (d.seq, d.mission_type),
+                        (i as u16, MavMissionType::MAV_MISSION_TYPE_FENCE)
+                    );
+                }
+                other => panic!("item {i}: {other:?}"),
+            }
+            last = p.handle(
+                0.01 * i as f64,
+                gcs(0),
+                US,
+                Request::Item {
+                    item: *it,
+                    mission_type: t,
+                },
+                ap,
+            );
+        }
+        last
+    }
+
+    #[test]
+    fn a_fence_uploads_downloads_and_clears_with_the_same_state_machine() {
+        let (mut p, mut ap) = vehicle();
+        ap.set_mission(mission(2)).unwrap();
+        let fence = fence_items();
+        let out = upload_fence(&mut p, &mut ap, &fence);
+        let e = MavMissionType::MAV_MISSION_TYPE_FENCE;
+        let changed = out.iter().position(|o| *o == Output::FenceChanged).unwrap();
+        let acked_at = out
+            .iter()
+            .position(|o| {
+                matches!(
+                    o,
+                    Output::Reply {
+                        message: MavMessage::MISSION_ACK(_),
+                        ..
+                    }
+                )
+            })
+            .unwrap();
+        assert!(changed < acked_at, "stored before it is acknowledged");
+        assert!(!out.contains(&Output::MissionChanged));
+        assert_eq!(ap.fence_items(), &fence[..]);
+        assert_eq!(ap.fence().zones.len(), 2);
+        assert_eq!(
+            ap.mission_items(),
+            &mission(2)[..],
+            "the mission is untouched"
+        );
+        // Download: MISSION_COUNT then each item as MISSION_ITEM_INT of type FENCE.
+        let out = p.handle(
+            0.0,
+            gcs(0),
+            US,
+            Request::RequestList {
+                mission_type: mission_type::FENCE,
+            },
+            &mut ap,
+        );
+        let [(_, MavMessage::MISSION_COUNT(c))] = &replies(&out)[..] else {
+            panic!("{out:?}")
+        };
+        assert_eq!((c.count, c.mission_type), (5, e));
+        assert_eq!(c.opaque_id, mission_id(&fence));
+        for (i, want) in fence.iter().enumerate() {
             let out = p.handle(
                 0.0,
                 gcs(0),
                 US,
-                Request::RequestList { mission_type: t },
+                Request::RequestItem {
+                    seq: i as u16,
+                    mission_type: mission_type::FENCE,
+                },
                 &mut ap,
             );
-            let [(_, MavMessage::MISSION_COUNT(c))] = &replies(&out)[..] else {
+            let [(_, MavMessage::MISSION_ITEM_INT(d))] = &replies(&out)[..] else {
                 panic!("{out:?}")
             };
-            assert_eq!((c.count, c.mission_type), (0, e));
-            let up = Request::Count {
-                count: 4,
-                mission_type: t,
-            };
-            let out = p.handle(0.0, gcs(0), US, up, &mut ap);
-            assert_eq!(acked(&out), (MavMissionResult::MAV_MISSION_UNSUPPORTED, e));
-            assert!(!p.uploading());
-            let empty = Request::Count {
-                count: 0,
-                mission_type: t,
-            };
+            assert_eq!(d.mission_type, e);
+            assert_eq!(d.current, 0, "a fence has no current item");
             assert_eq!(
-                acked(&p.handle(0.0, gcs(0), US, empty, &mut ap)),
-                (ACCEPTED, e)
-            );
-            let clear = Request::ClearAll { mission_type: t };
-            assert_eq!(
-                acked(&p.handle(0.0, gcs(0), US, clear, &mut ap)),
-                (ACCEPTED, e)
+                (d.command as u16, d.param1, d.x, d.y),
+                (want.command, want.param1, want.x, want.y)
             );
         }
-        assert!(ap.mission_items().is_empty());
+        // Clear the fence only; then ALL clears the mission as well.
+        let out = p.handle(
+            0.0,
+            gcs(0),
+            US,
+            Request::ClearAll {
+                mission_type: mission_type::FENCE,
+            },
+            &mut ap,
+        );
+        assert_eq!(acked(&out), (ACCEPTED, e));
+        assert!(out.contains(&Output::FenceChanged) && !out.contains(&Output::MissionChanged));
+        assert!(ap.fence_items().is_empty() && !ap.mission_items().is_empty());
+        upload_fence(&mut p, &mut ap, &fence);
+        let out = p.handle(
+            0.0,
+            gcs(0),
+            US,
+            Request::ClearAll {
+                mission_type: mission_type::ALL,
+            },
+            &mut ap,
+        );
+        assert!(out.contains(&Output::FenceChanged) && out.contains(&Output::MissionChanged));
+        assert!(ap.fence_items().is_empty() && ap.mission_items().is_empty());
+    }
+
+    #[test]
+    fn bad_fence_items_are_refused_with_their_code_and_the_old_fence_stays() {
+        use MavMissionResult as M;
+        let (mut p, mut ap) = vehicle();
+        let fence = fence_items();
+        upload_fence(&mut p, &mut ap, &fence);
+        let e = MavMissionType::MAV_MISSION_TYPE_FENCE;
+        let cases: Vec<(Vec<MissionItem>, M)> = vec![
+            // A radius of 0 (checked as the item arrives).
+            (
+                vec![MissionItem {
+                    seq: 0,
+                    param1: 0.0,
+                    ..fence[4]
+                }],
+                M::MAV_MISSION_INVALID_PARAM1,
+            ),
+            // A return point.
+            (
+                vec![MissionItem {
+                    seq: 0,
+                    command: 5000,
+                    ..fence[4]
+                }],
+                M::MAV_MISSION_UNSUPPORTED,
+            ),
+            // A polygon of 4 with only 3 vertices sent: found once the list is complete.
+            (fence[..3].to_vec(), M::MAV_MISSION_INVALID_SEQUENCE),
+            // A latitude beyond the pole.
+            (
+                vec![MissionItem {
+                    seq: 0,
+                    x: 910_000_000,
+                    ..fence[4]
+                }],
+                M::MAV_MISSION_INVALID_PARAM5_X,
+            ),
+        ];
+        for (items, code) in cases {
+            let out = upload_fence(&mut p, &mut ap, &items);
+            assert_eq!(acked(&out), (code, e), "{items:?}");
+            assert!(
+                notices(&out)
+                    .iter()
+                    .any(|n| n.starts_with("fence upload refused: fence item")),
+                "{:?}",
+                notices(&out)
+            );
+            assert!(!out.contains(&Output::FenceChanged));
+            assert_eq!(ap.fence_items(), &fence[..], "the old fence stays");
+            assert!(!p.uploading());
+        }
     }
 
     /// Index of the first MissionChanged and of the first accepting MISSION_ACK in `out`.

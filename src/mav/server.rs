@@ -505,6 +505,22 @@ impl Vehicle {
         }
     }
 
+    /// Writes the geofence to its store (next to the mission store), if there is one.
+    async fn persist_fence(&mut self) {
+        let Some(path) = self.cfg.mission_store.as_deref().map(store::fence_path) else {
+            return;
+        };
+        let fence = StoredMission {
+            items: self.ap.fence_items().to_vec(),
+            current: 0,
+        };
+        if let Err(e) = store::save(&path, &fence) {
+            tracing::error!("{e}");
+            self.statustext(StatusSeverity::Error, &format!("geofence not saved: {e}"))
+                .await;
+        }
+    }
+
     /// Routes one mission-protocol request and carries out what the protocol says.
     async fn mission_request(
         &mut self,
@@ -535,6 +551,7 @@ impl Vehicle {
                     self.mission_progress().await;
                 }
                 MissionOutput::MissionChanged => self.persist_mission().await,
+                MissionOutput::FenceChanged => self.persist_fence().await,
                 MissionOutput::Notice { severity, text } => self.statustext(severity, &text).await,
             }
         }

@@ -307,7 +307,9 @@ impl Telemetry<'_> {
             mavtype: MavType::MAV_TYPE_FREE_BALLOON,
             autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
             base_mode: modes::base_mode(ap.is_armed(), self.hil_enabled),
-            system_status: if ap.link_lost() {
+            system_status: if ap.is_terminated() {
+                MavState::MAV_STATE_FLIGHT_TERMINATION
+            } else if ap.link_lost() {
                 MavState::MAV_STATE_CRITICAL
             } else if ap.is_released() {
                 MavState::MAV_STATE_ACTIVE
@@ -320,18 +322,25 @@ impl Telemetry<'_> {
 
     /// SYS_STATUS: the sensors as they are (see the module docs).
     pub fn sys_status(&self) -> MavMessage {
-        let sensors = if self.hil_enabled {
+        let mut sensors = if self.hil_enabled {
             MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
                 | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
                 | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
         } else {
             MavSysStatusSensor::empty()
         };
+        // The geofence: present and enabled while one is installed, healthy unless breached.
+        if !self.ap.fence().is_empty() {
+            sensors |= MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+        }
         // A sensor is healthy while fresh sets arrive, the core has an estimate, and the
         // core's sensor check has not rejected its readings (or the clock) lately.
         let link_ok = self.sensors_fresh && !self.ap.link_lost() && self.ap.estimate().is_some();
         let check = self.ap.sensor_check();
         let mut health = MavSysStatusSensor::empty();
+        if self.ap.breach().is_none() {
+            health |= MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+        }
         if link_ok {
             for (bit, sensor) in [
                 (
@@ -367,6 +376,8 @@ impl Telemetry<'_> {
 
     pub fn autopilot_version(&self) -> MavMessage {
         let caps = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+            | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -387,6 +398,13 @@ impl Telemetry<'_> {
         };
         let c = ap.control_output();
         let x = &self.hil.extras();
+        // After a termination: the landing point predicted at the cut, deg (f32: ~1 m).
+        let landing = ap.termination().and_then(|t| t.predicted_landing).map(|l| {
+            [
+                ("LAND_LAT", l.point.latitude_deg),
+                ("LAND_LON", l.point.longitude_deg),
+            ]
+        });
         [
             ("AIR_KG", e.ballonet_air_kg),
             ("BLOW_CMD", ap.command().blower_cmd_kgs),
@@ -413,6 +431,7 @@ impl Telemetry<'_> {
             ),
         ]
         .iter()
+        .chain(landing.iter().flatten())
         .map(|(n, v)| {
             MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
                 time_boot_ms: self.time_boot_ms(),

@@ -18,6 +18,10 @@
 //! (NaN payloads aside). The `count` line makes a file cut short at a line boundary an error
 //! instead of a shorter mission.
 //!
+//! The geofence is kept the same way, in a store of the same format next to the mission's
+//! ([`fence_path`]: the mission store's path with `.fence` appended; `current` is 0): one
+//! format, one reader, one atomic writer for both lists.
+//!
 //! [`save`] is atomic ([`super::write_atomic`]): the text goes to a temporary file in the same
 //! directory, is flushed to the disk, and is renamed over the store, so a crash or power loss leaves the old store or
 //! the new one, never half of one. [`load`] never panics: a missing store is `Ok(None)`, a
@@ -60,6 +64,13 @@ pub enum StoreError {
         line: usize,
         reason: String,
     },
+}
+
+/// Where the geofence store of the mission store at `mission_store` is: `PATH.fence`.
+pub fn fence_path(mission_store: &Path) -> PathBuf {
+    let mut p = mission_store.as_os_str().to_owned();
+    p.push(".fence");
+    PathBuf::from(p)
 }
 
 /// The store's text for `mission`.

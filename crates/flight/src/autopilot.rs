@@ -881,8 +881,11 @@ impl Autopilot {
             return;
         }
         if self.released {
-            self.winds
-                .record(est.altitude_m, fix.velocity_north_mps, fix.velocity_east_mps);
+            self.winds.record(
+                est.altitude_m,
+                fix.velocity_north_mps,
+                fix.velocity_east_mps,
+            );
         }
         if self.fence.is_empty() {
             return;
@@ -904,9 +907,10 @@ impl Autopilot {
                     FenceAction::None => {
                         self.event(Severity::Notice, format!("Geofence breach: {what} at {at}"))
                     }
-                    FenceAction::Warning => {
-                        self.event(Severity::Warning, format!("Geofence breach: {what} at {at}"))
-                    }
+                    FenceAction::Warning => self.event(
+                        Severity::Warning,
+                        format!("Geofence breach: {what} at {at}"),
+                    ),
                     FenceAction::Terminate => {
                         self.event(
                             Severity::Critical,
@@ -1587,7 +1591,10 @@ mod tests {
         assert!(ap.command().cut && ap.command().blower_cmd_kgs == 0.0);
         let texts: Vec<_> = events.iter().map(|e| e.text.as_str()).collect();
         assert_eq!(
-            texts.iter().filter(|t| t.starts_with("Flight termination")).count(),
+            texts
+                .iter()
+                .filter(|t| t.starts_with("Flight termination"))
+                .count(),
             1,
             "{texts:?}"
         );
@@ -1599,7 +1606,11 @@ mod tests {
         assert_eq!(ap.set_mode(FlightMode::Manual), Err(Refusal::Terminated));
         assert_eq!(ap.start_mission(), Err(Refusal::Terminated));
         assert!(!ap.terminate(TerminationCause::Command));
-        assert_eq!(ap.termination().unwrap().time_s, 101.0, "the first cause stays");
+        assert_eq!(
+            ap.termination().unwrap().time_s,
+            101.0,
+            "the first cause stays"
+        );
         ap.arm(false).unwrap();
         assert_eq!(ap.arm(true), Err(Refusal::Terminated));
         for k in 200..260 {
@@ -1617,12 +1628,18 @@ mod tests {
             .filter(|e| e.text.starts_with("Geofence breach"))
             .collect();
         assert_eq!(warnings.len(), 1, "{events:?}");
-        assert_eq!((warnings[0].time_s, warnings[0].severity), (101.0, Severity::Warning));
+        assert_eq!(
+            (warnings[0].time_s, warnings[0].severity),
+            (101.0, Severity::Warning)
+        );
         assert!(ap.breach().is_some());
         let (ap, events) = fly_through_the_fence(FenceAction::None, 200);
         assert!(!ap.is_terminated());
-        assert!(events.iter().all(|e| e.severity != Severity::Warning
-            || !e.text.starts_with("Geofence")));
+        assert!(
+            events
+                .iter()
+                .all(|e| e.severity != Severity::Warning || !e.text.starts_with("Geofence"))
+        );
     }
 
     #[test]
@@ -1639,7 +1656,11 @@ mod tests {
             ap.on_measurements(&drifting(f64::from(k), 10.0));
         }
         assert!(!ap.is_terminated());
-        assert!(ap.take_events().iter().any(|e| e.text.starts_with("Geofence breach")));
+        assert!(
+            ap.take_events()
+                .iter()
+                .any(|e| e.text.starts_with("Geofence breach"))
+        );
     }
 
     #[test]
@@ -1656,7 +1677,11 @@ mod tests {
         assert!(ap.terminate(TerminationCause::Command));
         let t = ap.termination().unwrap();
         assert_eq!((t.position, t.predicted_landing), (None, None));
-        assert!(ap.take_events().iter().any(|e| e.text.contains("no GNSS fix")));
+        assert!(
+            ap.take_events()
+                .iter()
+                .any(|e| e.text.contains("no GNSS fix"))
+        );
         assert!(ap.on_measurements(&readings(1.0, 15_000.0)).cut);
     }
 }

@@ -163,7 +163,9 @@ impl Fence {
             Breach::OutsideInclusion => "outside every inclusion zone".to_string(),
             Breach::InsideExclusion { zone } => format!(
                 "inside {}",
-                self.zones.get(*zone).map_or("an exclusion zone".into(), Zone::describe)
+                self.zones
+                    .get(*zone)
+                    .map_or("an exclusion zone".into(), Zone::describe)
             ),
         }
     }
@@ -197,20 +199,14 @@ fn point_of(i: usize, it: &MissionItem) -> Result<LatLon, FenceError> {
         return Err(err(
             i,
             result::INVALID_PARAM5_X,
-            format!(
-                "latitude {} deg out of range [-90, 90]",
-                p.latitude_deg
-            ),
+            format!("latitude {} deg out of range [-90, 90]", p.latitude_deg),
         ));
     }
     if !(-180.0..=180.0).contains(&p.longitude_deg) {
         return Err(err(
             i,
             result::INVALID_PARAM6_Y,
-            format!(
-                "longitude {} deg out of range [-180, 180]",
-                p.longitude_deg
-            ),
+            format!("longitude {} deg out of range [-180, 180]", p.longitude_deg),
         ));
     }
     Ok(p)
@@ -226,7 +222,9 @@ pub fn validate_fence_item(i: usize, it: &MissionItem) -> Result<(), FenceError>
                 return Err(err(
                     i,
                     result::INVALID_PARAM1,
-                    format!("vertex count (param1) {n} out of range: a whole number in [3, {MAX_VERTICES}]"),
+                    format!(
+                        "vertex count (param1) {n} out of range: a whole number in [3, {MAX_VERTICES}]"
+                    ),
                 ));
             }
         }
@@ -257,7 +255,10 @@ pub fn validate_fence_item(i: usize, it: &MissionItem) -> Result<(), FenceError>
     }
     if !matches!(
         it.frame,
-        frame::GLOBAL | frame::GLOBAL_INT | frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_RELATIVE_ALT_INT
+        frame::GLOBAL
+            | frame::GLOBAL_INT
+            | frame::GLOBAL_RELATIVE_ALT
+            | frame::GLOBAL_RELATIVE_ALT_INT
     ) {
         return Err(err(
             i,
@@ -315,12 +316,15 @@ pub fn validate_fence(items: &[MissionItem]) -> Result<Fence, FenceError> {
                         ));
                     }
                     let p = point_of(k, v)?;
-                    if vertices.last() == Some(&p) || (k == i + n - 1 && vertices.first() == Some(&p))
+                    if vertices.last() == Some(&p)
+                        || (k == i + n - 1 && vertices.first() == Some(&p))
                     {
                         return Err(err(
                             k,
                             result::INVALID,
-                            format!("polygon from item {i}: vertex {k} repeats its neighbour (polygons close by themselves)"),
+                            format!(
+                                "polygon from item {i}: vertex {k} repeats its neighbour (polygons close by themselves)"
+                            ),
                         ));
                     }
                     vertices.push(p);
@@ -496,7 +500,10 @@ mod tests {
         assert_eq!(refuse(&tri).mav_mission_result, result::INVALID_PARAM1);
         // A polygon that ends early (declared 4, has 3): not closed.
         let e = refuse(&square(cmd::POLYGON_VERTEX_INCLUSION)[..3]);
-        assert_eq!((e.item, e.mav_mission_result), (3, result::INVALID_SEQUENCE));
+        assert_eq!(
+            (e.item, e.mav_mission_result),
+            (3, result::INVALID_SEQUENCE)
+        );
         // The first vertex repeated at the end.
         let mut closed = square(cmd::POLYGON_VERTEX_EXCLUSION);
         closed[3] = MissionItem { ..closed[0] };
@@ -523,7 +530,10 @@ mod tests {
         assert_eq!(e.mav_mission_result, result::UNSUPPORTED);
         let mut local = vertex(cmd::CIRCLE_INCLUSION, 10.0, 40.0, 116.0);
         local.frame = 1;
-        assert_eq!(refuse(&[local]).mav_mission_result, result::UNSUPPORTED_FRAME);
+        assert_eq!(
+            refuse(&[local]).mav_mission_result,
+            result::UNSUPPORTED_FRAME
+        );
         // Mixed polygon: vertex 2 belongs to another polygon.
         let mut mixed = square(cmd::POLYGON_VERTEX_INCLUSION);
         mixed[2].command = cmd::POLYGON_VERTEX_EXCLUSION;

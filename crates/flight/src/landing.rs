@@ -183,7 +183,10 @@ mod tests {
         assert!((v0 - 5.45).abs() < 0.01, "{v0}");
         // Thinner air, faster fall: at 20 km rho is 0.0889 kg/m^3.
         let v20 = CHUTE.terminal_rate_mps(20_000.0);
-        assert!((v20 / v0 - (1.225_f64 / 0.0889).sqrt()).abs() < 0.02, "{v20}");
+        assert!(
+            (v20 / v0 - (1.225_f64 / 0.0889).sqrt()).abs() < 0.02,
+            "{v20}"
+        );
     }
 
     #[test]
@@ -225,7 +228,11 @@ mod tests {
         w.record(f64::NAN, 100.0, 100.0);
         assert_eq!(w.at(0.0), (3.0, 0.0));
         assert_eq!(w.at(10_000.0), (13.0, 10.0));
-        assert_eq!(w.at(30_000.0), (13.0, 10.0), "constant above the highest band");
+        assert_eq!(
+            w.at(30_000.0),
+            (13.0, 10.0),
+            "constant above the highest band"
+        );
         assert_eq!(w.at(-100.0), (3.0, 0.0), "constant below the lowest");
         // Halfway between band 0 and band 40.
         let (n, e) = w.at(5_000.0);

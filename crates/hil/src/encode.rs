@@ -12,9 +12,9 @@ use crate::dialect::{
 };
 use crate::wire::{cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms};
 use crate::{
-    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE, NAME_AIR_TEMPERATURE,
-    NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE, NAME_POD_PHI, NAME_POD_THETA,
-    SENSOR_FIELDS, SYSTEM_ID, SensorSet, TruthState,
+    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE,
+    NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE,
+    NAME_POD_PHI, NAME_POD_THETA, SENSOR_FIELDS, SYSTEM_ID, SensorSet, TruthState,
 };
 
 fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
@@ -329,7 +329,11 @@ mod tests {
         else {
             panic!()
         };
-        assert_eq!(c.controls[..3], [-0.25, 1.0, 1.0], "the cut-down is controls[2]");
+        assert_eq!(
+            c.controls[..3],
+            [-0.25, 1.0, 1.0],
+            "the cut-down is controls[2]"
+        );
         assert!(c.controls[3..].iter().all(|&x| x == 0.0));
         assert_eq!(c.mode, mode);
         assert_eq!(c.flags.bits(), 1);

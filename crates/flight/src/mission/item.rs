@@ -125,6 +125,8 @@ pub fn has_location(command: u16) -> bool {
             | cmd::NAV_LOITER_TIME
             | cmd::NAV_LAND
             | cmd::NAV_TAKEOFF
+            // The geofence items (`crate::fence`): return point, vertices, circle centres.
+            | 5000..=5004
     )
 }
 

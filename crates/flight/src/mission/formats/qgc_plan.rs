@@ -161,7 +161,10 @@ fn parse_geofence(section: Option<Value>) -> Result<Vec<MissionItem>, ParseError
     let fence: GeoFenceIn =
         serde_json::from_value(section).map_err(|e| bad(format!("geoFence: {e}")))?;
     if fence.version != 2 {
-        return Err(bad(format!("geoFence version {}, expected 2", fence.version)));
+        return Err(bad(format!(
+            "geoFence version {}, expected 2",
+            fence.version
+        )));
     }
     if fence.breach_return.as_ref().is_some_and(|v| !v.is_null()) {
         return Err(at(
@@ -627,13 +630,23 @@ mod tests {
         let file = parse(text).unwrap();
         let f = &file.fence;
         assert_eq!(f.len(), 5);
-        assert!(f[..4].iter().all(|v| v.command == fence_cmd::POLYGON_VERTEX_INCLUSION
-            && v.param1 == 4.0
-            && v.frame == frame::GLOBAL));
+        assert!(
+            f[..4]
+                .iter()
+                .all(|v| v.command == fence_cmd::POLYGON_VERTEX_INCLUSION
+                    && v.param1 == 4.0
+                    && v.frame == frame::GLOBAL)
+        );
         assert_eq!((f[1].x, f[1].y), (399_000_000, 1_161_000_000));
         assert_eq!(
             (f[4].command, f[4].param1, f[4].x, f[4].y, f[4].seq),
-            (fence_cmd::CIRCLE_EXCLUSION, 2500.5, 400_500_000, 1_160_500_000, 4)
+            (
+                fence_cmd::CIRCLE_EXCLUSION,
+                2500.5,
+                400_500_000,
+                1_160_500_000,
+                4
+            )
         );
         let fence = crate::fence::validate_fence(f).unwrap();
         assert_eq!(fence.zones.len(), 2);
