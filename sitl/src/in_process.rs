@@ -337,6 +337,87 @@ pub fn termination_summary(
     })
 }
 
+/// `extra.termination` of a two-process run, from its records: the autopilot's flight log
+/// (`terminated_bool`, the predicted landing columns: the cut to the second of the log) and
+/// the simulator's CSV (the first row in phase `Landed` (2) after `Descending` (4): the
+/// landing, its position converted as the sensor model converts it, the descent rate of
+/// the row before). `None` if the flight was not terminated.
+pub fn termination_from_records(
+    sim: &CsvTable,
+    autopilot: &CsvTable,
+    cfg: &Config,
+    events: &[String],
+) -> Option<serde_json::Value> {
+    let ap_time = autopilot.column("time_s")?;
+    let flag = autopilot.column("terminated_bool")?;
+    let cut = flag.iter().position(|&f| f == 1.0)?;
+    let lat = autopilot.column("predicted_landing_lat_deg")?;
+    let lon = autopilot.column("predicted_landing_lon_deg")?;
+    let last = flag.len() - 1;
+    let predicted = (lat[last].is_finite() && lon[last].is_finite()).then(|| {
+        balloon_flight::fence::LatLon {
+            latitude_deg: lat[last],
+            longitude_deg: lon[last],
+        }
+    });
+    let landing = (|| {
+        let (time, phase) = (sim.column("time_s")?, sim.column("phase")?);
+        let (north, east, vd) = (
+            sim.column("north_m")?,
+            sim.column("east_m")?,
+            sim.column("vd_mps")?,
+        );
+        let descending = phase.iter().position(|&p| p == 4.0)?;
+        let i = descending + phase[descending..].iter().position(|&p| p == 2.0)?;
+        let (latitude_deg, longitude_deg) = balloon_sim::sensors::lat_lon_deg(
+            cfg.launch.latitude_deg,
+            cfg.launch.longitude_deg,
+            north[i],
+            east[i],
+        );
+        Some(balloon_sim::descent::Landing {
+            time_s: time[i],
+            latitude_deg,
+            longitude_deg,
+            north_m: north[i],
+            east_m: east[i],
+            descent_rate_mps: vd[i.saturating_sub(1)],
+        })
+    })();
+    let cause = events
+        .iter()
+        .find_map(|e| {
+            let rest = e.split_once("Flight termination (")?.1;
+            rest.rsplit_once("): pod cut away").map(|(c, _)| c.to_string())
+        })
+        .unwrap_or_default();
+    let error_m = match (predicted, landing) {
+        (Some(p), Some(l)) => Some(balloon_flight::fence::distance_m(
+            p,
+            balloon_flight::fence::LatLon {
+                latitude_deg: l.latitude_deg,
+                longitude_deg: l.longitude_deg,
+            },
+        )),
+        _ => None,
+    };
+    Some(serde_json::json!({
+        "cause": cause,
+        "time_s": ap_time[cut],
+        "predicted_landing": predicted.map(|p| serde_json::json!({
+            "latitude_deg": p.latitude_deg,
+            "longitude_deg": p.longitude_deg,
+        })),
+        "actual_landing": landing.map(|l| serde_json::json!({
+            "latitude_deg": l.latitude_deg,
+            "longitude_deg": l.longitude_deg,
+            "time_s": l.time_s,
+            "descent_rate_mps": l.descent_rate_mps,
+        })),
+        "prediction_error_m": error_m,
+    }))
+}
+
 /// [`run_in_process`] with a geofence (fence items, [`balloon_flight::fence`]) installed
 /// before the start; its breach action is [`RunOptions::fence_action`].
 pub fn run_in_process_fenced(

@@ -71,6 +71,8 @@ pub struct TwoProcessOptions {
     /// Simulator configuration (TOML), given to both processes.
     pub config: Option<PathBuf>,
     pub controller: ControllerKind,
+    /// `GF_ACTION` for a mission file with a geofence (`None`: the vehicle's default).
+    pub fence_action: Option<balloon_flight::autopilot::FenceAction>,
     pub out: PathBuf,
     pub speed: Speed,
     /// Stop after this much simulated time, s.
@@ -182,10 +184,11 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
     let out = |name: &str| opts.out.join(name);
-    std::fs::write(
-        out("params.txt"),
-        format!("CTRL_KIND {}\n", opts.controller.code()),
-    )
+    let mut params = format!("CTRL_KIND {}\n", opts.controller.code());
+    if let Some(a) = opts.fence_action {
+        params.push_str(&format!("GF_ACTION {}\n", a.code()));
+    }
+    std::fs::write(out("params.txt"), params)
     .context("writing params.txt")?;
     for stale in ["sim.csv", "autopilot.csv", "autopilot.tlog"] {
         let _ = std::fs::remove_file(out(stale));
@@ -341,6 +344,16 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     let logged = flight_events(&out("autopilot.log"));
     let seen = control.take_events();
     summary.events = if logged.is_empty() { seen } else { logged };
+    let cfg = balloon_sim::config::Config::load_or_default(opts.config.as_deref())
+        .context("reading the simulator configuration")?;
+    if let Some(t) = crate::in_process::termination_from_records(
+        &sim_table,
+        &ap_table,
+        &cfg,
+        &summary.events,
+    ) {
+        summary.extra.insert("termination".into(), t);
+    }
     let flown_s = sim_table
         .column("time_s")
         .and_then(|t| t.last().copied())

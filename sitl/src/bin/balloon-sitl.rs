@@ -22,9 +22,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use balloon_cli::{exit_with, usage, usage_of};
 use balloon_flight::control::ControllerKind;
-use balloon_flight::mission::load_file;
+use balloon_flight::autopilot::FenceAction;
+use balloon_flight::mission::read_file;
 use balloon_sim::config::Config;
-use balloon_sitl::in_process::{Run, RunOptions, run_in_process, write_outputs};
+use balloon_sitl::in_process::{
+    Run, RunOptions, run_in_process, run_in_process_fenced, write_outputs,
+};
 use balloon_sitl::orchestrate::{Speed, TwoProcessOptions, run_two_process};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -79,6 +82,10 @@ struct Cli {
     /// Skip the PNG plots.
     #[arg(long)]
     no_plots: bool,
+    /// GF_ACTION for a mission file with a geofence (a `.plan` geoFence): 0 none, 1 warning
+    /// (the vehicle's default), 4 flight termination.
+    #[arg(long)]
+    fence_action: Option<u8>,
     /// Run this many seeded variations in parallel and write DIR/batch.csv.
     #[arg(long)]
     batch: Option<usize>,
@@ -108,12 +115,23 @@ fn run(cli: &Cli) -> Result<()> {
         )));
     }
     let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage_of(&e))?;
-    let items = load_file(&cli.mission).map_err(|e| usage_of(&e))?;
+    let fence_action = cli
+        .fence_action
+        .map(|code| {
+            FenceAction::from_code(code).ok_or_else(|| {
+                usage(format!(
+                    "--fence-action {code}: allowed 0 (none), 1 (warning), 4 (terminate)"
+                ))
+            })
+        })
+        .transpose()?;
+    let file = read_file(&cli.mission).map_err(|e| usage_of(&e))?;
+    let (items, fence) = (file.items, file.fence);
     if !cli.in_process {
         if cli.batch.is_some() {
             return Err(usage("--batch runs in-process: add --in-process"));
         }
-        return two_process(cli, controller);
+        return two_process(cli, controller, fence_action);
     }
     let name = cli
         .mission
@@ -124,12 +142,14 @@ fn run(cli: &Cli) -> Result<()> {
         controller,
         max_time_s: cli.max_time,
         tail_s: cli.tail.max(0.0),
+        fence_action: fence_action.unwrap_or_default(),
         ..RunOptions::default()
     };
     if let Some(n) = cli.batch {
         return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
     }
-    let run = run_in_process(&cfg, items, &name, &opts).map_err(|e| usage_of(&e))?;
+    let run =
+        run_in_process_fenced(&cfg, items, fence, &name, &opts).map_err(|e| usage_of(&e))?;
     report(&name, &run, &cli.out, !cli.no_plots)
 }
 
@@ -164,7 +184,11 @@ fn report(name: &str, run: &Run, out: &Path, plots: bool) -> Result<()> {
     Ok(())
 }
 
-fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
+fn two_process(
+    cli: &Cli,
+    controller: ControllerKind,
+    fence_action: Option<FenceAction>,
+) -> Result<()> {
     let speed = Speed::parse(&cli.speed).ok_or_else(|| {
         usage(format!(
             "--speed {}: allowed `max` or a factor in (0, 1e6]",
@@ -182,6 +206,7 @@ fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
         mission: cli.mission.clone(),
         config: cli.config.clone(),
         controller,
+        fence_action,
         out: cli.out.clone(),
         speed,
         max_time_s: cli.max_time,
