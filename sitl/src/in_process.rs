@@ -354,12 +354,11 @@ pub fn termination_from_records(
     let lat = autopilot.column("predicted_landing_lat_deg")?;
     let lon = autopilot.column("predicted_landing_lon_deg")?;
     let last = flag.len() - 1;
-    let predicted = (lat[last].is_finite() && lon[last].is_finite()).then(|| {
-        balloon_flight::fence::LatLon {
+    let predicted =
+        (lat[last].is_finite() && lon[last].is_finite()).then(|| balloon_flight::fence::LatLon {
             latitude_deg: lat[last],
             longitude_deg: lon[last],
-        }
-    });
+        });
     let landing = (|| {
         let (time, phase) = (sim.column("time_s")?, sim.column("phase")?);
         let (north, east, vd) = (
@@ -388,7 +387,8 @@ pub fn termination_from_records(
         .iter()
         .find_map(|e| {
             let rest = e.split_once("Flight termination (")?.1;
-            rest.rsplit_once("): pod cut away").map(|(c, _)| c.to_string())
+            rest.rsplit_once("): pod cut away")
+                .map(|(c, _)| c.to_string())
         })
         .unwrap_or_default();
     let error_m = match (predicted, landing) {

@@ -188,8 +188,7 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     if let Some(a) = opts.fence_action {
         params.push_str(&format!("GF_ACTION {}\n", a.code()));
     }
-    std::fs::write(out("params.txt"), params)
-    .context("writing params.txt")?;
+    std::fs::write(out("params.txt"), params).context("writing params.txt")?;
     for stale in ["sim.csv", "autopilot.csv", "autopilot.tlog"] {
         let _ = std::fs::remove_file(out(stale));
     }
@@ -346,12 +345,9 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     summary.events = if logged.is_empty() { seen } else { logged };
     let cfg = balloon_sim::config::Config::load_or_default(opts.config.as_deref())
         .context("reading the simulator configuration")?;
-    if let Some(t) = crate::in_process::termination_from_records(
-        &sim_table,
-        &ap_table,
-        &cfg,
-        &summary.events,
-    ) {
+    if let Some(t) =
+        crate::in_process::termination_from_records(&sim_table, &ap_table, &cfg, &summary.events)
+    {
         summary.extra.insert("termination".into(), t);
     }
     let flown_s = sim_table

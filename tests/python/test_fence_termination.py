@@ -38,16 +38,38 @@ def distance_m(lat1, lon1, lat2, lon2):
     return 2 * EARTH_RADIUS_M * math.asin(min(1.0, math.sqrt(h)))
 
 
+class Texts(list):
+    """STATUSTEXTs as the operator reads them: the vehicle splits a text longer than 50
+    characters into chunks with a shared `id` (`chunk_seq` 0, 1, ...); a chunk shorter than 50
+    characters ends it. Whole texts are appended to the list."""
+
+    def __init__(self):
+        super().__init__()
+        self.partial: dict[int, str] = {}
+
+    def add(self, msg) -> str | None:
+        text = msg.text
+        if msg.id == 0:
+            self.append(text)
+            return text
+        whole = self.partial.pop(msg.id, "") + text
+        if len(text) < 50:
+            self.append(whole)
+            return whole
+        self.partial[msg.id] = whole
+        return None
+
+
 def statustexts_until(m, pattern, timeout_s, seen):
     """Reads messages (keeping the link alive) until a STATUSTEXT matches `pattern`; every
-    STATUSTEXT text goes into `seen`. Returns the match."""
+    whole text goes into `seen` (a Texts). Returns the match."""
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         msg = recv(m, ["STATUSTEXT"], 1.0)
         if msg is None:
             continue
-        seen.append(msg.text)
-        found = re.search(pattern, msg.text)
+        text = seen.add(msg)
+        found = text is not None and re.search(pattern, text)
         if found:
             return found
     raise AssertionError(f"no STATUSTEXT matching {pattern!r} within {timeout_s} s; seen {seen[-10:]}")
@@ -66,7 +88,7 @@ def command_seen(m, cmd, *params, seen, timeout_s=5.0):
             if a is None:
                 continue
             if a.get_type() == "STATUSTEXT":
-                seen.append(a.text)
+                seen.add(a)
             elif a.command == cmd:
                 return a.result
     raise AssertionError(f"no COMMAND_ACK for {cmd}")
@@ -124,7 +146,7 @@ def test_pymavlink_flight_termination_cuts_the_pod_and_reports_the_landing(ballo
     climb_to(m, 3000.0, 300)
 
     # param1 < 0.5: the spec's probe, FAILED and nothing happens.
-    seen: list[str] = []
+    seen = Texts()
     assert command_seen(m, MAV.MAV_CMD_DO_FLIGHTTERMINATION, 0, seen=seen) == MAV.MAV_RESULT_FAILED
     heartbeat_status(m, MAV.MAV_STATE_ACTIVE)
     assert command_seen(m, MAV.MAV_CMD_DO_FLIGHTTERMINATION, 1, seen=seen) == MAV.MAV_RESULT_ACCEPTED
@@ -238,7 +260,13 @@ def test_mavproxy_fence_load_list_and_a_breach_ending_in_termination(balloon_bin
     assert len(download(observer, mission_type=MAV.MAV_MISSION_TYPE_FENCE)) == 2
 
     mp.send("param set GF_ACTION 4")
-    mp.wait_for(r"GF_ACTION\s+4")
+    for _ in range(20):
+        time.sleep(0.5)
+        mp.send("param show GF_ACTION")
+        if re.search(r"GF_ACTION\s+4\.0", mp.wait_for(r"GF_ACTION\s+[\d.]+")):
+            break
+    else:
+        raise AssertionError("GF_ACTION never became 4")
     # GF_ACTION 2 (PX4's hold) is refused by name.
     mp.send("param set GF_ACTION 2")
     mp.wait_for(r"AP: .*GF_ACTION = 2 is not allowed")

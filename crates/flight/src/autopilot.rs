@@ -798,22 +798,20 @@ impl Autopilot {
 
     // ---- Geofence and termination ----
     /// Validates `items` as a fence and, only if valid, replaces the fence (an empty list
-    /// clears it). The breach state restarts: the next sample is checked against the new
+    /// clears it; clearing no fence says nothing). The breach state restarts: the next sample is checked against the new
     /// fence.
     pub fn replace_fence(&mut self, items: Vec<MissionItem>) -> Result<(), FenceError> {
         let fence = validate_fence(&items)?;
         let n = fence.zones.len();
+        let had = !self.fence.is_empty();
         self.fence = fence;
         self.fence_items = items;
         self.breach = None;
-        self.event(
-            Severity::Info,
-            if n == 0 {
-                "Geofence cleared".to_string()
-            } else {
-                format!("Geofence of {n} zones accepted")
-            },
-        );
+        if n > 0 {
+            self.event(Severity::Info, format!("Geofence of {n} zones accepted"));
+        } else if had {
+            self.event(Severity::Info, "Geofence cleared");
+        }
         Ok(())
     }
 

@@ -21,8 +21,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use balloon_cli::{exit_with, usage, usage_of};
-use balloon_flight::control::ControllerKind;
 use balloon_flight::autopilot::FenceAction;
+use balloon_flight::control::ControllerKind;
 use balloon_flight::mission::read_file;
 use balloon_sim::config::Config;
 use balloon_sitl::in_process::{
@@ -148,8 +148,7 @@ fn run(cli: &Cli) -> Result<()> {
     if let Some(n) = cli.batch {
         return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
     }
-    let run =
-        run_in_process_fenced(&cfg, items, fence, &name, &opts).map_err(|e| usage_of(&e))?;
+    let run = run_in_process_fenced(&cfg, items, fence, &name, &opts).map_err(|e| usage_of(&e))?;
     report(&name, &run, &cli.out, !cli.no_plots)
 }
 
