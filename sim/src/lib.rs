@@ -12,6 +12,8 @@
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
 //! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed) for
 //!   testing the autopilot's failsafes; off unless configured.
+//! - [`descent`]: after a cut-down (flight termination): the pod under its parachute and
+//!   the freed balloon as point masses, and the landing point.
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
@@ -23,6 +25,7 @@
 
 pub mod config;
 pub mod faults;
+pub mod descent;
 pub mod hil;
 pub mod model;
 pub mod sensors;

@@ -35,5 +35,11 @@ pub fn measurements(r: &SensorReadings) -> Measurements {
         blower_flow_kgs: r.blower_flow_kgs,
         // Without a fix the receiver's held readings are not a fix: as the HIL link's NO_FIX.
         gnss_fix_age_s: if r.gnss_fix { 0.0 } else { f64::INFINITY },
+        gps_horizontal: Some(balloon_flight::estimator::HorizontalFix {
+            latitude_deg: r.latitude_deg,
+            longitude_deg: r.longitude_deg,
+            velocity_north_mps: r.gps_velocity_ned_mps[0],
+            velocity_east_mps: r.gps_velocity_ned_mps[1],
+        }),
     }
 }

@@ -48,6 +48,33 @@ pub const BARO_OFFSET_DRIFT: f64 = 0.05;
 /// sigma), loose next to the GNSS noise, so that the first fix pulls the state to it.
 const INITIAL_COVARIANCE: [[f64; 2]; 2] = [[100.0, 0.0], [0.0, 1.0]];
 
+/// A GNSS horizontal fix: position and horizontal velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HorizontalFix {
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// Velocity north and east, m/s.
+    pub velocity_north_mps: f64,
+    pub velocity_east_mps: f64,
+}
+
+impl HorizontalFix {
+    /// Finite, latitude within [-90, 90], longitude within [-180, 180].
+    pub fn is_plausible(&self) -> bool {
+        (-90.0..=90.0).contains(&self.latitude_deg)
+            && (-180.0..=180.0).contains(&self.longitude_deg)
+            && self.velocity_north_mps.is_finite()
+            && self.velocity_east_mps.is_finite()
+    }
+
+    pub fn position(&self) -> crate::fence::LatLon {
+        crate::fence::LatLon {
+            latitude_deg: self.latitude_deg,
+            longitude_deg: self.longitude_deg,
+        }
+    }
+}
+
 /// One set of sensor readings, SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Measurements {
@@ -65,6 +92,10 @@ pub struct Measurements {
     /// taken with this sample, `f64::INFINITY` when the receiver reports no 3-D fix. Not
     /// part of [`Self::is_finite`]: an infinite age is a fact, not a broken reading.
     pub gnss_fix_age_s: f64,
+    /// The GNSS horizontal fix, if the receiver gave one. Not part of the sensor check (the
+    /// altitude control does not use it): the estimator keeps the last plausible one
+    /// ([`HorizontalFix::is_plausible`]) for the geofence and the landing prediction.
+    pub gps_horizontal: Option<HorizontalFix>,
 }
 
 impl Measurements {
@@ -111,6 +142,8 @@ pub struct Estimate {
     /// Vertical position uncertainty, m (1 sigma): the filter's, plus the barometric
     /// offset's without GNSS.
     pub altitude_sigma_m: f64,
+    /// The last plausible GNSS horizontal fix (passed through, not filtered), if any.
+    pub horizontal: Option<HorizontalFix>,
 }
 
 /// The estimator. Construct with the vehicle parameters; feed it [`Measurements`].
@@ -123,6 +156,8 @@ pub struct Estimator {
     air_kg: f64,
     last_time_s: Option<f64>,
     last: Option<Estimate>,
+    /// The last plausible horizontal fix.
+    horizontal: Option<HorizontalFix>,
     /// Set by [`Self::restart_session`]: the next update restarts the filter from its GNSS
     /// readings.
     restart_filter: bool,
@@ -148,6 +183,7 @@ impl Estimator {
             air_kg: params.initial_ballonet_air_kg,
             last_time_s: None,
             last: None,
+            horizontal: None,
             restart_filter: false,
             baro_offset_m: None,
             gnss_lost_at_m: None,
@@ -210,6 +246,9 @@ impl Estimator {
         let offset_sigma_m = if gnss_used {
             self.gnss_lost_at_m = None;
             self.kalman(dt, m);
+            if let Some(h) = m.gps_horizontal.filter(HorizontalFix::is_plausible) {
+                self.horizontal = Some(h);
+            }
             let seen = m.gps_altitude_m - baro_altitude_m;
             let k = (dt / BARO_OFFSET_TIME_S).min(1.0);
             let offset = self.baro_offset_m.get_or_insert(seen);
@@ -262,6 +301,7 @@ impl Estimator {
             baro_altitude_m,
             gnss_used,
             altitude_sigma_m: (self.p[0][0].max(0.0) + offset_sigma_m * offset_sigma_m).sqrt(),
+            horizontal: self.horizontal,
         };
         self.last = Some(est);
         Some(est)
@@ -324,6 +364,7 @@ mod tests {
             gps_velocity_down_mps: 0.0,
             blower_flow_kgs: 0.0,
             gnss_fix_age_s: 0.0,
+            gps_horizontal: None,
         };
         assert!(est.update(&m).is_none());
         assert!(est.estimate().is_none());
@@ -343,6 +384,7 @@ mod tests {
             gps_velocity_down_mps: -2.0,
             blower_flow_kgs: 0.01,
             gnss_fix_age_s: 0.0,
+            gps_horizontal: None,
         };
         for k in 0..100 {
             est.update(&at(f64::from(k), 1_000.0));
@@ -376,6 +418,7 @@ mod tests {
             gps_velocity_down_mps: -2.0,
             blower_flow_kgs: 0.0,
             gnss_fix_age_s: if gnss { 0.0 } else { time_s - 600.0 },
+            gps_horizontal: None,
         }
     }
 

@@ -39,8 +39,9 @@
 //! - The classification is what the mismatch looks like when the failure is declared: a
 //!   blower stuck inflating while the controller already turned to deflating against it
 //!   reads as reversed; the history that would tell them apart is not kept.
-//! - Flight termination is not an action yet: [`FailsafeAction::from_code`] knows no code 3;
-//!   a `Terminate` variant is meant to be added with the flight-termination command.
+//! - Termination (code 3) is offered for the ground-station link only (`FS_GCS_ACT`): the
+//!   "terminate after a timeout" rule is `FS_GCS_TIMEOUT` itself (set it long, hours, when
+//!   the action is 3). Losing GNSS is not a reason to cut a pod down (`FS_GNSS_ACT` <= 2).
 
 use serde::Serialize;
 
@@ -60,17 +61,23 @@ pub enum FailsafeAction {
     Hold,
     /// 2: ALTHOLD at `FS_SAFE_ALT` if above it (a descent), else at the current altitude.
     Descend,
+    /// 3: flight termination ([`crate::autopilot::Autopilot::terminate`]): the pod is cut
+    /// away. Ground-station link only.
+    Terminate,
 }
 
 impl FailsafeAction {
-    /// The highest parameter code.
-    pub const MAX_CODE: u8 = 2;
+    /// The highest parameter code (`FS_GCS_ACT`).
+    pub const MAX_CODE: u8 = 3;
+    /// The highest code for the GNSS failsafe (`FS_GNSS_ACT`): no termination.
+    pub const MAX_GNSS_CODE: u8 = 2;
 
     pub fn code(self) -> u8 {
         match self {
             Self::Continue => 0,
             Self::Hold => 1,
             Self::Descend => 2,
+            Self::Terminate => 3,
         }
     }
 
@@ -79,6 +86,7 @@ impl FailsafeAction {
             0 => Some(Self::Continue),
             1 => Some(Self::Hold),
             2 => Some(Self::Descend),
+            3 => Some(Self::Terminate),
             _ => None,
         }
     }
@@ -563,11 +571,12 @@ mod tests {
     }
 
     #[test]
-    fn action_codes_round_trip_and_terminate_is_not_one_yet() {
+    fn action_codes_round_trip() {
         for c in 0..=FailsafeAction::MAX_CODE {
             assert_eq!(FailsafeAction::from_code(c).unwrap().code(), c);
         }
-        assert_eq!(FailsafeAction::from_code(3), None);
+        assert_eq!(FailsafeAction::from_code(3), Some(FailsafeAction::Terminate));
+        assert_eq!(FailsafeAction::from_code(4), None);
         for c in 0..=BlowerAction::MAX_CODE {
             assert_eq!(BlowerAction::from_code(c).unwrap().code(), c);
         }

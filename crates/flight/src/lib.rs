@@ -18,8 +18,10 @@
 //!   validation, the pure executor, and the QGroundControl `.plan` / `QGC WPL 110` formats.
 //! - [`failsafe`]: ground-station link, GNSS and blower failsafes: triggers, recovery,
 //!   actions (pure; the autopilot carries them out).
+//! - [`fence`]: the geofence items (`MISSION_TYPE_FENCE`), their validation, the breach test.
+//! - [`landing`]: the winds observed and the parachute descent: the predicted landing point.
 //! - [`autopilot`]: the autopilot core: modes, arming, release, targets, the control
-//!   pipeline.
+//!   pipeline, the geofence action and the flight termination.
 //! - [`params`]: the parameter table (REAL32 on the wire), ranges, the file text.
 //! - [`flight_record`]: the autopilot's columns of a flight record (estimates, commands).
 //!
@@ -30,7 +32,9 @@ pub mod autopilot;
 pub mod control;
 pub mod estimator;
 pub mod failsafe;
+pub mod fence;
 pub mod flight_record;
+pub mod landing;
 pub mod mission;
 pub mod params;
 pub mod sensor_check;

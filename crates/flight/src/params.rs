@@ -8,7 +8,7 @@
 //! whole numbers in a float, which avoids the INT32 encoding clash between MAVSDK
 //! (bytewise) and pymavlink/MAVProxy (C cast).
 
-use crate::autopilot::Settings;
+use crate::autopilot::{FenceAction, Settings};
 use crate::control::ControllerKind;
 use crate::failsafe::{BlowerAction, FailsafeAction};
 use crate::vehicle::VehicleParams;
@@ -114,7 +114,7 @@ pub const PARAMS: &[ParamDef] = &[
         min: 0.0,
         max: FailsafeAction::MAX_CODE as f64,
         unit: "",
-        description: "ground-station link lost: 0 continue, 1 hold altitude, 2 descend to FS_SAFE_ALT",
+        description: "ground-station link lost: 0 continue, 1 hold altitude, 2 descend to FS_SAFE_ALT, 3 terminate the flight",
     },
     ParamDef {
         name: "FS_GCS_TIMEOUT",
@@ -133,7 +133,7 @@ pub const PARAMS: &[ParamDef] = &[
     ParamDef {
         name: "FS_GNSS_ACT",
         min: 0.0,
-        max: FailsafeAction::MAX_CODE as f64,
+        max: FailsafeAction::MAX_GNSS_CODE as f64,
         unit: "",
         description: "GNSS lost (flown on the barometer): 0 continue, 1 hold altitude, 2 descend to FS_SAFE_ALT",
     },
@@ -165,10 +165,18 @@ pub const PARAMS: &[ParamDef] = &[
         unit: "s",
         description: "blower failure: how long a mismatch must last (and agreement to clear it)",
     },
+    ParamDef {
+        name: "GF_ACTION",
+        min: 0.0,
+        max: 4.0,
+        unit: "",
+        description: "geofence breach action (PX4's numbers): 0 none, 1 warning, 4 flight \
+                      termination; 2 hold, 3 return are refused (a balloon cannot steer)",
+    },
 ];
 
 /// Parameters whose values are codes (whole numbers): a PARAM_SET is rounded.
-const CODES: &[&str] = &["CTRL_KIND", "FS_GCS_ACT", "FS_GNSS_ACT", "FS_BLOW_ACT"];
+const CODES: &[&str] = &["CTRL_KIND", "FS_GCS_ACT", "FS_GNSS_ACT", "FS_BLOW_ACT", "GF_ACTION"];
 
 /// A PARAM_SET that cannot be taken.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -182,6 +190,12 @@ pub enum ParamError {
         min: f64,
         max: f64,
         unit: &'static str,
+    },
+    #[error("parameter {name} = {value} is not allowed: {allowed}")]
+    NotAllowed {
+        name: &'static str,
+        value: f64,
+        allowed: &'static str,
     },
 }
 
@@ -216,6 +230,7 @@ impl ParamStore {
                 "FS_BLOW_ACT" => f64::from(s.failsafe.blower_action.code()),
                 "FS_BLOW_THR" => s.failsafe.blower_threshold_kgs,
                 "FS_BLOW_TIME" => s.failsafe.blower_time_s,
+                "GF_ACTION" => f64::from(s.fence_action.code()),
                 _ => f64::NAN,
             })
             .collect();
@@ -249,7 +264,9 @@ impl ParamStore {
                 "FS_SAFE_ALT" => s.failsafe.safe_altitude_m = x,
                 "FS_GNSS_ACT" => {
                     let f = &mut s.failsafe;
-                    f.gnss_action = FailsafeAction::from_code(x as u8).unwrap_or(f.gnss_action)
+                    f.gnss_action = FailsafeAction::from_code(x as u8)
+                        .filter(|a| a.code() <= FailsafeAction::MAX_GNSS_CODE)
+                        .unwrap_or(f.gnss_action)
                 }
                 "FS_GNSS_TIMEOUT" => s.failsafe.gnss_timeout_s = x,
                 "FS_BLOW_ACT" => {
@@ -258,6 +275,10 @@ impl ParamStore {
                 }
                 "FS_BLOW_THR" => s.failsafe.blower_threshold_kgs = x,
                 "FS_BLOW_TIME" => s.failsafe.blower_time_s = x,
+                "GF_ACTION" => {
+                    s.fence_action =
+                        FenceAction::from_code(x.round() as u8).unwrap_or(s.fence_action)
+                }
                 _ => {}
             }
         }
@@ -296,6 +317,14 @@ impl ParamStore {
                 min: p.min,
                 max: p.max,
                 unit: p.unit,
+            });
+        }
+        if p.name == "GF_ACTION" && FenceAction::from_code(value as u8).is_none() {
+            return Err(ParamError::NotAllowed {
+                name: p.name,
+                value,
+                allowed: "0 (none), 1 (warning) or 4 (terminate); 2 hold and 3 return are \
+                          not available on a balloon",
             });
         }
         self.values[i] = value;
@@ -416,16 +445,43 @@ mod tests {
         assert_eq!(s2.failsafe.gcs_timeout_s, 3.0);
         assert_eq!(s2.failsafe.safe_altitude_m, 12_000.0);
         assert_eq!(s2.failsafe.blower_threshold_kgs, 0.1);
-        // Code 3 (terminate) is not an action yet; the message names the range.
-        let e = store.set("FS_GCS_ACT", 3.0).unwrap_err();
+        // Terminate (3) is a link action, not a GNSS one; the message names the range.
+        let e = store.set("FS_GCS_ACT", 4.0).unwrap_err();
         assert!(
             e.to_string()
-                .contains("FS_GCS_ACT = 3 is out of range: allowed [0, 2]"),
+                .contains("FS_GCS_ACT = 4 is out of range: allowed [0, 3]"),
+            "{e}"
+        );
+        let e = store.set("FS_GNSS_ACT", 3.0).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("FS_GNSS_ACT = 3 is out of range: allowed [0, 2]"),
             "{e}"
         );
         assert!(store.set("FS_GNSS_TIMEOUT", 0.0).is_err());
         assert!(store.set("FS_BLOW_TIME", f64::NAN).is_err());
         let (_, s3) = store.apply(&v, &s);
         assert_eq!(s3, s2, "refused values changed nothing");
+    }
+
+    #[test]
+    fn gf_action_takes_px4_s_none_warning_terminate_and_refuses_the_rest() {
+        let (v, s) = (VehicleParams::default(), Settings::default());
+        let mut store = ParamStore::from_settings(&v, &s);
+        assert_eq!(s.fence_action, FenceAction::Warning);
+        for (code, action) in [
+            (0.0, FenceAction::None),
+            (4.0, FenceAction::Terminate),
+            (1.0, FenceAction::Warning),
+        ] {
+            store.set("GF_ACTION", code).unwrap();
+            assert_eq!(store.apply(&v, &s).1.fence_action, action);
+        }
+        for bad in [2.0, 3.0, 5.0, -1.0, f64::NAN] {
+            let before = store.clone();
+            let e = store.set("GF_ACTION", bad).unwrap_err();
+            assert!(e.to_string().contains("GF_ACTION"), "{e}");
+            assert_eq!(store, before);
+        }
     }
 }

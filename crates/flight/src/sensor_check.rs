@@ -698,6 +698,7 @@ mod tests {
             gps_velocity_down_mps: 0.0,
             gnss_fix_age_s: 0.0,
             blower_flow_kgs: 0.0,
+            gps_horizontal: None,
         }
     }
 

@@ -61,6 +61,7 @@ fn base() -> Measurements {
         gps_velocity_down_mps: -1.654_616_777_701_553_7,
         blower_flow_kgs: 0.204_267_848_629_262_3,
         gnss_fix_age_s: 0.0,
+        gps_horizontal: None,
     }
 }
 

@@ -9,8 +9,9 @@
 use crate::dialect::{HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MavMessage};
 use crate::wire::euler_rpy_rad;
 use crate::{
-    ActuatorCommand, CONTROL_BLOWER, CONTROL_RELEASE, NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW,
-    NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE, NAME_POD_PHI, NAME_POD_THETA, RELEASE_THRESHOLD,
+    ActuatorCommand, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE, CUT_THRESHOLD,
+    NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE,
+    NAME_POD_PHI, NAME_POD_THETA, RELEASE_THRESHOLD,
 };
 
 /// Every message in one datagram, MAVLink 1 or 2 (ardupilotmega), in order. Bytes that do
@@ -40,6 +41,7 @@ pub fn parse_actuators(msg: &MavMessage) -> Option<ActuatorCommand> {
                 time_us: c.time_usec,
                 blower_cmd_kgs: if cmd.is_finite() { cmd } else { 0.0 },
                 release: c.controls[CONTROL_RELEASE] >= RELEASE_THRESHOLD,
+                cut: c.controls[CONTROL_CUT] >= CUT_THRESHOLD,
             })
         }
         _ => None,
@@ -306,7 +308,24 @@ mod tests {
             time_us,
             blower_cmd_kgs,
             release,
+            cut: false,
         })
+    }
+
+    #[test]
+    fn the_cut_down_is_controls_2_at_or_above_one_half() {
+        let with_cut = |c2: f32| {
+            let MavMessage::HIL_ACTUATOR_CONTROLS(mut d) = controls(9, 0.0, 1.0) else {
+                unreachable!()
+            };
+            d.controls[2] = c2;
+            parse_actuators(&MavMessage::HIL_ACTUATOR_CONTROLS(d)).map(|c| c.cut)
+        };
+        assert_eq!(with_cut(1.0), Some(true));
+        assert_eq!(with_cut(0.5), Some(true));
+        assert_eq!(with_cut(0.49), Some(false));
+        assert_eq!(with_cut(f32::NAN), Some(false), "a NaN does not cut");
+        assert_eq!(with_cut(0.0), Some(false));
     }
 
     #[test]

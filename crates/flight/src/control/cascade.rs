@@ -213,6 +213,7 @@ mod tests {
             baro_altitude_m: altitude_m,
             gnss_used: true,
             altitude_sigma_m: 1.0,
+            horizontal: None,
         }
     }
 

@@ -108,6 +108,7 @@ mod tests {
             baro_altitude_m: alt,
             gnss_used: true,
             altitude_sigma_m: 1.0,
+            horizontal: None,
         }
     }
 
