@@ -24,8 +24,8 @@
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
 
 pub mod config;
-pub mod faults;
 pub mod descent;
+pub mod faults;
 pub mod hil;
 pub mod model;
 pub mod sensors;

@@ -12,8 +12,8 @@
 use nalgebra::Vector3;
 
 use crate::config::Config;
-use crate::faults::{self, Fault};
 use crate::descent::{CutDown, Landing, PointMass};
+use crate::faults::{self, Fault};
 use crate::model::{Actuators, Model, Outputs, Phase, State};
 use crate::wind::Turbulence;
 

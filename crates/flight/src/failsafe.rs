@@ -575,7 +575,10 @@ mod tests {
         for c in 0..=FailsafeAction::MAX_CODE {
             assert_eq!(FailsafeAction::from_code(c).unwrap().code(), c);
         }
-        assert_eq!(FailsafeAction::from_code(3), Some(FailsafeAction::Terminate));
+        assert_eq!(
+            FailsafeAction::from_code(3),
+            Some(FailsafeAction::Terminate)
+        );
         assert_eq!(FailsafeAction::from_code(4), None);
         for c in 0..=BlowerAction::MAX_CODE {
             assert_eq!(BlowerAction::from_code(c).unwrap().code(), c);

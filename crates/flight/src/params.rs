@@ -176,7 +176,13 @@ pub const PARAMS: &[ParamDef] = &[
 ];
 
 /// Parameters whose values are codes (whole numbers): a PARAM_SET is rounded.
-const CODES: &[&str] = &["CTRL_KIND", "FS_GCS_ACT", "FS_GNSS_ACT", "FS_BLOW_ACT", "GF_ACTION"];
+const CODES: &[&str] = &[
+    "CTRL_KIND",
+    "FS_GCS_ACT",
+    "FS_GNSS_ACT",
+    "FS_BLOW_ACT",
+    "GF_ACTION",
+];
 
 /// A PARAM_SET that cannot be taken.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
