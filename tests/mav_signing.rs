@@ -31,9 +31,16 @@ use tokio::time::{Instant, timeout_at};
 const KEY: [u8; 32] = [0x5a; 32];
 
 async fn signing_vehicle(key_file: &Path, gcs_url: &str) -> (Vehicle, SocketAddr) {
+    signing_vehicle_with(key_file, gcs_url, Settings::default()).await
+}
+
+async fn signing_vehicle_with(
+    key_file: &Path,
+    gcs_url: &str,
+    settings: Settings,
+) -> (Vehicle, SocketAddr) {
     let cfg = balloon_physics::vehicle::VehicleDescription::default();
     let params = VehicleParams::from_description(&cfg);
-    let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
     let loaded = key_store::load(key_file).unwrap();
     let server = ServerConfig {
@@ -409,5 +416,42 @@ async fn with_signing_on_an_unsigned_heartbeat_makes_a_peer_and_a_peers_interval
     );
     assert_eq!(altitude(&b), 0, "the ground station switched it off");
     assert!(a.iter().all(|f| f.signed), "telemetry is signed");
+    running.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn with_signing_on_a_strangers_unsigned_heartbeats_do_not_hold_off_the_link_failsafe() {
+    let dir = tempfile::tempdir().unwrap();
+    let key_file = dir.path().join("signing.key");
+    key_store::save_key(&key_file, &SigningKey::new(KEY)).unwrap();
+    let mut settings = Settings::default();
+    settings.failsafe.gcs_timeout_s = 1.0;
+    let (v, addr) = signing_vehicle_with(&key_file, "udpin:127.0.0.1:0", settings).await;
+    let running = common::Running::start(v);
+    let mut gcs = Gcs::new(addr, 255).await;
+    gcs.signer = Some(Signing::new(Some(SigningKey::new(KEY)), 0, signing_now()));
+    let mut stranger = Gcs::new(addr, 200).await;
+    // The signed ground station beats at 3 Hz for 2.5 s: its link is there.
+    for _ in 0..8 {
+        gcs.heartbeat().await;
+        stranger.heartbeat().await;
+        gcs.frames_for(Duration::from_millis(300)).await;
+    }
+    assert!(
+        !gcs.texts.contains("Ground station link lost"),
+        "{}",
+        gcs.texts
+    );
+    // Then only the stranger beats, unsigned: the link is lost all the same.
+    let deadline = Instant::now() + WAIT;
+    while !gcs.texts.contains("Ground station link lost") && Instant::now() < deadline {
+        stranger.heartbeat().await;
+        gcs.frames_for(Duration::from_millis(300)).await;
+    }
+    assert!(
+        gcs.texts.contains("Ground station link lost"),
+        "unsigned heartbeats kept the link alive: {}",
+        gcs.texts
+    );
     running.stop().await.unwrap();
 }

@@ -145,12 +145,12 @@ def test_gnss_loss_is_reported_and_flown_on_the_barometer(balloon_bin, spawn, fr
 @pytest.mark.timeout(300)
 def test_blower_failure_is_reported_and_stop_stops_the_blower(balloon_bin, spawn, free_udp_port, tmp_path):
     m, ap, sim = fly(balloon_bin, spawn, free_udp_port, tmp_path, 50, "blower-stuck@200:0.1")
-    # Out of range (terminate, 3, is not an action yet): refused, naming the range.
-    value, texts = param_set(m, "FS_GCS_ACT", 3)
+    # Out of range (terminate, 3, is a link action only): refused, naming the range.
+    value, texts = param_set(m, "FS_GNSS_ACT", 3)
     assert value == 0.0
     # STATUSTEXT comes in 50-character chunks: join them.
     joined = "".join(texts)
-    assert "FS_GCS_ACT = 3 is out of range: allowed [0, 2]" in joined, texts
+    assert "FS_GNSS_ACT = 3 is out of range: allowed [0, 2]" in joined, texts
     value, _ = param_set(m, "FS_BLOW_ACT", 1)
     assert value == 1.0
     assert command(m, ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_ACCEPTED
@@ -210,6 +210,32 @@ def test_gcs_link_loss_follows_fs_gcs_act(balloon_bin, spawn, free_udp_port, tmp
     hb, _ = wait_for(m, lambda h, _: h.get_srcComponent() == 1, ["HEARTBEAT"], 5, keep)
     assert hb.custom_mode == mode_after
     assert ap.alive() and sm.alive()
+
+
+@pytest.mark.timeout(300)
+def test_gcs_link_loss_with_fs_gcs_act_3_terminates_the_flight(balloon_bin, spawn, free_udp_port, tmp_path, repo_root):
+    mission = repo_root / "mission" / "profile_event.waypoints"
+    m, ap, sim = fly(balloon_bin, spawn, free_udp_port, tmp_path, 200, extra=("--mission", mission))
+    keep = lambda: heartbeat(m)
+    keep()
+    assert param_set(m, "FS_GCS_TIMEOUT", 2)[0] == 2.0
+    assert param_set(m, "FS_GCS_ACT", 3)[0] == 3.0
+    assert command(m, ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_ACCEPTED
+    assert command(m, ML.MAV_CMD_MISSION_START, 0, 0) == ML.MAV_RESULT_ACCEPTED
+    sm = sim()
+    wait_for(m, lambda h, _: h.get_srcComponent() == 1 and h.custom_mode == MISSION, ["HEARTBEAT"], 20, keep)
+    # Heartbeats stop: after FS_GCS_TIMEOUT the pod is cut away.
+    _, texts = wait_for(m, lambda _, t: any(x.startswith("Flight termination") for x in t), ["HEARTBEAT"], 20)
+    joined = "".join(texts)
+    assert "link lost" in joined and "terminating" in joined, texts
+    assert "Flight termination (failsafe: ground-station link lost)" in joined, texts
+    hb, _ = wait_for(m, lambda h, _: h.get_srcComponent() == 1, ["HEARTBEAT"], 5)
+    assert hb.system_status == ML.MAV_STATE_FLIGHT_TERMINATION, hb
+    # Heartbeats again: a termination is not undone.
+    _, texts = wait_for(m, lambda _, t: any("link regained" in x for x in t), ["HEARTBEAT"], 10, keep)
+    hb, _ = wait_for(m, lambda h, _: h.get_srcComponent() == 1, ["HEARTBEAT"], 5, keep)
+    assert hb.system_status == ML.MAV_STATE_FLIGHT_TERMINATION, hb
+    assert ap.alive()
 
 
 @pytest.mark.timeout(120)

@@ -175,7 +175,13 @@ def test_pymavlink_flight_termination_cuts_the_pod_and_reports_the_landing(ballo
     assert err < LANDING_BOUND_M
     assert 4.5 < rate < 6.5
     # The pod's sensors went on reporting its descent to the autopilot until the landing.
-    pos = recv(m, "GLOBAL_POSITION_INT", 5)
+    # The socket still holds telemetry sent while the pod fell (lockstep: minutes of flight
+    # per second of wall time): drain it for 2 s and judge the newest report.
+    pos, deadline = None, time.time() + 2.0
+    while time.time() < deadline:
+        msg = m.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+        if msg is not None:
+            pos = msg
     assert pos is not None and pos.alt / 1000.0 < 500.0, pos
 
 

@@ -181,11 +181,14 @@ def test_legacy_requests_fence_rally_set_current_and_clear(vehicle):
     m.mav.mission_request_send(m.target_system, m.target_component, 2, MAV.MAV_MISSION_TYPE_MISSION)
     msg = m.recv_match(type=["MISSION_ITEM_INT", "MISSION_ITEM"], blocking=True, timeout=3)
     assert msg is not None and msg.get_type() == "MISSION_ITEM_INT" and msg.seq == 2, msg
-    # Fence and rally: empty downloads, refused uploads.
-    for t in (MAV.MAV_MISSION_TYPE_FENCE, MAV.MAV_MISSION_TYPE_RALLY):
-        assert download(m, mission_type=t) == []
-        fence = [Item(0, MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV.MAV_FRAME_GLOBAL, p1=1000.0)]
-        assert upload(m, fence, mission_type=t).result == MAV.MAV_MISSION_UNSUPPORTED
+    # Fence: an empty download, then an accepted upload that downloads back (the fence
+    # protocol proper is tested in test_fence_termination.py). Rally: refused.
+    fence = [Item(0, MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV.MAV_FRAME_GLOBAL, p1=100_000.0, x=400_000_000, y=1_160_000_000)]
+    assert download(m, mission_type=MAV.MAV_MISSION_TYPE_FENCE) == []
+    assert upload(m, fence, mission_type=MAV.MAV_MISSION_TYPE_FENCE).result == MAV.MAV_MISSION_ACCEPTED
+    assert [it.command for it in download(m, mission_type=MAV.MAV_MISSION_TYPE_FENCE)] == [MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION]
+    assert download(m, mission_type=MAV.MAV_MISSION_TYPE_RALLY) == []
+    assert upload(m, fence, mission_type=MAV.MAV_MISSION_TYPE_RALLY).result == MAV.MAV_MISSION_UNSUPPORTED
     # MISSION_SET_CURRENT is answered by MISSION_CURRENT.
     m.mav.mission_set_current_send(m.target_system, m.target_component, 2)
     assert mission_current(m, where=lambda c: c.seq == 2).total == 4
