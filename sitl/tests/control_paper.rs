@@ -144,6 +144,9 @@ fn fly_cfg(
             e.ballonet_air_kg,
             m.blower_flow_kgs,
             dp_per_kg,
+            -e.ambient_density_kgm3
+                * balloon_physics::atmosphere::Atmosphere::gravity_mps2(e.altitude_m)
+                * e.vertical_speed_mps,
             sample_dt,
         );
         sim.set_actuators(Actuators {

@@ -790,7 +790,7 @@ impl Autopilot {
             && self.mode != FlightMode::Manual
             && let Some(target) = self.target_altitude_m
         {
-            let ceiling = self.params.dp_limit_pa - CascadeConfig::default().dp_margin_pa;
+            let ceiling = CascadeConfig::default().working_ceiling_pa(&self.params, est);
             if let Some(msg) =
                 self.reach
                     .update(est, target, ceiling, self.settings.executor.acceptance_m)
@@ -808,12 +808,16 @@ impl Autopilot {
     fn protect(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) -> ActuatorCommand {
         let dp_per_kg_pa =
             balloon_physics::atmosphere::R_AIR_JKGK * est.air_temperature_k / self.params.volume_m3;
+        let ambient_rate_pa_s = -est.ambient_density_kgm3
+            * balloon_physics::atmosphere::Atmosphere::gravity_mps2(est.altitude_m)
+            * est.vertical_speed_mps;
         let (cmd, action) = self.protection.apply(
             self.raw_cmd_kgs,
             est.dp_pa,
             est.ballonet_air_kg,
             flow_kgs,
             dp_per_kg_pa,
+            ambient_rate_pa_s,
             dt_s,
         );
         // Reported when protection starts acting, at most once per PROTECTION_EVENT_GAP_S of

@@ -12,7 +12,10 @@
 //!   error plus a slow, clamped integral of the altitude error near the target.
 //! - **Envelope limits.** While full, heaviness maps 1:1 to ballonet air and each kg of air
 //!   raises the pressure difference by `R T / V`; the heaviness command is clamped so
-//!   that the resulting difference stays in `[dp_min, limit - margin]`.
+//!   that the resulting difference stays in `[dp_min, working ceiling]`. The working
+//!   ceiling is the limit minus a margin set by the uncertainty ([`super::ceiling`]):
+//!   the dp sensor's noise and bias, protection's room above the law, and the lag of the
+//!   air loop behind the gases' warming.
 //! - **Slack regime.** Ballonet air at ambient temperature adds no lift, so the law
 //!   pre-fills the ballonet to the air mass that makes the envelope full and neutral *at
 //!   the target altitude*: it becomes full just below the target instead of climbing to
@@ -28,6 +31,7 @@ use balloon_physics::atmosphere::{Atmosphere, R_AIR_JKGK};
 use serde::{Deserialize, Serialize};
 
 use super::ControlOutput;
+use super::ceiling::CeilingBudget;
 use crate::estimator::Estimate;
 use crate::vehicle::VehicleParams;
 
@@ -35,8 +39,8 @@ use crate::vehicle::VehicleParams;
 pub struct CascadeConfig {
     /// Lowest pressure difference commanded while full (keeps the envelope taut), Pa.
     pub dp_min_pa: f64,
-    /// Margin below the envelope limit for the highest commanded difference, Pa.
-    pub dp_margin_pa: f64,
+    /// What sets the margin below the envelope limit for the highest commanded difference.
+    pub ceiling: CeilingBudget,
     /// Gain of the linear part of the speed profile, 1/s.
     pub altitude_gain_per_s: f64,
     /// Fraction of the available lightness/heaviness counted on for braking.
@@ -65,7 +69,7 @@ impl Default for CascadeConfig {
     fn default() -> Self {
         Self {
             dp_min_pa: 30.0,
-            dp_margin_pa: 50.0,
+            ceiling: CeilingBudget::default(),
             altitude_gain_per_s: 1.0 / 60.0,
             brake_fraction: 0.5,
             speed_time_constant_s: 20.0,
@@ -77,6 +81,15 @@ impl Default for CascadeConfig {
             refill_margin_s: 30.0,
             refill_min_speed_mps: 0.2,
         }
+    }
+}
+
+impl CascadeConfig {
+    /// The working ceiling in the state `est` for a vehicle with `params`, Pa (the one
+    /// rule, used by the law and by the reach monitor).
+    pub fn working_ceiling_pa(&self, params: &VehicleParams, est: &Estimate) -> f64 {
+        self.ceiling
+            .working_ceiling_pa(params, est, self.air_time_constant_s)
     }
 }
 
@@ -103,9 +116,9 @@ impl CascadeController {
         }
     }
 
-    /// Highest pressure difference the law commands, Pa.
-    pub fn dp_max_pa(&self) -> f64 {
-        self.params.dp_limit_pa - self.cfg.dp_margin_pa
+    /// Highest pressure difference the law commands in the state `est`, Pa.
+    pub fn dp_max_pa(&self, est: &Estimate) -> f64 {
+        self.cfg.working_ceiling_pa(&self.params, est)
     }
 
     /// Ballonet air that makes the envelope full and neutral at `altitude_m` (displaced
@@ -130,7 +143,7 @@ impl CascadeController {
         let drag_k = 0.5 * rho * v.drag_coefficient * v.full_drag_area_m2(); // N/(m/s)^2
 
         // Available heaviness range (kg) if full.
-        let h_max = est.heaviness_kg + (self.dp_max_pa() - est.dp_pa) * k_h;
+        let h_max = est.heaviness_kg + (self.dp_max_pa(est) - est.dp_pa) * k_h;
         let h_min = est.heaviness_kg + (c.dp_min_pa - est.dp_pa) * k_h;
         let brake_kg = if err_m > 0.0 {
             h_max.max(0.0) // heaviness brakes an ascent

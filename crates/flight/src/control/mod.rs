@@ -5,6 +5,7 @@
 //! - [`paper`]: Eqs 39-45 of the paper, with its readings and the minimal corrections.
 //! - [`cascade`]: altitude -> vertical speed -> heaviness -> ballonet air -> blower flow.
 //! - [`protection`]: the last stage; near the envelope limit it holds or deflates.
+//! - [`ceiling`]: the working ceiling and protection's margins, from the uncertainty.
 //! - [`bound`]: the minimum-time bound for an altitude change under the pressure limit.
 //! - [`reach`]: says when the vehicle has stalled short of a target it cannot reach now.
 //!
@@ -13,6 +14,7 @@
 
 pub mod bound;
 pub mod cascade;
+pub mod ceiling;
 pub mod paper;
 pub mod protection;
 pub mod reach;

@@ -5,19 +5,77 @@
 //! limit the pressure difference moves by tens of pascals per second at low altitude,
 //! where one kilogram of ballonet air is ~60 Pa.
 //!
-//! The prediction `dp_pred` adds to the measured dp what the air still flowing through the
-//! lagging blower will add (`max(flow, 0) x tau_blower x R T / V`) and the filtered dp
-//! trend over `lookahead_s` (thermal effects).
+//! The measured dp is first low-passed ([`LEVEL_TIME_CONSTANT_S`]) so that the sensor's
+//! noise does not trip the rules (their margins and the law's working ceiling are set
+//! from that noise: [`super::ceiling`]). The prediction `dp_pred` adds to the filtered dp
+//! its filtered rise rate over the filter's own lag plus `lookahead_s` (thermal effects,
+//! inflation under way), and what the air still flowing through the lagging blower will
+//! add beyond what the rising ambient pressure takes away:
+//! `max(0, (max(flow, 0) R T / V - max(0, dP_amb/dt)) tau_blower)`. (While the law rides
+//! the ceiling on a descent, its inflow only replaces what the compression takes.)
 //!
 //! Rules, in order:
-//! 1. dp at or above `limit - deflate_margin`: deflate at full flow (`Deflate`).
+//! 1. Filtered dp at or above `limit - deflate_margin`: deflate at full flow (`Deflate`).
 //! 2. dp_pred at or above `limit - hold_margin` and the command inflates: hold (`Hold`).
 //! 3. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
 //! 4. The command exceeds the blower's limit: clamp (`Clamped`).
 //!
-//! A non-finite command becomes 0 (`Invalid`).
+//! A non-finite command becomes 0 (`Invalid`). The margins come from
+//! [`super::ceiling::CeilingBudget`] (the sensor's bias and noise).
 
 use serde::Serialize;
+
+use super::ceiling::CeilingBudget;
+
+/// Time constant of the low-pass on the measured dp, s.
+pub const LEVEL_TIME_CONSTANT_S: f64 = 0.5;
+/// Time constant of the filter on the dp rise rate, s.
+pub const RATE_TIME_CONSTANT_S: f64 = 1.0;
+/// Prediction horizon for the dp trend beyond the filter's lag, s.
+pub const LOOKAHEAD_S: f64 = 2.0;
+
+/// The linear part of the protection's dp filter: filtered level and rise rate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+struct DpFilter {
+    level_pa: Option<f64>,
+    rate_pa_s: f64,
+}
+
+impl DpFilter {
+    fn step(&mut self, dp_pa: f64, dt_s: f64) {
+        match self.level_pa {
+            None => self.level_pa = Some(dp_pa),
+            Some(last) if dt_s > 0.0 => {
+                let level = last + (dt_s / LEVEL_TIME_CONSTANT_S).min(1.0) * (dp_pa - last);
+                let k = (dt_s / RATE_TIME_CONSTANT_S).min(1.0);
+                self.rate_pa_s += k * ((level - last) / dt_s - self.rate_pa_s);
+                self.level_pa = Some(level);
+            }
+            Some(_) => {}
+        }
+    }
+
+    /// The level plus the rate over the level filter's lag and the lookahead (signed).
+    fn linear_prediction_pa(&self) -> f64 {
+        self.level_pa.unwrap_or(0.0) + self.rate_pa_s * (LEVEL_TIME_CONSTANT_S + LOOKAHEAD_S)
+    }
+
+    /// Root sum of squares of the impulse response of `out` at sample period `dt_s`: the
+    /// output's standard deviation for unit white noise in.
+    fn noise_gain(dt_s: f64, out: fn(&DpFilter) -> f64) -> f64 {
+        let mut f = DpFilter {
+            level_pa: Some(0.0),
+            rate_pa_s: 0.0,
+        };
+        let horizon = (20.0 * RATE_TIME_CONSTANT_S.max(LEVEL_TIME_CONSTANT_S) / dt_s).ceil();
+        let mut sum = 0.0;
+        for i in 0..(horizon as usize).max(1) {
+            f.step(if i == 0 { 1.0 } else { 0.0 }, dt_s);
+            sum += out(&f).powi(2);
+        }
+        sum.sqrt()
+    }
+}
 
 /// Why protection changed a command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -56,31 +114,49 @@ pub struct EnvelopeProtection {
     pub hold_margin_pa: f64,
     /// Full deflation when dp is within this of the limit, Pa.
     pub deflate_margin_pa: f64,
-    /// Prediction horizon for the dp trend, s (covers the blower's lag).
-    pub lookahead_s: f64,
     pub max_flow_kgs: f64,
     /// Blower response time constant, s.
     pub blower_time_constant_s: f64,
-    last_dp_pa: Option<f64>,
-    rate_pa_s: f64,
+    filter: DpFilter,
 }
 
 impl EnvelopeProtection {
+    /// Protection with the margins of the default [`CeilingBudget`].
     pub fn new(limit_pa: f64, max_flow_kgs: f64) -> Self {
+        Self::with_budget(limit_pa, max_flow_kgs, &CeilingBudget::default())
+    }
+
+    pub fn with_budget(limit_pa: f64, max_flow_kgs: f64, budget: &CeilingBudget) -> Self {
         Self {
             limit_pa,
-            hold_margin_pa: 30.0,
-            deflate_margin_pa: 15.0,
-            lookahead_s: 2.0,
+            hold_margin_pa: budget.hold_margin_pa(),
+            deflate_margin_pa: budget.deflate_margin_pa(),
             max_flow_kgs,
             blower_time_constant_s: 2.0,
-            last_dp_pa: None,
-            rate_pa_s: 0.0,
+            filter: DpFilter::default(),
         }
     }
 
+    /// Standard deviation of the filtered dp for unit white noise per sample.
+    pub fn level_noise_gain(sample_period_s: f64) -> f64 {
+        DpFilter::noise_gain(sample_period_s, |f| f.level_pa.unwrap_or(0.0))
+    }
+
+    /// Standard deviation of the prediction (its linear part) for unit white noise per
+    /// sample.
+    pub fn prediction_noise_gain(sample_period_s: f64) -> f64 {
+        DpFilter::noise_gain(sample_period_s, DpFilter::linear_prediction_pa)
+    }
+
+    /// The filtered dp, Pa (None before the first sample).
+    pub fn filtered_dp_pa(&self) -> Option<f64> {
+        self.filter.level_pa
+    }
+
     /// Filters one command. `dp_pa` measured, `air_kg` estimated, `flow_kgs` measured,
-    /// `dp_per_kg_pa` the dp rise per kg of air (R T_air / V), `dt_s` since last call.
+    /// `dp_per_kg_pa` the dp rise per kg of air (R T_air / V), `ambient_rate_pa_s` the rate
+    /// of the ambient static pressure (positive while descending), `dt_s` since last call.
+    #[allow(clippy::too_many_arguments)]
     pub fn apply(
         &mut self,
         cmd_kgs: f64,
@@ -88,26 +164,29 @@ impl EnvelopeProtection {
         air_kg: f64,
         flow_kgs: f64,
         dp_per_kg_pa: f64,
+        ambient_rate_pa_s: f64,
         dt_s: f64,
     ) -> (f64, ProtectionAction) {
-        if let Some(last) = self.last_dp_pa
-            && dt_s > 0.0
-            && dp_pa.is_finite()
-        {
-            // First-order filter of the trend, 1 s time constant.
-            let k = dt_s.min(1.0);
-            self.rate_pa_s += k * ((dp_pa - last) / dt_s - self.rate_pa_s);
-        }
         if dp_pa.is_finite() {
-            self.last_dp_pa = Some(dp_pa);
+            self.filter.step(dp_pa, dt_s);
         }
-        let in_pipe_pa = if flow_kgs.is_finite() && dp_per_kg_pa.is_finite() {
-            flow_kgs.max(0.0) * self.blower_time_constant_s * dp_per_kg_pa.max(0.0)
+        let level = self.filter.level_pa.unwrap_or(dp_pa);
+        let compression = if ambient_rate_pa_s.is_finite() {
+            ambient_rate_pa_s.max(0.0)
         } else {
             0.0
         };
-        let dp_pred = dp_pa + in_pipe_pa + self.rate_pa_s.max(0.0) * self.lookahead_s;
-        if dp_pa >= self.limit_pa - self.deflate_margin_pa {
+        let in_pipe_pa = if flow_kgs.is_finite() && dp_per_kg_pa.is_finite() {
+            ((flow_kgs.max(0.0) * dp_per_kg_pa.max(0.0) - compression)
+                * self.blower_time_constant_s)
+                .max(0.0)
+        } else {
+            0.0
+        };
+        let dp_pred = level
+            + self.filter.rate_pa_s.max(0.0) * (LEVEL_TIME_CONSTANT_S + LOOKAHEAD_S)
+            + in_pipe_pa;
+        if level >= self.limit_pa - self.deflate_margin_pa {
             return (-self.max_flow_kgs, ProtectionAction::Deflate);
         }
         if !cmd_kgs.is_finite() {
@@ -133,11 +212,39 @@ impl EnvelopeProtection {
 mod tests {
     use super::*;
 
+    /// Deterministic standard normal samples (xorshift + Box-Muller): no rand in the core.
+    struct Noise(u64);
+    impl Noise {
+        fn uniform(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn normal(&mut self) -> f64 {
+            let (u, v) = (self.uniform(), self.uniform());
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    fn hold_threshold(p: &EnvelopeProtection) -> f64 {
+        p.limit_pa - p.hold_margin_pa
+    }
+
+    #[test]
+    fn margins_come_from_the_budget() {
+        let b = CeilingBudget::default();
+        let p = EnvelopeProtection::new(500.0, 0.5);
+        assert_eq!(p.deflate_margin_pa, b.deflate_margin_pa());
+        assert_eq!(p.hold_margin_pa, b.hold_margin_pa());
+        assert!(p.hold_margin_pa > p.deflate_margin_pa);
+    }
+
     #[test]
     fn passes_ordinary_commands() {
         let mut p = EnvelopeProtection::new(500.0, 0.5);
         assert_eq!(
-            p.apply(0.2, 200.0, 50.0, 0.0, 50.0, 1.0),
+            p.apply(0.2, 200.0, 50.0, 0.0, 50.0, 0.0, 0.1),
             (0.2, ProtectionAction::None)
         );
     }
@@ -146,60 +253,124 @@ mod tests {
     fn deflates_near_the_limit_whatever_is_asked() {
         let mut p = EnvelopeProtection::new(500.0, 0.5);
         assert_eq!(
-            p.apply(0.5, 490.0, 50.0, 0.0, 50.0, 1.0),
+            p.apply(0.5, 499.0, 50.0, 0.0, 50.0, 0.0, 0.1),
             (-0.5, ProtectionAction::Deflate)
         );
         assert_eq!(
-            p.apply(f64::NAN, 495.0, 50.0, 0.0, 50.0, 1.0),
+            p.apply(f64::NAN, 499.5, 50.0, 0.0, 50.0, 0.0, 0.1),
             (-0.5, ProtectionAction::Deflate)
         );
+        // The level is filtered: a step from 480 to 499 deflates within a second.
+        let mut q = EnvelopeProtection::new(500.0, 0.5);
+        q.apply(0.0, 480.0, 50.0, 0.0, 50.0, 0.0, 0.1);
+        let first = (1..=20)
+            .find(|_| q.apply(0.0, 499.0, 50.0, 0.0, 50.0, 0.0, 0.1).1 == ProtectionAction::Deflate);
+        assert!(first.is_some_and(|k| k <= 12), "{first:?}");
     }
 
     #[test]
-    fn holds_inflation_when_the_trend_approaches_the_limit() {
+    fn holds_inflation_when_the_pipe_or_the_trend_approaches_the_limit() {
         let mut p = EnvelopeProtection::new(500.0, 0.5);
+        let h = hold_threshold(&p);
         // 0.2 kg/s still flowing through a 2 s blower at 50 Pa/kg: 20 Pa in the pipe.
         assert_eq!(
-            p.apply(0.3, 455.0, 50.0, 0.2, 50.0, 1.0),
+            p.apply(0.3, h - 15.0, 50.0, 0.2, 50.0, 0.0, 0.1),
             (0.0, ProtectionAction::Hold)
         );
         // Without flow in the pipe the same dp is accepted.
         let mut q = EnvelopeProtection::new(500.0, 0.5);
         assert_eq!(
-            q.apply(0.3, 455.0, 50.0, 0.0, 50.0, 1.0).1,
+            q.apply(0.3, h - 15.0, 50.0, 0.0, 50.0, 0.0, 0.1).1,
             ProtectionAction::None
         );
-        // A rising trend also holds: 10 Pa/s for 2 s from 440 -> 460 + 20 >= 470.
+        // Descending, the same flow only replaces what the compression takes (10 Pa/s):
+        // accepted.
+        let mut c = EnvelopeProtection::new(500.0, 0.5);
+        assert_eq!(
+            c.apply(0.3, h - 15.0, 50.0, 0.2, 50.0, 10.0, 0.1).1,
+            ProtectionAction::None
+        );
+        // A rising trend also holds: 10 Pa/s, 2.5 s ahead.
         let mut r = EnvelopeProtection::new(500.0, 0.5);
-        r.apply(0.0, 430.0, 50.0, 0.0, 50.0, 1.0);
-        assert_eq!(
-            r.apply(0.3, 440.0, 50.0, 0.0, 50.0, 1.0).1,
-            ProtectionAction::None
-        );
-        assert_eq!(
-            r.apply(0.3, 450.0, 50.0, 0.0, 50.0, 1.0),
-            (0.0, ProtectionAction::Hold)
-        );
+        let mut dp = h - 60.0;
+        let mut held = None;
+        for k in 0..100 {
+            dp += 1.0; // 10 Pa/s at 0.1 s
+            if r.apply(0.3, dp, 50.0, 0.0, 50.0, 0.0, 0.1).1 == ProtectionAction::Hold {
+                held = Some(k);
+                break;
+            }
+        }
+        let k = held.expect("held");
+        // Held at least ~1 s before the raw dp reaches the threshold.
+        assert!(h - (h - 60.0 + f64::from(k + 1)) > 10.0, "held at sample {k}");
         // Deflation is still allowed there.
         assert_eq!(
-            r.apply(-0.3, 460.0, 50.0, 0.0, 50.0, 1.0).1,
+            r.apply(-0.3, dp, 50.0, 0.0, 50.0, 0.0, 0.1).1,
             ProtectionAction::None
         );
+    }
+
+    #[test]
+    fn a_noisy_ride_at_the_working_ceiling_trips_nothing() {
+        // The law rides the ceiling on a descent (its inflow, 0.04 kg/s, replaces what the
+        // compression takes, 2 Pa/s); the sensor adds the budget's noise. 10^5 samples
+        // (~3 h at 10 Hz): neither Hold nor Deflate.
+        let b = CeilingBudget::default();
+        let mut p = EnvelopeProtection::new(500.0, 0.5);
+        let ceiling = 500.0 - b.static_margin_pa(4.0);
+        let mut n = Noise(0x9e37_79b9_7f4a_7c15);
+        for _ in 0..100_000 {
+            let dp = ceiling + b.dp_noise_sigma_pa * n.normal();
+            let (_, a) = p.apply(0.04, dp, 300.0, 0.04, 50.0, 2.0, b.sample_period_s);
+            assert!(
+                !matches!(a, ProtectionAction::Hold | ProtectionAction::Deflate),
+                "{a:?} at {dp}"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_gains_match_the_filter_on_white_noise() {
+        let dt = 0.1;
+        let (g_level, g_pred) = (
+            EnvelopeProtection::level_noise_gain(dt),
+            EnvelopeProtection::prediction_noise_gain(dt),
+        );
+        // sqrt(dt / (2 tau - dt)) for a first-order filter: 0.333 at 0.1 s / 0.5 s.
+        assert!((g_level - (dt / (2.0 * LEVEL_TIME_CONSTANT_S - dt)).sqrt()).abs() < 1e-6);
+        let mut f = DpFilter::default();
+        let mut n = Noise(12345);
+        let (mut s1, mut s2, mut p1, mut p2, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..400_000 {
+            f.step(n.normal(), dt);
+            if i > 1_000 {
+                let (l, q) = (f.level_pa.unwrap(), f.linear_prediction_pa());
+                s1 += l;
+                s2 += l * l;
+                p1 += q;
+                p2 += q * q;
+                count += 1.0;
+            }
+        }
+        let sd = |a: f64, b: f64| (b / count - (a / count).powi(2)).sqrt();
+        assert!((sd(s1, s2) / g_level - 1.0).abs() < 0.03, "{} {g_level}", sd(s1, s2));
+        assert!((sd(p1, p2) / g_pred - 1.0).abs() < 0.03, "{} {g_pred}", sd(p1, p2));
     }
 
     #[test]
     fn no_deflation_of_an_empty_ballonet_and_clamping() {
         let mut p = EnvelopeProtection::new(500.0, 0.5);
         assert_eq!(
-            p.apply(-0.2, 100.0, 0.0, 0.0, 50.0, 1.0),
+            p.apply(-0.2, 100.0, 0.0, 0.0, 50.0, 0.0, 0.1),
             (0.0, ProtectionAction::Empty)
         );
         assert_eq!(
-            p.apply(2.0, 100.0, 10.0, 0.0, 50.0, 1.0),
+            p.apply(2.0, 100.0, 10.0, 0.0, 50.0, 0.0, 0.1),
             (0.5, ProtectionAction::Clamped)
         );
         assert_eq!(
-            p.apply(f64::INFINITY, 100.0, 10.0, 0.0, 50.0, 1.0),
+            p.apply(f64::INFINITY, 100.0, 10.0, 0.0, 50.0, 0.0, 0.1),
             (0.0, ProtectionAction::Invalid)
         );
     }
