@@ -6,6 +6,7 @@
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::control::ControllerKind;
 use balloon_flight::control::bound::{self, Step, Superheat};
+use balloon_flight::control::cascade::CascadeConfig;
 use balloon_flight::vehicle::VehicleParams;
 use balloon_sim::config::Config;
 use balloon_sim::model::{Actuators, Phase};
@@ -13,9 +14,12 @@ use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 use proptest::prelude::*;
 
-/// The highest pressure difference the cascade commands (`CascadeConfig::default`: limit
-/// minus margin).
-const DP_MAX_PA: f64 = 450.0;
+/// The cascade's working ceiling at rest (`CascadeConfig::default`: the limit minus the
+/// margin the uncertainty budget sets, ~490 Pa), Pa.
+fn working_ceiling_pa(p: &VehicleParams) -> f64 {
+    let c = CascadeConfig::default();
+    c.ceiling.static_ceiling_pa(p, c.air_time_constant_s)
+}
 
 /// One sample (every 0.1 s step) of a run.
 #[derive(Debug, Clone, Copy)]
@@ -204,12 +208,17 @@ fn superheat_by_altitude(samples: &[Sample]) -> impl Fn(f64) -> Superheat + use<
 /// The bounds of a run, s.
 #[derive(Debug, Clone, Copy)]
 struct Bounds {
-    /// Gases at ambient temperature, whole step (reached within 1 %).
+    /// Gases at ambient temperature, whole step (reached within 1 %), at the envelope
+    /// limit.
     ambient: f64,
-    /// With the superheats measured in the run, whole step; the limit is the working
-    /// ceiling or, if the run went above it, the highest dp the run used.
+    /// With the superheats measured in the run, whole step, at the envelope limit (the
+    /// goal's bound: no controller that keeps the truth dp under the limit does better).
     measured: f64,
-    /// Time the run took to cover 90 % of the step, and the bounds for that part.
+    /// The same at the working ceiling or, if the run went above it, at the highest dp
+    /// the run used (the controller against its own ceiling).
+    at_ceiling: f64,
+    /// Time the run took to cover 90 % of the step, and the bounds for that part (at the
+    /// envelope limit).
     t90: f64,
     ambient90: f64,
     measured90: f64,
@@ -237,9 +246,9 @@ fn bounds(p: &VehicleParams, samples: &[Sample], from_m: f64, seg: &Segment) -> 
             .iter()
             .take_while(|s| s.t - samples[0].t <= until_s)
             .map(|s| s.dp)
-            .fold(DP_MAX_PA, f64::max)
+            .fold(working_ceiling_pa(p), f64::max)
     };
-    let step = Step::one_percent(from_m, to_m, DP_MAX_PA);
+    let step = Step::one_percent(from_m, to_m, p.dp_limit_pa);
     let h90 = from_m + 0.9 * (to_m - from_m);
     // The 90 % part: reached at h90 exactly, the same overshoot allowance as the step.
     let step90 = Step {
@@ -251,26 +260,25 @@ fn bounds(p: &VehicleParams, samples: &[Sample], from_m: f64, seg: &Segment) -> 
         dp_max_pa: dp_used(seg.reach_s),
         ..step
     };
-    let used90 = Step {
-        dp_max_pa: dp_used(t90),
-        ..step90
-    };
-    let (measured, measured90) = if to_m < from_m {
+    let (measured, measured90, at_ceiling) = if to_m < from_m {
         let s = superheat_by_altitude(samples);
         (
+            bound::descent_time_s(p, &step, &s),
+            bound::descent_time_s(p, &step90, &s),
             bound::descent_time_s(p, &used, &s),
-            bound::descent_time_s(p, &used90, &s),
         )
     } else {
         let s = superheat_by_time(samples);
         (
+            bound::climb_time_s(p, &step, &s),
+            bound::climb_time_s(p, &step90, &s),
             bound::climb_time_s(p, &used, &s),
-            bound::climb_time_s(p, &used90, &s),
         )
     };
     Bounds {
         ambient: bound::minimum_time_s(p, &step),
         measured,
+        at_ceiling,
         t90,
         ambient90: bound::minimum_time_s(p, &step90),
         measured90,
@@ -296,9 +304,10 @@ fn step_run(
         .map(|s| s.w.abs())
         .fold(0.0, f64::max);
     println!(
-        "{start_m:.0}->{to_m:.0}: settle {settle:#?}\nstep {seg:#?}\nbounds {b:#?}\nrun / bound {:.3} (90 %: {:.3}), max |w| {max_w:.2} m/s",
+        "{start_m:.0}->{to_m:.0}: settle {settle:#?}\nstep {seg:#?}\nbounds {b:#?}\nrun / bound at the limit {:.3} (90 %: {:.3}), run / bound at the ceiling {:.3}, max |w| {max_w:.2} m/s",
         seg.reach_s / b.measured,
         b.t90 / b.measured90,
+        seg.reach_s / b.at_ceiling,
     );
     (f, settle, seg, b)
 }
@@ -325,6 +334,17 @@ fn common_checks(f: &Flight, seg: &Segment) {
     );
 }
 
+/// The bound ordering: the run is one of the trajectories both bounds cover (its truth dp
+/// stayed under the limit, and under the dp the ceiling bound is computed at), and a
+/// higher ceiling can only be faster.
+fn ordering_checks(seg: &Segment, b: &Bounds) {
+    assert!(b.measured.is_finite() && b.measured90.is_finite(), "{b:?}");
+    assert!(seg.reach_s >= b.at_ceiling, "{seg:?} {b:?}");
+    assert!(b.at_ceiling >= b.measured, "{b:?}");
+    assert!(seg.reach_s >= b.measured, "{seg:?} {b:?}");
+    assert!(b.t90 >= b.measured90, "{b:?}");
+}
+
 /// 20 -> 10 km, perfect sensors (figures in docs/control.md).
 #[test]
 fn descent_20_to_10_km_perfect_sensors() {
@@ -335,18 +355,14 @@ fn descent_20_to_10_km_perfect_sensors() {
     assert!(settle.hold_err_m < 1.0, "20 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 1.0, "10 km hold {}", seg.hold_err_m);
     // In sunlight the bound with the gases at ambient temperature is far from attainable:
-    // ~2.6 K of superheat on ~300-420 kg of ballonet air costs most of the heaviness.
-    assert!(seg.reach_s > 2.5 * b.ambient, "{seg:?} {b:?}");
-    assert!(b.t90 > 2.0 * b.ambient90, "{b:?}");
-    // The bound with the measured superheats is a lower bound for the run and the run is
-    // within 10 % of it, over the whole step and over its first 90 %.
-    assert!(b.measured.is_finite() && b.measured90.is_finite(), "{b:?}");
-    assert!(seg.reach_s >= b.measured, "{seg:?} {b:?}");
+    // ~2 K of superheat on ~300-420 kg of ballonet air costs much of the heaviness.
+    assert!(seg.reach_s > 1.5 * b.ambient, "{seg:?} {b:?}");
+    assert!(b.t90 > 1.5 * b.ambient90, "{b:?}");
+    // The bound at the 500 Pa limit with the measured superheats is a lower bound for the
+    // run and the run is within 10 % of it, over the whole step and over its first 90 %.
+    ordering_checks(&seg, &b);
     assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
-    assert!(
-        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
-        "{b:?}"
-    );
+    assert!(b.t90 <= 1.10 * b.measured90, "{b:?}");
 }
 
 /// 10 -> 15 km, perfect sensors (figures in docs/control.md).
@@ -363,12 +379,9 @@ fn climb_10_to_15_km_perfect_sensors() {
     assert!(seg.min_air_kg < 1.0, "emptied: min air {}", seg.min_air_kg);
     // The bound's surrogates hold for trajectories that stay above the start minus this.
     assert!(seg.min_alt_m > 10_000.0 - bound::CLIMB_DIP_ALLOWANCE_M);
-    assert!(seg.reach_s >= b.measured, "{seg:?} {b:?}");
+    ordering_checks(&seg, &b);
     assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
-    assert!(
-        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
-        "{b:?}"
-    );
+    assert!(b.t90 <= 1.10 * b.measured90, "{b:?}");
 }
 
 /// Without sun the gases are at most ~1 K from ambient (they cool on the way up and warm
@@ -388,10 +401,8 @@ fn steps_without_sun_within_10_percent_of_the_bound() {
             "{settle:?} {seg:?}"
         );
         assert!(seg.min_alt_m > from.min(to) - bound::CLIMB_DIP_ALLOWANCE_M);
-        assert!(
-            seg.reach_s >= b.measured && seg.reach_s <= 1.10 * b.measured,
-            "{seg:?} {b:?}"
-        );
+        ordering_checks(&seg, &b);
+        assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
     }
 }
 
@@ -407,23 +418,16 @@ fn descent_and_climb_with_default_noise() {
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "20 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "10 km hold {}", seg.hold_err_m);
-    assert!(
-        seg.reach_s >= b.measured && seg.reach_s <= 1.15 * b.measured,
-        "{seg:?} {b:?}"
-    );
-    assert!(
-        b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
-        "{b:?}"
-    );
+    ordering_checks(&seg, &b);
+    assert!(seg.reach_s <= 1.15 * b.measured, "{seg:?} {b:?}");
+    assert!(b.t90 <= 1.15 * b.measured90, "{b:?}");
     let (f, settle, seg, b) = step_run(Config::default(), 10_000.0, 15_000.0, 3_000.0, 12_000.0);
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "10 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "15 km hold {}", seg.hold_err_m);
     assert!(seg.min_alt_m > 10_000.0 - bound::CLIMB_DIP_ALLOWANCE_M);
-    assert!(
-        seg.reach_s >= b.measured && seg.reach_s <= 1.10 * b.measured,
-        "{seg:?} {b:?}"
-    );
+    ordering_checks(&seg, &b);
+    assert!(seg.reach_s <= 1.10 * b.measured, "{seg:?} {b:?}");
 }
 
 proptest! {

@@ -108,8 +108,7 @@ impl CeilingBudget {
 
     /// The state-independent margin below the limit, Pa: the larger of the two stacks.
     pub fn static_margin_pa(&self, air_time_constant_s: f64) -> f64 {
-        (self.hold_margin_pa() + self.clearance_pa())
-            .max(self.truth_margin_pa(air_time_constant_s))
+        (self.hold_margin_pa() + self.clearance_pa()).max(self.truth_margin_pa(air_time_constant_s))
     }
 
     /// Rate (Pa/s) at which warming gases raise a full envelope's pressure now.

@@ -28,9 +28,9 @@ use serde::Serialize;
 use super::ceiling::CeilingBudget;
 
 /// Time constant of the low-pass on the measured dp, s.
-pub const LEVEL_TIME_CONSTANT_S: f64 = 0.5;
+pub const LEVEL_TIME_CONSTANT_S: f64 = 1.0;
 /// Time constant of the filter on the dp rise rate, s.
-pub const RATE_TIME_CONSTANT_S: f64 = 1.0;
+pub const RATE_TIME_CONSTANT_S: f64 = 2.0;
 /// Prediction horizon for the dp trend beyond the filter's lag, s.
 pub const LOOKAHEAD_S: f64 = 2.0;
 
@@ -260,12 +260,13 @@ mod tests {
             p.apply(f64::NAN, 499.5, 50.0, 0.0, 50.0, 0.0, 0.1),
             (-0.5, ProtectionAction::Deflate)
         );
-        // The level is filtered: a step from 480 to 499 deflates within a second.
+        // The level is filtered: a step from 480 to 499 deflates within 2.5 s.
         let mut q = EnvelopeProtection::new(500.0, 0.5);
         q.apply(0.0, 480.0, 50.0, 0.0, 50.0, 0.0, 0.1);
-        let first = (1..=20)
-            .find(|_| q.apply(0.0, 499.0, 50.0, 0.0, 50.0, 0.0, 0.1).1 == ProtectionAction::Deflate);
-        assert!(first.is_some_and(|k| k <= 12), "{first:?}");
+        let first = (1..=40).find(|_| {
+            q.apply(0.0, 499.0, 50.0, 0.0, 50.0, 0.0, 0.1).1 == ProtectionAction::Deflate
+        });
+        assert!(first.is_some_and(|k| k <= 25), "{first:?}");
     }
 
     #[test]
@@ -303,7 +304,10 @@ mod tests {
         }
         let k = held.expect("held");
         // Held at least ~1 s before the raw dp reaches the threshold.
-        assert!(h - (h - 60.0 + f64::from(k + 1)) > 10.0, "held at sample {k}");
+        assert!(
+            h - (h - 60.0 + f64::from(k + 1)) > 10.0,
+            "held at sample {k}"
+        );
         // Deflation is still allowed there.
         assert_eq!(
             r.apply(-0.3, dp, 50.0, 0.0, 50.0, 0.0, 0.1).1,
@@ -337,7 +341,7 @@ mod tests {
             EnvelopeProtection::level_noise_gain(dt),
             EnvelopeProtection::prediction_noise_gain(dt),
         );
-        // sqrt(dt / (2 tau - dt)) for a first-order filter: 0.333 at 0.1 s / 0.5 s.
+        // sqrt(dt / (2 tau - dt)) for a first-order filter: 0.229 at 0.1 s / 1 s.
         assert!((g_level - (dt / (2.0 * LEVEL_TIME_CONSTANT_S - dt)).sqrt()).abs() < 1e-6);
         let mut f = DpFilter::default();
         let mut n = Noise(12345);
@@ -354,8 +358,16 @@ mod tests {
             }
         }
         let sd = |a: f64, b: f64| (b / count - (a / count).powi(2)).sqrt();
-        assert!((sd(s1, s2) / g_level - 1.0).abs() < 0.03, "{} {g_level}", sd(s1, s2));
-        assert!((sd(p1, p2) / g_pred - 1.0).abs() < 0.03, "{} {g_pred}", sd(p1, p2));
+        assert!(
+            (sd(s1, s2) / g_level - 1.0).abs() < 0.03,
+            "{} {g_level}",
+            sd(s1, s2)
+        );
+        assert!(
+            (sd(p1, p2) / g_pred - 1.0).abs() < 0.03,
+            "{} {g_pred}",
+            sd(p1, p2)
+        );
     }
 
     #[test]
