@@ -276,10 +276,23 @@ pub fn run_in_process(
     mission_name: &str,
     opts: &RunOptions,
 ) -> Result<Run, balloon_flight::autopilot::Refusal> {
+    run_in_process_believing(cfg, &cfg.vehicle(), items, mission_name, opts)
+}
+
+/// The same, with the autopilot's parameters taken from `believed` instead of the
+/// simulated vehicle (a dispersed batch: the truth's blower and launch fill differ from
+/// what the autopilot was told).
+pub fn run_in_process_believing(
+    cfg: &Config,
+    believed: &balloon_physics::vehicle::VehicleDescription,
+    items: Vec<MissionItem>,
+    mission_name: &str,
+    opts: &RunOptions,
+) -> Result<Run, balloon_flight::autopilot::Refusal> {
     let started = Instant::now();
     let mut sim = Simulator::new(cfg);
     let mut sensors = SensorModel::new(&cfg.sensors, &cfg.launch);
-    let params = VehicleParams::from_description(&cfg.vehicle());
+    let params = VehicleParams::from_description(believed);
     let settings = Settings {
         controller: opts.controller,
         ..Settings::default()

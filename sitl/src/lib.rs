@@ -7,12 +7,15 @@
 //! ## Layout
 //! - [`in_process`]: the in-process closed loop (model + sensors + flight core) behind
 //!   `balloon-sitl --in-process` and the batch mode.
+//! - [`batch`]: dispersed batches (`--batch N`): the variations, one row per run with
+//!   each target's outcome, `batch.csv` and the histograms.
 //! - [`orchestrate`]: the two-process run (`balloon-autopilot` and `balloon-sim link` as
 //!   children, the ground-station control link, the join of their records).
 //! - [`report`]: what a closed-loop run writes: time-series CSV, `summary.json`, PNG plots.
 //! - [`measurements`]: the one place where the simulator's sensor readings become the flight
 //!   core's measurements (the HIL link carries the same fields over MAVLink).
 
+pub mod batch;
 pub mod in_process;
 pub mod orchestrate;
 pub mod report;

@@ -198,10 +198,6 @@ fn untouched(s: &Stats) -> bool {
     s.protection[0] == s.samples
 }
 
-fn hold_fraction(s: &Stats) -> f64 {
-    s.protection[2] as f64 / s.samples as f64
-}
-
 /// Literal law, Eqs 43-44 at the current altitude, 20 -> 10 km. Measured (8000 s): 1380
 /// sign changes of the blower command in 8000 periods, 2209 periods at a blower limit,
 /// only 4.8 km of descent (15.24 km at the end), commanded dp 123-273 Pa, truth dp at
@@ -236,23 +232,22 @@ fn literal_current_reading_chatters_and_barely_leaves_the_float() {
 /// Literal law, Eqs 43-44 at the target altitude, 20 -> 10 km. The commanded dp of
 /// Eq 42 looks harmless (<= 215 Pa), but the air mass of Eq 44 read at 10 km would make
 /// ~20.6 kPa in the envelope at the current altitude: the blower inflates at its limit
-/// in every period (no sign change) and protection refuses inflation in 90 % of the
-/// samples; the descent is protection-limited and ends at 10.41 km after 8000 s.
+/// in (nearly) every period and protection overrides it (holds or deflates) in ~50 % of
+/// the samples. The descent is protection-limited: with protection's thresholds at 497 Pa
+/// (set by the sensor's uncertainty, `control::ceiling`) it reaches 10 km (at ~7220 s;
+/// with the old fixed 470 Pa hold it stalled at 10.41 km), and the truth dp stays under
+/// the limit (max ~497 Pa) although the law never stops asking for air.
 #[test]
 fn literal_target_reading_asks_for_far_more_than_the_envelope_limit() {
     let s = fly(literal_target(), 20_000.0, 10_000.0, SETTLE_S, 8_000.0);
     assert!(!s.burst);
     assert!(s.max_implied_dp_pa > 5_000.0, "{}", s.max_implied_dp_pa);
     assert!(s.max_dp_cmd_pa < 500.0, "{}", s.max_dp_cmd_pa);
-    assert_eq!(s.at_limit, s.periods);
-    assert_eq!(s.sign_changes, 0);
-    assert!(hold_fraction(&s) > 0.8, "{:?}", s.protection);
+    assert!(s.at_limit as f64 > 0.9 * s.periods as f64, "{}", s.at_limit);
+    let overridden = (s.protection[2] + s.protection[3]) as f64 / s.samples as f64;
+    assert!(overridden > 0.4, "{:?}", s.protection);
     assert!(s.max_dp_pa < 500.0, "{}", s.max_dp_pa);
-    assert!(
-        s.final_alt_m > 10_100.0 && s.final_alt_m < 11_000.0,
-        "{}",
-        s.final_alt_m
-    );
+    assert!(s.reached_s.is_some(), "{s:?}");
 }
 
 /// Literal, current reading, 10 -> 15 km: a slow climb (13.92 km after 8000 s), calm

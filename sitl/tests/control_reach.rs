@@ -35,7 +35,7 @@ fn an_unreachable_low_target_is_reported_and_the_envelope_stays_under_the_limit(
         item(2, cmd::NAV_LOITER_UNLIM, 3_000.0),
     ];
     let opts = RunOptions {
-        max_time_s: 16_000.0,
+        max_time_s: 24_000.0,
         ..RunOptions::default()
     };
     let run = run_in_process(&cfg, items, "low", &opts).unwrap();

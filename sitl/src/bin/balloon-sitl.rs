@@ -11,12 +11,13 @@
 //! plots; the two-process run adds `DIR/autopilot.tlog`, the two processes' records
 //! (`sim.csv`, `autopilot.csv`) and logs.
 //!
-//! `--batch N` runs N seeded variations (wind, thermal, sensors, atmosphere) in parallel
-//! and writes one summary row per run to `DIR/batch.csv`.
+//! `--batch N` runs N seeded variations (wind, thermal, sensors, atmosphere, blower,
+//! launch fill: `balloon_sitl::batch`) in parallel and writes one row per run to
+//! `DIR/batch.csv` (each target reached, or out of reach with the altitude held and why)
+//! and histograms of the maximum dp and the arrival times.
 //!
 //! Exit codes: 0 flown (completed or not, see summary.json), 2 bad input, 1 failure.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -28,7 +29,6 @@ use balloon_sitl::in_process::{Run, RunOptions, run_in_process, write_outputs};
 use balloon_sitl::orchestrate::{Speed, TwoProcessOptions, run_two_process};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
 #[derive(Parser)]
@@ -211,25 +211,8 @@ fn two_process(cli: &Cli, controller: ControllerKind) -> Result<()> {
     Ok(())
 }
 
-/// One seeded variation of the configuration.
-fn vary(base: &Config, seed: u64) -> Config {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut cfg = base.clone();
-    let wind_scale: f64 = rng.random_range(0.5..1.5);
-    for row in &mut cfg.wind.profile {
-        row[1] *= wind_scale;
-        row[2] *= wind_scale;
-    }
-    cfg.wind.turbulence.enabled = true;
-    cfg.wind.turbulence.seed = seed;
-    cfg.thermal.absorptivity *= rng.random_range(0.7..1.3);
-    cfg.thermal.external_coefficient_wm2k *= rng.random_range(0.7..1.3);
-    cfg.sensors.seed = seed.wrapping_mul(31).wrapping_add(7);
-    cfg.atmosphere =
-        balloon_sim::atmosphere::Atmosphere::non_standard(rng.random_range(-5.0..5.0), 1.0);
-    cfg
-}
-
+/// `--batch N`: N seeded variations ([`balloon_sitl::batch::vary`]) in parallel; writes
+/// `DIR/batch.csv` and the histograms, prints the tally.
 fn batch(
     base: &Config,
     items: &[balloon_flight::mission::MissionItem],
@@ -239,6 +222,7 @@ fn batch(
     seed: u64,
     out: &Path,
 ) -> Result<()> {
+    use balloon_sitl::batch;
     if n == 0 || n > 10_000 {
         return Err(usage(format!(
             "--batch {n} is out of range: allowed [1, 10000]"
@@ -250,59 +234,56 @@ fn batch(
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs, eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let rows: Vec<Result<String>> = (0..n)
+    let results: Vec<Result<batch::BatchRow>> = (0..n)
         .into_par_iter()
         .map(|i| {
             let s = seed.wrapping_add(i as u64);
-            let cfg = vary(base, s);
-            let run = run_in_process(&cfg, items.to_vec(), name, opts)
+            let row = batch::run_one(base, items, name, opts, i, s)
                 .map_err(|e| anyhow::anyhow!("run {i}: {e}"))?;
             bar.inc(1);
-            let m = &run.summary;
-            let reached = m
-                .targets
-                .iter()
-                .filter(|t| t.reached_at_s.is_some())
-                .count();
-            let max_over = m.targets.iter().map(|t| t.overshoot_m).fold(0.0, f64::max);
-            Ok(format!(
-                "{i},{s},{},{},{:.1},{:.2},{:.4},{:.3},{:.1},{:.2},{},{},{:.1}",
-                m.completed,
-                m.burst,
-                m.sim_time_s,
-                m.max_dp_pa,
-                m.max_blower_flow_kgs,
-                m.max_vertical_speed_ms,
-                m.max_cable_tension_n,
-                m.max_pod_angle_deg,
-                reached,
-                m.targets.len(),
-                max_over
-            ))
+            Ok(row)
         })
         .collect();
     bar.finish_and_clear();
-    let path = out.join("batch.csv");
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&path)
-            .with_context(|| format!("cannot create {}", path.display()))?,
-    );
-    writeln!(
-        f,
-        "run,seed,completed,burst,sim_time_s,max_dp_pa,max_blower_flow_kgs,max_vertical_speed_ms,\
-max_cable_tension_n,max_pod_angle_deg,targets_reached,targets,max_overshoot_m"
-    )?;
+    let mut rows = Vec::with_capacity(n);
     let mut failures = 0;
-    for r in rows {
+    for r in results {
         match r {
-            Ok(line) => writeln!(f, "{line}")?,
+            Ok(row) => rows.push(row),
             Err(e) => {
                 failures += 1;
                 eprintln!("balloon-sitl: {e:#}");
             }
         }
     }
-    f.flush()?;
-    println!("wrote {} ({} runs, {failures} failed)", path.display(), n);
+    let path = batch::write_csv(out, &rows)?;
+    let plots = batch::write_histograms(out, &rows)?;
+    let over = rows.iter().filter(|r| r.max_dp_pa > 500.0).count();
+    let max_dp = rows.iter().map(|r| r.max_dp_pa).fold(f64::MIN, f64::max);
+    println!(
+        "wrote {} ({} runs, {failures} failed): max truth dp {max_dp:.1} Pa, {over} runs above 500 Pa, {} burst, {} completed",
+        path.display(),
+        n,
+        rows.iter().filter(|r| r.burst).count(),
+        rows.iter().filter(|r| r.completed).count()
+    );
+    for k in 0..batch::MAX_TARGETS {
+        let ts: Vec<&batch::TargetOutcome> = rows.iter().filter_map(|r| r.targets.get(k)).collect();
+        if let Some(t0) = ts.first() {
+            let count = |s: &str| ts.iter().filter(|t| t.status() == s).count();
+            println!(
+                "  target {} ({:.0} m): commanded {}, reached {}, out of reach (reported) {}, not reached without a report {}",
+                k + 1,
+                t0.altitude_m,
+                ts.len(),
+                count("reached"),
+                count("out_of_reach"),
+                count("not_reached")
+            );
+        }
+    }
+    for p in plots {
+        println!("  wrote {}", p.display());
+    }
     Ok(())
 }

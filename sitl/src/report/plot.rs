@@ -217,6 +217,78 @@ pub fn plot_panels(
     })
 }
 
+/// Writes a histogram of `values` (finite ones) in `bins` equal bins as a PNG, with the
+/// count of each bin on the y axis; an empty input draws empty axes.
+pub fn plot_histogram(
+    path: impl AsRef<Path>,
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    bins: usize,
+) -> Result<(), ReportError> {
+    let path = path.as_ref();
+    ensure_registered()?;
+    draw_histogram(path, title, x_label, values, bins.max(1)).map_err(|message| ReportError::Plot {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+fn draw_histogram(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    bins: usize,
+) -> Result<(), String> {
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let (lo, hi) = finite_range(finite.iter().copied())
+        .map(|(lo, hi)| if hi > lo { (lo, hi) } else { padded((lo, hi)) })
+        .unwrap_or((0.0, 1.0));
+    let width = (hi - lo) / bins as f64;
+    let mut counts = vec![0u32; bins];
+    for v in &finite {
+        let i = (((v - lo) / width).floor().max(0.0) as usize).min(bins - 1);
+        counts[i] += 1;
+    }
+    let top = f64::from(counts.iter().copied().max().unwrap_or(0).max(1)) * 1.1;
+    let root = BitMapBackend::new(path, (PANEL_WIDTH_PX, PANEL_HEIGHT_PX + TITLE_HEIGHT_PX))
+        .into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let err = |e: DrawingAreaErrorKind<_>| e.to_string();
+    let mut chart = ChartBuilder::on(&root.margin(6, 16, 10, 16))
+        .caption(title, (FAMILY, LABEL_FONT_PX + 4).into_font().color(&BLACK))
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(lo..hi, 0.0..top)
+        .map_err(err)?;
+    let x_decimals = tick_decimals(hi - lo, 8);
+    let x_fmt = move |v: &f64| format_tick(*v, x_decimals);
+    let y_fmt = |v: &f64| format_tick(*v, 0);
+    chart
+        .configure_mesh()
+        .x_labels(8)
+        .y_labels(6)
+        .x_desc(x_label)
+        .y_desc("runs")
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .label_style((FAMILY, LABEL_FONT_PX).into_font().color(&BLACK))
+        .axis_desc_style((FAMILY, AXIS_DESC_FONT_PX).into_font().color(&BLACK))
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(counts.iter().enumerate().map(|(i, c)| {
+            let x0 = lo + i as f64 * width;
+            Rectangle::new(
+                [(x0, 0.0), (x0 + width, f64::from(*c))],
+                LINE_COLOURS[0].filled(),
+            )
+        }))
+        .map_err(err)?;
+    root.present().map_err(|e| e.to_string())
+}
+
 type Lines<'a> = Vec<(&'a str, &'a [f64])>;
 
 fn draw_figure(

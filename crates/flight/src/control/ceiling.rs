@@ -5,12 +5,14 @@
 //! Two requirements stack up under the envelope limit `L` (500 Pa by default):
 //!
 //! - **Protection must not trip while the law rides the ceiling.** Protection
-//!   ([`super::protection`]) deflates when its filtered dp reaches `L - deflate_margin`
-//!   (the dp sensor's bias bound plus a reserve for what its prediction misses) and holds
-//!   inflation when its prediction reaches `L - hold_margin` (the deflate margin plus the
-//!   noise of the filtered dp, times the coverage `z`). The law keeps `z` times the
-//!   noise of the prediction below that: `clearance = z sigma g_pred`, where `g_pred` is
-//!   the prediction filter's noise gain (computed from its impulse response).
+//!   ([`super::protection`]) deflates when its present dp reaches `L - deflate_margin`
+//!   and refuses inflation when its prediction reaches the same threshold
+//!   (`deflate_margin` = the dp sensor's bias bound plus a reserve for what the
+//!   prediction misses after it acts). The law keeps the covered noise of those inputs
+//!   below it: the *clearance* is the standard deviation of each input during a noisy
+//!   ride (computed from the linearised ride's impulse response: measurement noise, the
+//!   truth's wander it causes, the flow meter's noise, plus a measured leftover) times
+//!   `z_nuisance` = 4 for the hold and `z` = 5 for the deflation; the larger.
 //! - **The truth must stay under the limit.** The law steers the *measured* dp: the truth
 //!   is lower or higher by the sensor's bias (at most `dp_bias_bound_pa`) and by the
 //!   measurement noise that the air loop passes on: with a loop time constant `T` sampled
@@ -40,6 +42,38 @@ use crate::vehicle::VehicleParams;
 /// Altitude step of the ambient lapse rate's finite difference, m.
 const LAPSE_STEP_M: f64 = 50.0;
 
+/// The loop that rides the ceiling: the law's air time constant and the blower's lag.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopShape {
+    pub air_time_constant_s: f64,
+    pub blower_time_constant_s: f64,
+    /// dp per kg of ballonet air at the warmest gas temperature of a flight, Pa/kg.
+    pub dp_per_kg_pa: f64,
+}
+
+/// Warmer than any gas the envelope holds in flight, K (the dp per kg of air grows with
+/// the temperature).
+const WARMEST_GAS_K: f64 = 300.0;
+
+impl LoopShape {
+    /// The cascade's air loop (`air_time_constant_s`) on the blower of `params`.
+    pub fn of(params: &VehicleParams, air_time_constant_s: f64) -> Self {
+        Self {
+            air_time_constant_s,
+            blower_time_constant_s: params.blower_time_constant_s,
+            dp_per_kg_pa: balloon_physics::atmosphere::R_AIR_JKGK * WARMEST_GAS_K
+                / params.volume_m3,
+        }
+    }
+}
+
+thread_local! {
+    /// The last static margin computed, by its inputs' bits: the law asks every control
+    /// period for a figure that changes only with the parameters (a memo: the result is
+    /// the same with or without it).
+    static MARGIN_MEMO: std::cell::Cell<Option<([u64; 13], f64)>> = const { std::cell::Cell::new(None) };
+}
+
 /// What the autopilot knows about the uncertainty of the pressure difference it steers.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CeilingBudget {
@@ -51,8 +85,21 @@ pub struct CeilingBudget {
     pub sample_period_s: f64,
     /// Control period of the law, s.
     pub control_period_s: f64,
-    /// Coverage factor on every noise term (one-sided; 5 sigma: 2.9e-7 per look).
+    /// Standard deviation of the blower flow meter's noise per sample, kg/s (protection's
+    /// prediction uses the raw flow).
+    pub flow_noise_sigma_kgs: f64,
+    /// Coverage factor on the noise terms that guard the truth and the deflation
+    /// (one-sided; 5 sigma: 2.9e-7 per look).
     pub coverage_sigmas: f64,
+    /// Coverage factor of the clearance under protection's hold threshold. A hold only
+    /// refuses inflation for a sample (a nuisance, not a hazard): 4 sigma, 3.2e-5 per
+    /// look, with the prediction's ~2 s correlation ~0.2 holds per 10^4 s ride.
+    pub nuisance_sigmas: f64,
+    /// Wander of the truth dp while riding that the linear loop model leaves out, Pa (1
+    /// sigma, added in quadrature): the nominal ride shows 0.45 Pa with only the dp noise
+    /// on (the model gives 0.37: the gases' own response to the pumped air is not in it)
+    /// and 0.10 Pa from the other sensors through the feed-forward.
+    pub unmodelled_wander_pa: f64,
     /// What protection's prediction may miss after it acts (flow meter noise over the
     /// blower's lag, the filter's own lag on a fast rise), Pa.
     pub prediction_reserve_pa: f64,
@@ -67,7 +114,10 @@ impl Default for CeilingBudget {
             dp_bias_bound_pa: 2.0,
             sample_period_s: 0.1,
             control_period_s: 1.0,
+            flow_noise_sigma_kgs: 0.003,
             coverage_sigmas: 5.0,
+            nuisance_sigmas: 4.0,
+            unmodelled_wander_pa: 0.3,
             prediction_reserve_pa: 1.0,
             sun_heating_rate_kps: 0.0,
         }
@@ -80,35 +130,104 @@ impl CeilingBudget {
         self.dp_bias_bound_pa + self.prediction_reserve_pa
     }
 
-    /// Protection refuses inflation at `limit - this` (predicted dp), Pa: the deflate
-    /// margin plus the covered noise of the filtered dp, so that a ride just under the
-    /// hold threshold does not reach the deflate one on noise alone.
+    /// Protection refuses inflation at `limit - this` (predicted dp), Pa: the same as the
+    /// deflate margin. The prediction is never below the present dp it adds to, so the
+    /// hold acts first; the law's clearance below keeps both from tripping on noise.
     pub fn hold_margin_pa(&self) -> f64 {
         self.deflate_margin_pa()
-            + self.coverage_sigmas
-                * self.dp_noise_sigma_pa
-                * EnvelopeProtection::level_noise_gain(self.sample_period_s)
     }
 
-    /// Room between the working ceiling and protection's hold threshold, Pa.
-    pub fn clearance_pa(&self) -> f64 {
-        self.coverage_sigmas
-            * self.dp_noise_sigma_pa
-            * EnvelopeProtection::prediction_noise_gain(self.sample_period_s)
+    /// Room between the working ceiling and protection's thresholds, Pa: the covered noise
+    /// of protection's inputs while the law rides the ceiling on noisy readings (the
+    /// measurement noise itself, the truth's wander it causes through the loop, the model's
+    /// leftover wander, the flow meter's noise through the raw-flow terms): the
+    /// prediction at [`Self::nuisance_sigmas`] (a hold is a nuisance) and the present dp
+    /// at [`Self::coverage_sigmas`] (a deflation is not); the larger.
+    pub fn clearance_pa(&self, shape: LoopShape) -> f64 {
+        let (_, pred_gain, now_gain) = self.ride_noise_gains(shape);
+        let tau_l = super::protection::LEVEL_TIME_CONSTANT_S;
+        let flow = |s: f64| self.flow_noise_sigma_kgs * shape.dp_per_kg_pa * s;
+        let sd = |gain: f64, flow_pa: f64| {
+            (self.dp_noise_sigma_pa * gain)
+                .hypot(self.unmodelled_wander_pa)
+                .hypot(flow_pa)
+        };
+        let hold = self.nuisance_sigmas * sd(pred_gain, flow(tau_l + shape.blower_time_constant_s));
+        let deflate = self.coverage_sigmas * sd(now_gain, flow(tau_l));
+        hold.max(deflate)
     }
 
-    /// Margin that keeps the truth under the limit while the law steers the measured dp
-    /// with an air loop of time constant `air_time_constant_s`, Pa.
-    pub fn truth_margin_pa(&self, air_time_constant_s: f64) -> f64 {
-        let loop_gain = (self.control_period_s / (2.0 * air_time_constant_s.max(1e-3)))
-            .sqrt()
-            .min(1.0);
-        self.dp_bias_bound_pa + self.coverage_sigmas * self.dp_noise_sigma_pa * loop_gain
+    /// Standard deviations of the truth dp, of protection's (linear) prediction and of its
+    /// present dp per unit of white measurement noise while the law rides the ceiling: the linearised
+    /// ride (the air loop steering the measured dp every control period, the blower's
+    /// first-order lag, the truth integrating the flow) driven by a unit impulse at each
+    /// sample phase of the control period, the squares of the responses summed and
+    /// averaged over the phases.
+    pub fn ride_noise_gains(&self, shape: LoopShape) -> (f64, f64, f64) {
+        let dt = self.sample_period_s.max(1e-3);
+        let per = ((self.control_period_s / dt).round() as usize).max(1);
+        let n = ((60.0 * (shape.air_time_constant_s + shape.blower_time_constant_s + 1.0)) / dt)
+            .ceil() as usize;
+        let (mut truth_sq, mut pred_sq, mut now_sq) = (0.0, 0.0, 0.0);
+        for phase in 0..per {
+            let (mut x, mut f, mut u) = (0.0f64, 0.0f64, 0.0f64);
+            let mut measured = Vec::with_capacity(n);
+            for k in 0..n {
+                let y = x + if k == phase { 1.0 } else { 0.0 };
+                if k % per == 0 {
+                    u = -y / shape.air_time_constant_s.max(1e-3);
+                }
+                measured.push(y);
+                truth_sq += x * x;
+                f += (dt / shape.blower_time_constant_s.max(dt)).min(1.0) * (u - f);
+                x += f * dt;
+            }
+            for (now, pred) in EnvelopeProtection::linear_response_of(&measured, dt) {
+                now_sq += now * now;
+                pred_sq += pred * pred;
+            }
+        }
+        let per = per as f64;
+        (
+            (truth_sq / per).sqrt(),
+            (pred_sq / per).sqrt(),
+            (now_sq / per).sqrt(),
+        )
+    }
+
+    /// Margin that keeps the truth under the limit while the law steers the measured dp,
+    /// Pa: the bias bound plus the covered wander of the truth.
+    pub fn truth_margin_pa(&self, shape: LoopShape) -> f64 {
+        let truth = self.dp_noise_sigma_pa * self.ride_noise_gains(shape).0;
+        self.dp_bias_bound_pa + self.coverage_sigmas * truth.hypot(self.unmodelled_wander_pa)
     }
 
     /// The state-independent margin below the limit, Pa: the larger of the two stacks.
-    pub fn static_margin_pa(&self, air_time_constant_s: f64) -> f64 {
-        (self.hold_margin_pa() + self.clearance_pa()).max(self.truth_margin_pa(air_time_constant_s))
+    pub fn static_margin_pa(&self, shape: LoopShape) -> f64 {
+        let key = [
+            self.dp_noise_sigma_pa,
+            self.dp_bias_bound_pa,
+            self.sample_period_s,
+            self.control_period_s,
+            self.coverage_sigmas,
+            self.nuisance_sigmas,
+            self.unmodelled_wander_pa,
+            self.prediction_reserve_pa,
+            self.sun_heating_rate_kps,
+            self.flow_noise_sigma_kgs,
+            shape.air_time_constant_s,
+            shape.blower_time_constant_s,
+            shape.dp_per_kg_pa,
+        ]
+        .map(f64::to_bits);
+        if let Some((k, m)) = MARGIN_MEMO.with(|c| c.get())
+            && k == key
+        {
+            return m;
+        }
+        let m = (self.hold_margin_pa() + self.clearance_pa(shape)).max(self.truth_margin_pa(shape));
+        MARGIN_MEMO.with(|c| c.set(Some((key, m))));
+        m
     }
 
     /// Rate (Pa/s) at which warming gases raise a full envelope's pressure now.
@@ -139,13 +258,13 @@ impl CeilingBudget {
         air_time_constant_s: f64,
     ) -> f64 {
         params.dp_limit_pa
-            - self.static_margin_pa(air_time_constant_s)
+            - self.static_margin_pa(LoopShape::of(params, air_time_constant_s))
             - self.tracking_pa(est, air_time_constant_s)
     }
 
     /// The working ceiling of a vehicle at rest (no tracking term), Pa.
     pub fn static_ceiling_pa(&self, params: &VehicleParams, air_time_constant_s: f64) -> f64 {
-        params.dp_limit_pa - self.static_margin_pa(air_time_constant_s)
+        params.dp_limit_pa - self.static_margin_pa(LoopShape::of(params, air_time_constant_s))
     }
 }
 
@@ -178,19 +297,21 @@ mod tests {
     fn the_margin_grows_with_the_uncertainty_and_stacks_in_order() {
         let b = CeilingBudget::default();
         let p = VehicleParams::default();
-        // Order under the limit: ceiling < hold threshold < deflate threshold < limit.
+        // Order under the limit: ceiling < hold threshold <= deflate threshold < limit.
         let ceiling = b.static_ceiling_pa(&p, 4.0);
         let hold = p.dp_limit_pa - b.hold_margin_pa();
         let deflate = p.dp_limit_pa - b.deflate_margin_pa();
-        assert!(ceiling < hold && hold < deflate && deflate < p.dp_limit_pa);
+        assert!(ceiling < hold && hold <= deflate && deflate < p.dp_limit_pa);
         // Default sensors: a margin of ~10 Pa, far below the old constant 50 Pa.
-        let m = b.static_margin_pa(4.0);
+        let shape = LoopShape::of(&p, 4.0);
+        let m = b.static_margin_pa(shape);
         println!(
-            "deflate {} hold {} clearance {} truth {} static {m}",
+            "deflate {} hold {} clearance {} truth {} static {m} gains {:?}",
             b.deflate_margin_pa(),
             b.hold_margin_pa(),
-            b.clearance_pa(),
-            b.truth_margin_pa(4.0)
+            b.clearance_pa(shape),
+            b.truth_margin_pa(shape),
+            b.ride_noise_gains(shape)
         );
         assert!(m > 5.0 && m < 15.0, "{m}");
         // Each source of uncertainty can only lower the ceiling.
@@ -208,7 +329,15 @@ mod tests {
                 ..b
             },
             CeilingBudget {
-                coverage_sigmas: 6.0,
+                coverage_sigmas: 8.0,
+                ..b
+            },
+            CeilingBudget {
+                nuisance_sigmas: 5.0,
+                ..b
+            },
+            CeilingBudget {
+                flow_noise_sigma_kgs: 0.01,
                 ..b
             },
         ] {
@@ -218,9 +347,33 @@ mod tests {
         let perfect = CeilingBudget {
             dp_noise_sigma_pa: 0.0,
             dp_bias_bound_pa: 0.0,
+            unmodelled_wander_pa: 0.0,
+            flow_noise_sigma_kgs: 0.0,
             ..b
         };
-        assert_eq!(perfect.static_margin_pa(4.0), b.prediction_reserve_pa);
+        assert_eq!(perfect.static_margin_pa(shape), b.prediction_reserve_pa);
+    }
+
+    #[test]
+    fn the_blower_lag_amplifies_the_truth_wander() {
+        let b = CeilingBudget::default();
+        let lag = |tau: f64| {
+            b.ride_noise_gains(LoopShape {
+                blower_time_constant_s: tau,
+                ..LoopShape::of(&VehicleParams::default(), 4.0)
+            })
+        };
+        // Without lag: the first-order loop's sqrt(dt / 2T) = 0.354 (sampled: a little
+        // more, the command is held for the period).
+        let (t0, _, _) = lag(0.1);
+        assert!(t0 > 0.33 && t0 < 0.42, "{t0}");
+        // The default 2 s lag: ~0.5, as the nominal ride shows (truth dp sd 0.45-0.56 Pa
+        // with 1 Pa of sensor noise, docs/control.md).
+        let (t2, p2, _) = lag(2.0);
+        assert!(t2 > t0 && t2 < 0.6, "{t2}");
+        assert!(lag(3.0).0 > t2);
+        // The prediction sees the noise itself too: more than its open-loop gain.
+        assert!(p2 > EnvelopeProtection::prediction_noise_gain(0.1), "{p2}");
     }
 
     #[test]

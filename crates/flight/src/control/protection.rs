@@ -7,15 +7,22 @@
 //!
 //! The measured dp is first low-passed ([`LEVEL_TIME_CONSTANT_S`]) so that the sensor's
 //! noise does not trip the rules (their margins and the law's working ceiling are set
-//! from that noise: [`super::ceiling`]). The prediction `dp_pred` adds to the filtered dp
-//! its filtered rise rate over the filter's own lag plus `lookahead_s` (thermal effects,
-//! inflation under way), and what the air still flowing through the lagging blower will
-//! add beyond what the rising ambient pressure takes away:
-//! `max(0, (max(flow, 0) R T / V - max(0, dP_amb/dt)) tau_blower)`. (While the law rides
-//! the ceiling on a descent, its inflow only replaces what the compression takes.)
+//! from that noise: [`super::ceiling`]). The prediction of what dp will be if inflation
+//! stops now:
+//!
+//! `dp_now = level + (e + u) tau_level`,
+//! `dp_pred = dp_now + max(0, flow R T / V tau_blower - dP_amb/dt H) + max(0, u) H`
+//!
+//! with `e = flow R T / V - dP_amb/dt` the rise the blower and the ambient pressure
+//! explain now (the measured flow unfiltered: the blower can add tens of Pa/s), `u` the
+//! filtered rise rate minus `e` through the same filters (what neither explains: the
+//! gases warming), `H` = [`LOOKAHEAD_S`]: the level corrected for its filter's lag, the
+//! air still in the lagging blower net of the compression over the horizon (while the law
+//! rides the ceiling on a descent its inflow only replaces what the compression takes),
+//! and the unexplained rise extrapolated. The deflate rule uses `dp_now`.
 //!
 //! Rules, in order:
-//! 1. Filtered dp at or above `limit - deflate_margin`: deflate at full flow (`Deflate`).
+//! 1. `dp_now` at or above `limit - deflate_margin`: deflate at full flow (`Deflate`).
 //! 2. dp_pred at or above `limit - hold_margin` and the command inflates: hold (`Hold`).
 //! 3. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
 //! 4. The command exceeds the blower's limit: clamp (`Clamped`).
@@ -39,6 +46,10 @@ pub const LOOKAHEAD_S: f64 = 2.0;
 struct DpFilter {
     level_pa: Option<f64>,
     rate_pa_s: f64,
+    /// The explained rise rate (blower and ambient pressure) through the level's filter
+    /// and then the rate's, so that it lags as `rate_pa_s` does, Pa/s.
+    explained_level_pa_s: f64,
+    explained_pa_s: f64,
 }
 
 impl DpFilter {
@@ -55,7 +66,21 @@ impl DpFilter {
         }
     }
 
-    /// The level plus the rate over the level filter's lag and the lookahead (signed).
+    fn step_explained(&mut self, rate_pa_s: f64, dt_s: f64) {
+        self.explained_level_pa_s +=
+            (dt_s / LEVEL_TIME_CONSTANT_S).min(1.0) * (rate_pa_s - self.explained_level_pa_s);
+        self.explained_pa_s += (dt_s / RATE_TIME_CONSTANT_S).min(1.0)
+            * (self.explained_level_pa_s - self.explained_pa_s);
+    }
+
+    /// The level corrected for its lag (signed): the present dp's estimate as the measured
+    /// noise sees it.
+    fn linear_now_pa(&self) -> f64 {
+        self.level_pa.unwrap_or(0.0) + self.rate_pa_s * LEVEL_TIME_CONSTANT_S
+    }
+
+    /// The level plus the rate over the level filter's lag and the lookahead (signed): the
+    /// prediction's response to the measured dp while the rise is not the blower's.
     fn linear_prediction_pa(&self) -> f64 {
         self.level_pa.unwrap_or(0.0) + self.rate_pa_s * (LEVEL_TIME_CONSTANT_S + LOOKAHEAD_S)
     }
@@ -65,7 +90,7 @@ impl DpFilter {
     fn noise_gain(dt_s: f64, out: fn(&DpFilter) -> f64) -> f64 {
         let mut f = DpFilter {
             level_pa: Some(0.0),
-            rate_pa_s: 0.0,
+            ..DpFilter::default()
         };
         let horizon = (20.0 * RATE_TIME_CONSTANT_S.max(LEVEL_TIME_CONSTANT_S) / dt_s).ceil();
         let mut sum = 0.0;
@@ -118,6 +143,22 @@ pub struct EnvelopeProtection {
     /// Blower response time constant, s.
     pub blower_time_constant_s: f64,
     filter: DpFilter,
+    last: Prediction,
+}
+
+/// The parts of the last prediction, for logs and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Prediction {
+    /// Filtered dp, Pa.
+    pub level_pa: f64,
+    /// Filtered rise rate, Pa/s.
+    pub rate_pa_s: f64,
+    /// What the lagging blower still adds beyond the compression, Pa.
+    pub in_pipe_pa: f64,
+    /// Rise rate not explained by the blower and the ambient pressure, Pa/s.
+    pub other_rate_pa_s: f64,
+    /// The predicted dp, Pa.
+    pub predicted_pa: f64,
 }
 
 impl EnvelopeProtection {
@@ -134,18 +175,42 @@ impl EnvelopeProtection {
             max_flow_kgs,
             blower_time_constant_s: 2.0,
             filter: DpFilter::default(),
+            last: Prediction::default(),
         }
     }
 
-    /// Standard deviation of the filtered dp for unit white noise per sample.
+    /// Standard deviation of the filtered present dp (the deflate rule's input) for unit
+    /// white noise per sample.
     pub fn level_noise_gain(sample_period_s: f64) -> f64 {
-        DpFilter::noise_gain(sample_period_s, |f| f.level_pa.unwrap_or(0.0))
+        DpFilter::noise_gain(sample_period_s, DpFilter::linear_now_pa)
     }
 
     /// Standard deviation of the prediction (its linear part) for unit white noise per
     /// sample.
     pub fn prediction_noise_gain(sample_period_s: f64) -> f64 {
         DpFilter::noise_gain(sample_period_s, DpFilter::linear_prediction_pa)
+    }
+
+    /// The linear parts of the present dp and of the prediction over a sequence of
+    /// measured dp deviations (one per sample, from a filter at rest): what the deflate and
+    /// the hold rules do with noise.
+    pub fn linear_response_of(measured_pa: &[f64], sample_period_s: f64) -> Vec<(f64, f64)> {
+        let mut f = DpFilter {
+            level_pa: Some(0.0),
+            ..DpFilter::default()
+        };
+        measured_pa
+            .iter()
+            .map(|&x| {
+                f.step(x, sample_period_s);
+                (f.linear_now_pa(), f.linear_prediction_pa())
+            })
+            .collect()
+    }
+
+    /// The parts of the last prediction.
+    pub fn last_prediction(&self) -> Prediction {
+        self.last
     }
 
     /// The filtered dp, Pa (None before the first sample).
@@ -171,22 +236,43 @@ impl EnvelopeProtection {
             self.filter.step(dp_pa, dt_s);
         }
         let level = self.filter.level_pa.unwrap_or(dp_pa);
-        let compression = if ambient_rate_pa_s.is_finite() {
-            ambient_rate_pa_s.max(0.0)
+        let ambient = if ambient_rate_pa_s.is_finite() {
+            ambient_rate_pa_s
         } else {
             0.0
         };
-        let in_pipe_pa = if flow_kgs.is_finite() && dp_per_kg_pa.is_finite() {
-            ((flow_kgs.max(0.0) * dp_per_kg_pa.max(0.0) - compression)
-                * self.blower_time_constant_s)
-                .max(0.0)
+        let dp_per_kg = if dp_per_kg_pa.is_finite() {
+            dp_per_kg_pa.max(0.0)
         } else {
             0.0
         };
-        let dp_pred = level
-            + self.filter.rate_pa_s.max(0.0) * (LEVEL_TIME_CONSTANT_S + LOOKAHEAD_S)
-            + in_pipe_pa;
-        if level >= self.limit_pa - self.deflate_margin_pa {
+        // The blower's share of the present rise (the measured flow, unfiltered: the
+        // blower can add tens of Pa/s), and the rise it and the ambient pressure explain.
+        let flow_rate_pa_s = if flow_kgs.is_finite() {
+            flow_kgs.max(0.0) * dp_per_kg
+        } else {
+            0.0
+        };
+        let explained_pa_s = flow_rate_pa_s - ambient;
+        self.filter.step_explained(explained_pa_s, dt_s);
+        // What neither explains (the gases warming), lag-matched.
+        let other_rate_pa_s = self.filter.rate_pa_s - self.filter.explained_pa_s;
+        // The present dp: the level plus its lag, the explained part taken as it is now.
+        let now_pa = level + (explained_pa_s + other_rate_pa_s) * LEVEL_TIME_CONSTANT_S;
+        // What the blower and the ambient pressure will still add if inflation stops now:
+        // the air in the lagging blower, minus the compression (plus the expansion of a
+        // climb) over the horizon.
+        let in_pipe_pa =
+            (flow_rate_pa_s * self.blower_time_constant_s - ambient * LOOKAHEAD_S).max(0.0);
+        let dp_pred = now_pa + in_pipe_pa + other_rate_pa_s.max(0.0) * LOOKAHEAD_S;
+        self.last = Prediction {
+            level_pa: level,
+            rate_pa_s: self.filter.rate_pa_s,
+            in_pipe_pa,
+            other_rate_pa_s,
+            predicted_pa: dp_pred,
+        };
+        if now_pa >= self.limit_pa - self.deflate_margin_pa {
             return (-self.max_flow_kgs, ProtectionAction::Deflate);
         }
         if !cmd_kgs.is_finite() {
@@ -237,7 +323,7 @@ mod tests {
         let p = EnvelopeProtection::new(500.0, 0.5);
         assert_eq!(p.deflate_margin_pa, b.deflate_margin_pa());
         assert_eq!(p.hold_margin_pa, b.hold_margin_pa());
-        assert!(p.hold_margin_pa > p.deflate_margin_pa);
+        assert!(p.hold_margin_pa >= p.deflate_margin_pa);
     }
 
     #[test]
@@ -271,26 +357,26 @@ mod tests {
 
     #[test]
     fn holds_inflation_when_the_pipe_or_the_trend_approaches_the_limit() {
-        let mut p = EnvelopeProtection::new(500.0, 0.5);
-        let h = hold_threshold(&p);
+        let h = hold_threshold(&EnvelopeProtection::new(500.0, 0.5));
+        // Steady dp 15 Pa under the hold threshold for 10 s with `flow` measured and the
+        // ambient pressure rising at `ambient`; then the action on an inflation command.
+        let steady = |flow: f64, ambient: f64| {
+            let mut p = EnvelopeProtection::new(500.0, 0.5);
+            for _ in 0..100 {
+                p.apply(0.0, h - 15.0, 50.0, flow, 50.0, ambient, 0.1);
+            }
+            p.apply(0.3, h - 15.0, 50.0, flow, 50.0, ambient, 0.1)
+        };
         // 0.2 kg/s still flowing through a 2 s blower at 50 Pa/kg: 20 Pa in the pipe.
-        assert_eq!(
-            p.apply(0.3, h - 15.0, 50.0, 0.2, 50.0, 0.0, 0.1),
-            (0.0, ProtectionAction::Hold)
-        );
+        assert_eq!(steady(0.2, 0.0), (0.0, ProtectionAction::Hold));
         // Without flow in the pipe the same dp is accepted.
-        let mut q = EnvelopeProtection::new(500.0, 0.5);
-        assert_eq!(
-            q.apply(0.3, h - 15.0, 50.0, 0.0, 50.0, 0.0, 0.1).1,
-            ProtectionAction::None
-        );
+        assert_eq!(steady(0.0, 0.0).1, ProtectionAction::None);
         // Descending, the same flow only replaces what the compression takes (10 Pa/s):
         // accepted.
-        let mut c = EnvelopeProtection::new(500.0, 0.5);
-        assert_eq!(
-            c.apply(0.3, h - 15.0, 50.0, 0.2, 50.0, 10.0, 0.1).1,
-            ProtectionAction::None
-        );
+        assert_eq!(steady(0.2, 10.0).1, ProtectionAction::None);
+        // Climbing full with the blower off, the ambient pressure falling at 10 Pa/s
+        // raises dp by 20 Pa over the horizon: held.
+        assert_eq!(steady(0.0, -10.0), (0.0, ProtectionAction::Hold));
         // A rising trend also holds: 10 Pa/s, 2.5 s ahead.
         let mut r = EnvelopeProtection::new(500.0, 0.5);
         let mut dp = h - 60.0;
@@ -322,13 +408,14 @@ mod tests {
         // (~3 h at 10 Hz): neither Hold nor Deflate.
         let b = CeilingBudget::default();
         let mut p = EnvelopeProtection::new(500.0, 0.5);
-        let ceiling = 500.0 - b.static_margin_pa(4.0);
+        let ceiling = b.static_ceiling_pa(&crate::vehicle::VehicleParams::default(), 4.0);
         let mut n = Noise(0x9e37_79b9_7f4a_7c15);
-        for _ in 0..100_000 {
+        for k in 0..100_100 {
             let dp = ceiling + b.dp_noise_sigma_pa * n.normal();
             let (_, a) = p.apply(0.04, dp, 300.0, 0.04, 50.0, 2.0, b.sample_period_s);
+            // The first 10 s: the filters start from rest.
             assert!(
-                !matches!(a, ProtectionAction::Hold | ProtectionAction::Deflate),
+                k < 100 || !matches!(a, ProtectionAction::Hold | ProtectionAction::Deflate),
                 "{a:?} at {dp}"
             );
         }
@@ -341,15 +428,16 @@ mod tests {
             EnvelopeProtection::level_noise_gain(dt),
             EnvelopeProtection::prediction_noise_gain(dt),
         );
-        // sqrt(dt / (2 tau - dt)) for a first-order filter: 0.229 at 0.1 s / 1 s.
-        assert!((g_level - (dt / (2.0 * LEVEL_TIME_CONSTANT_S - dt)).sqrt()).abs() < 1e-6);
+        // The level alone would be sqrt(dt / (2 tau - dt)) = 0.229 (first-order filter at
+        // 0.1 s / 1 s); its lag correction adds the rate's noise.
+        assert!(g_level > (dt / (2.0 * LEVEL_TIME_CONSTANT_S - dt)).sqrt());
         let mut f = DpFilter::default();
         let mut n = Noise(12345);
         let (mut s1, mut s2, mut p1, mut p2, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for i in 0..400_000 {
             f.step(n.normal(), dt);
             if i > 1_000 {
-                let (l, q) = (f.level_pa.unwrap(), f.linear_prediction_pa());
+                let (l, q) = (f.linear_now_pa(), f.linear_prediction_pa());
                 s1 += l;
                 s2 += l * l;
                 p1 += q;
