@@ -98,8 +98,10 @@ pub struct TargetOutcome {
     pub reached_at_s: Option<f64>,
     /// The autopilot's out-of-reach report (the text after "out of reach"), if any.
     pub report: Option<String>,
-    /// Lowest altitude while this target was commanded, m.
-    pub lowest_m: f64,
+    /// Closest altitude to the target while it was commanded, m: the lowest on the way
+    /// down (the lowest altitude held, for a target out of reach), the highest on the way
+    /// up.
+    pub closest_m: f64,
     /// Neutral dp at the target with the final superheats, Pa.
     pub neutral_dp_pa: f64,
     pub physics: Physics,
@@ -172,12 +174,18 @@ fn row_of(index: usize, seed: u64, d: &Dispersion, run: &Run) -> BatchRow {
                 .targets
                 .get(k + 1)
                 .map_or(f64::INFINITY, |n| n.commanded_at_s);
-            let lowest_m = time
+            let segment: Vec<f64> = time
                 .iter()
                 .zip(alt)
                 .filter(|(ts, _)| **ts >= t.commanded_at_s && **ts < until)
                 .map(|(_, a)| *a)
-                .fold(f64::INFINITY, f64::min);
+                .collect();
+            let climbing = segment.first().is_some_and(|a| *a < t.altitude_m);
+            let closest_m = if climbing {
+                segment.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            } else {
+                segment.iter().copied().fold(f64::INFINITY, f64::min)
+            };
             let air = masses.neutral_air_kg(&d.truth.atmosphere, t.altitude_m);
             let neutral_dp_pa = masses.full_dp_with_superheat_pa(
                 &d.truth.atmosphere,
@@ -197,6 +205,7 @@ fn row_of(index: usize, seed: u64, d: &Dispersion, run: &Run) -> BatchRow {
             let report = m.events.iter().find_map(|e| {
                 e.find(&key).map(|i| {
                     e[i + key.len()..]
+                        .trim_start_matches(" now")
                         .trim_start_matches([' ', ':'])
                         .to_string()
                 })
@@ -205,7 +214,7 @@ fn row_of(index: usize, seed: u64, d: &Dispersion, run: &Run) -> BatchRow {
                 altitude_m: t.altitude_m,
                 reached_at_s: t.reached_at_s,
                 report,
-                lowest_m,
+                closest_m,
                 neutral_dp_pa,
                 physics,
             }
@@ -235,7 +244,7 @@ max_vertical_speed_ms,max_overshoot_m,dp_bias_pa,final_helium_superheat_k",
     );
     for k in 1..=MAX_TARGETS {
         h.push_str(&format!(
-            ",target{k}_m,target{k}_status,target{k}_reached_s,target{k}_lowest_m,\
+            ",target{k}_m,target{k}_status,target{k}_reached_s,target{k}_closest_m,\
 target{k}_neutral_dp_pa,target{k}_physics,target{k}_why"
         ));
     }
@@ -265,7 +274,7 @@ pub fn csv_line(r: &BatchRow) -> String {
                 t.altitude_m,
                 t.status(),
                 t.reached_at_s.map_or(String::new(), |s| format!("{s:.0}")),
-                t.lowest_m,
+                t.closest_m,
                 t.neutral_dp_pa,
                 t.physics.name(),
                 t.report.as_deref().unwrap_or("").replace('"', "'")

@@ -303,8 +303,13 @@ fn step_run(
         .iter()
         .map(|s| s.w.abs())
         .fold(0.0, f64::max);
+    let ss = &f.samples[r1.clone()];
+    let within_50_s = ss
+        .iter()
+        .find(|s| (s.alt - to_m).abs() < 50.0)
+        .map_or(f64::NAN, |s| s.t - ss[0].t);
     println!(
-        "{start_m:.0}->{to_m:.0}: settle {settle:#?}\nstep {seg:#?}\nbounds {b:#?}\nrun / bound at the limit {:.3} (90 %: {:.3}), run / bound at the ceiling {:.3}, max |w| {max_w:.2} m/s",
+        "{start_m:.0}->{to_m:.0}: within 50 m at {within_50_s:.0} s\nsettle {settle:#?}\nstep {seg:#?}\nbounds {b:#?}\nrun / bound at the limit {:.3} (90 %: {:.3}), run / bound at the ceiling {:.3}, max |w| {max_w:.2} m/s",
         seg.reach_s / b.measured,
         b.t90 / b.measured90,
         seg.reach_s / b.at_ceiling,
