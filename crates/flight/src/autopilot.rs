@@ -916,13 +916,13 @@ mod tests {
 
     /// Samples `from..to` (sample numbers at `DT_S`) of a vehicle at `altitude_m`, with the
     /// clock starting at `t0_s`; returns the commands. So that the command has something to
-    /// respond to, the envelope reads 490 Pa (at its limit) over samples 600..700.
+    /// respond to, the envelope reads 500 Pa (at its limit) over samples 600..700.
     fn fly(ap: &mut Autopilot, t0_s: f64, from: u32, to: u32, altitude_m: f64) -> Vec<f64> {
         (from..to)
             .map(|k| {
                 let mut m = readings(t0_s + f64::from(k) * DT_S, altitude_m);
                 if (600..700).contains(&k) {
-                    m.dp_pa = 490.0;
+                    m.dp_pa = 500.0;
                 }
                 ap.on_measurements(&m).blower_cmd_kgs
             })

@@ -22,7 +22,8 @@
 //! and the unexplained rise extrapolated. The deflate rule uses `dp_now`.
 //!
 //! Rules, in order:
-//! 1. `dp_now` at or above `limit - deflate_margin`: deflate at full flow (`Deflate`).
+//! 1. `dp_now` at or above `limit - deflate_margin`, or a raw reading at or above the
+//!    limit: deflate at full flow (`Deflate`).
 //! 2. dp_pred at or above `limit - hold_margin` and the command inflates: hold (`Hold`).
 //! 3. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
 //! 4. The command exceeds the blower's limit: clamp (`Clamped`).
@@ -272,7 +273,9 @@ impl EnvelopeProtection {
             other_rate_pa_s,
             predicted_pa: dp_pred,
         };
-        if now_pa >= self.limit_pa - self.deflate_margin_pa {
+        // A raw reading at the limit is acted on at once, not after the filter's lag (riding
+        // the working ceiling it is ~7 sigma of sensor noise away).
+        if now_pa >= self.limit_pa - self.deflate_margin_pa || dp_pa >= self.limit_pa {
             return (-self.max_flow_kgs, ProtectionAction::Deflate);
         }
         if !cmd_kgs.is_finite() {
@@ -346,7 +349,14 @@ mod tests {
             p.apply(f64::NAN, 499.5, 50.0, 0.0, 50.0, 0.0, 0.1),
             (-0.5, ProtectionAction::Deflate)
         );
-        // The level is filtered: a step from 480 to 499 deflates within 2.5 s.
+        // A raw reading at the limit deflates at once.
+        let mut r = EnvelopeProtection::new(500.0, 0.5);
+        r.apply(0.0, 480.0, 50.0, 0.0, 50.0, 0.0, 0.1);
+        assert_eq!(
+            r.apply(0.5, 500.0, 50.0, 0.0, 50.0, 0.0, 0.1),
+            (-0.5, ProtectionAction::Deflate)
+        );
+        // Below it the level is filtered: a step from 480 to 499 deflates within 2.5 s.
         let mut q = EnvelopeProtection::new(500.0, 0.5);
         q.apply(0.0, 480.0, 50.0, 0.0, 50.0, 0.0, 0.1);
         let first = (1..=40).find(|_| {
