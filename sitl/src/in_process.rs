@@ -308,8 +308,12 @@ pub fn run_in_process_believing(
     let mut step: u64 = 0;
     let mut completed_at: Option<f64> = None;
     let mut row = Vec::with_capacity(series.column_count());
+    // The truth dp's maximum over every model step (0.1 s), not only the 1 s samples of
+    // the series: the figure that is held against the envelope limit.
+    let mut max_dp_every_step_pa = f64::NEG_INFINITY;
     loop {
         let out = sim.outputs();
+        max_dp_every_step_pa = max_dp_every_step_pa.max(out.dp_pa);
         let readings = sensors.measure(&out);
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
@@ -347,6 +351,9 @@ pub fn run_in_process_believing(
     }
 
     let mut summary = summarise(&series, opts.controller, mission_name);
+    if max_dp_every_step_pa.is_finite() {
+        summary.max_dp_pa = max_dp_every_step_pa;
+    }
     summary.completed = completed_at.is_some();
     summary.burst = sim.state.phase == Phase::Burst;
     summary.sim_time_s = sim.time_s();

@@ -100,3 +100,39 @@ fn a_dispersed_batch_never_exceeds_the_limit_and_accounts_for_every_target() {
         assert!(bytes.starts_with(b"\x89PNG"), "{}", p.display());
     }
 }
+
+/// Regression (issue 11, the first `--batch 1000 --seed 7001`): these 15 seeds peaked at
+/// 500.1-502.1 Pa at the end of the slack climb to 15 km, where the envelope filled while
+/// still climbing at 1-2.5 m/s, the gases warmed by up to 0.1 K/s once they stopped
+/// expanding, and the blower still delivered the refill. Protection's hold rule now lets
+/// the predicted excess out whatever the law asks (`protection.rs`, rule 2).
+#[test]
+fn regression_the_seeds_that_exceeded_the_limit_at_the_end_of_the_climb() {
+    const SEEDS: [u64; 15] = [
+        7601, 7336, 7159, 7125, 7155, 7846, 7799, 7316, 7274, 7838, 7744, 7685, 7493, 7393, 7270,
+    ];
+    let base = Config::default();
+    let items = balloon_flight::mission::load_file(std::path::Path::new(
+        "../mission/profile_event.waypoints",
+    ))
+    .expect("mission");
+    let opts = RunOptions::default();
+    let limit = base.envelope.design_dp_limit_pa;
+    let rows: Vec<batch::BatchRow> = SEEDS
+        .par_iter()
+        .enumerate()
+        .map(|(i, &s)| {
+            batch::run_one(&base, &items, "profile_event", &opts, i, s).expect("mission accepted")
+        })
+        .collect();
+    for r in &rows {
+        println!("seed {}: max dp {:.2} Pa", r.seed, r.max_dp_pa);
+        assert!(!r.burst, "seed {} burst", r.seed);
+        assert!(
+            r.max_dp_pa <= limit,
+            "seed {}: max dp {}",
+            r.seed,
+            r.max_dp_pa
+        );
+    }
+}

@@ -14,7 +14,8 @@
 //! `--batch N` runs N seeded variations (wind, thermal, sensors, atmosphere, blower,
 //! launch fill: `balloon_sitl::batch`) in parallel and writes one row per run to
 //! `DIR/batch.csv` (each target reached, or out of reach with the altitude held and why)
-//! and histograms of the maximum dp and the arrival times.
+//! and histograms of the maximum dp and the arrival times. `--vary SEED` flies one of those
+//! variations alone and writes its full outputs.
 //!
 //! Exit codes: 0 flown (completed or not, see summary.json), 2 bad input, 1 failure.
 
@@ -85,6 +86,10 @@ struct Cli {
     /// Seed of the batch variations.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Fly the one batch variation of this seed (row `seed - first seed` of a batch) and
+    /// write its full outputs, to look into a row of batch.csv.
+    #[arg(long, conflicts_with = "batch")]
+    vary: Option<u64>,
 }
 
 fn main() {
@@ -110,8 +115,8 @@ fn run(cli: &Cli) -> Result<()> {
     let cfg = Config::load_or_default(cli.config.as_deref()).map_err(|e| usage_of(&e))?;
     let items = load_file(&cli.mission).map_err(|e| usage_of(&e))?;
     if !cli.in_process {
-        if cli.batch.is_some() {
-            return Err(usage("--batch runs in-process: add --in-process"));
+        if cli.batch.is_some() || cli.vary.is_some() {
+            return Err(usage("--batch and --vary run in-process: add --in-process"));
         }
         return two_process(cli, controller);
     }
@@ -128,6 +133,18 @@ fn run(cli: &Cli) -> Result<()> {
     };
     if let Some(n) = cli.batch {
         return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
+    }
+    if let Some(seed) = cli.vary {
+        let d = balloon_sitl::batch::vary(&cfg, seed);
+        let run = balloon_sitl::in_process::run_in_process_believing(
+            &d.truth,
+            &d.believed,
+            items,
+            &name,
+            &opts,
+        )
+        .map_err(|e| usage_of(&e))?;
+        return report(&name, &run, &cli.out, !cli.no_plots);
     }
     let run = run_in_process(&cfg, items, &name, &opts).map_err(|e| usage_of(&e))?;
     report(&name, &run, &cli.out, !cli.no_plots)

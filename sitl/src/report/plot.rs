@@ -251,7 +251,11 @@ fn draw_histogram(
         let i = (((v - lo) / width).floor().max(0.0) as usize).min(bins - 1);
         counts[i] += 1;
     }
-    let top = f64::from(counts.iter().copied().max().unwrap_or(0).max(1)) * 1.1;
+    let max_count = counts.iter().copied().max().unwrap_or(0).max(1);
+    let top = f64::from(max_count) * 1.1;
+    // At most one label per whole run: with six labels over a few runs the mesh would put
+    // ticks at halves, and the whole-number format would print "0, 0, 1, 2, 2".
+    let y_labels = (max_count as usize + 1).min(6);
     let root = BitMapBackend::new(path, (PANEL_WIDTH_PX, PANEL_HEIGHT_PX + TITLE_HEIGHT_PX))
         .into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -268,7 +272,7 @@ fn draw_histogram(
     chart
         .configure_mesh()
         .x_labels(8)
-        .y_labels(6)
+        .y_labels(y_labels)
         .x_desc(x_label)
         .y_desc("runs")
         .x_label_formatter(&x_fmt)

@@ -32,7 +32,8 @@ pub struct Summary {
     /// Wall-clock time the run took, s.
     #[serde(deserialize_with = "nan_if_null")]
     pub wall_time_s: f64,
-    /// Largest envelope pressure difference (inside minus ambient), Pa.
+    /// Largest envelope pressure difference (inside minus ambient), Pa: in process, over
+    /// every model step; otherwise over the recorded samples.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_dp_pa: f64,
     /// Largest blower mass flow into the ballonet, kg/s.

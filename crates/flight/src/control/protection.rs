@@ -24,7 +24,16 @@
 //! Rules, in order:
 //! 1. `dp_now` at or above `limit - deflate_margin`, or a raw reading at or above the
 //!    limit: deflate at full flow (`Deflate`).
-//! 2. dp_pred at or above `limit - hold_margin` and the command inflates: hold (`Hold`).
+//! 2. dp_pred at or above `limit - hold_margin`: no inflation, and the predicted excess
+//!    let out over [`BLEED_TIME_S`] (`Hold`: the command is at most
+//!    `-(dp_pred - threshold) / (R T / V) / BLEED_TIME_S`, 0 with an empty ballonet). A
+//!    prediction just over the threshold (noise) refuses inflation and lets out next to
+//!    nothing; a real transient (a climb that fills the envelope while the gases warm and
+//!    the blower still delivers) is answered before `dp_now` reaches the deflate threshold,
+//!    whatever the law asks. Until the 1000-run batch of issue 11 this rule only refused
+//!    inflation, and 15 of 1000 dispersed runs peaked at 500.1-502.1 Pa at the end of the
+//!    climb to 15 km: the law, seeing the ceiling near, asked -0.02 kg/s, so nothing held
+//!    back the rise until `dp_now` reached 497 Pa, and the deflation came one blower lag late.
 //! 3. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
 //! 4. The command exceeds the blower's limit: clamp (`Clamped`).
 //!
@@ -41,6 +50,10 @@ pub const LEVEL_TIME_CONSTANT_S: f64 = 1.0;
 pub const RATE_TIME_CONSTANT_S: f64 = 2.0;
 /// Prediction horizon for the dp trend beyond the filter's lag, s.
 pub const LOOKAHEAD_S: f64 = 2.0;
+/// Time over which rule 2 lets out the predicted excess, s: about one blower lag, so that
+/// an excess of ~25 Pa (half a kilogram of air at ~50 Pa/kg) asks the full rate, and the
+/// pascal a noisy prediction may stray over the threshold asks ~0.02 kg/s for a sample.
+pub const BLEED_TIME_S: f64 = 1.0;
 
 /// The linear part of the protection's dp filter: filtered level and rise rate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -110,7 +123,7 @@ pub enum ProtectionAction {
     None,
     /// Over the deflate threshold: forced full deflation.
     Deflate,
-    /// Near the limit: inflation refused.
+    /// Near the limit: inflation refused, the predicted excess let out.
     Hold,
     /// Ballonet empty: deflation refused.
     Empty,
@@ -125,7 +138,7 @@ impl ProtectionAction {
         match self {
             Self::None => "none",
             Self::Deflate => "envelope pressure near limit: deflating",
-            Self::Hold => "envelope pressure approaching limit: inflation held",
+            Self::Hold => "envelope pressure approaching limit: inflation held, excess let out",
             Self::Empty => "ballonet empty: deflation held",
             Self::Clamped => "blower command clamped to its limit",
             Self::Invalid => "invalid blower command replaced by 0",
@@ -281,8 +294,16 @@ impl EnvelopeProtection {
         if !cmd_kgs.is_finite() {
             return (0.0, ProtectionAction::Invalid);
         }
-        if cmd_kgs > 0.0 && dp_pred >= self.limit_pa - self.hold_margin_pa {
-            return (0.0, ProtectionAction::Hold);
+        let hold_at_pa = self.limit_pa - self.hold_margin_pa;
+        if dp_pred >= hold_at_pa {
+            let bleed_kgs = if air_kg > 0.0 && dp_per_kg > 0.0 {
+                ((dp_pred - hold_at_pa) / (dp_per_kg * BLEED_TIME_S)).min(self.max_flow_kgs)
+            } else {
+                0.0
+            };
+            if cmd_kgs > -bleed_kgs {
+                return (-bleed_kgs, ProtectionAction::Hold);
+            }
         }
         if cmd_kgs < 0.0 && air_kg <= 0.0 {
             return (0.0, ProtectionAction::Empty);
@@ -378,7 +399,10 @@ mod tests {
             p.apply(0.3, h - 15.0, 50.0, flow, 50.0, ambient, 0.1)
         };
         // 0.2 kg/s still flowing through a 2 s blower at 50 Pa/kg: 20 Pa in the pipe.
-        assert_eq!(steady(0.2, 0.0), (0.0, ProtectionAction::Hold));
+        // Held, and the ~5 Pa of predicted excess let out (~0.1 kg/s).
+        let (cmd, action) = steady(0.2, 0.0);
+        assert_eq!(action, ProtectionAction::Hold);
+        assert!((-0.15..-0.05).contains(&cmd), "{cmd}");
         // Without flow in the pipe the same dp is accepted.
         assert_eq!(steady(0.0, 0.0).1, ProtectionAction::None);
         // Descending, the same flow only replaces what the compression takes (10 Pa/s):
@@ -386,7 +410,9 @@ mod tests {
         assert_eq!(steady(0.2, 10.0).1, ProtectionAction::None);
         // Climbing full with the blower off, the ambient pressure falling at 10 Pa/s
         // raises dp by 20 Pa over the horizon: held.
-        assert_eq!(steady(0.0, -10.0), (0.0, ProtectionAction::Hold));
+        let (cmd, action) = steady(0.0, -10.0);
+        assert_eq!(action, ProtectionAction::Hold);
+        assert!((-0.15..-0.05).contains(&cmd), "{cmd}");
         // A rising trend also holds: 10 Pa/s, 2.5 s ahead.
         let mut r = EnvelopeProtection::new(500.0, 0.5);
         let mut dp = h - 60.0;
@@ -408,6 +434,57 @@ mod tests {
         assert_eq!(
             r.apply(-0.3, dp, 50.0, 0.0, 50.0, 0.0, 0.1).1,
             ProtectionAction::None
+        );
+    }
+
+    /// Regression (issue 11's 1000-run batch): the climb to 15 km filled the envelope at
+    /// 2.5 m/s with the gases warming by ~0.1 K/s and the blower still delivering; the law
+    /// asked a small deflation, so the hold rule (which only refused inflation) let the
+    /// rise run on until the deflate rule, one blower lag too late (502 Pa).
+    #[test]
+    fn a_predicted_excess_is_let_out_whatever_the_law_asks() {
+        let h = hold_threshold(&EnvelopeProtection::new(500.0, 0.5));
+        // dp 30 Pa under the threshold and rising at 20 Pa/s, 0.3 kg/s still in the pipe,
+        // the ambient pressure falling at 5 Pa/s (a full climb).
+        let rising = |cmd: f64| {
+            let mut p = EnvelopeProtection::new(500.0, 0.5);
+            let mut dp = h - 30.0 - 20.0 * 3.0;
+            let mut out = (0.0, ProtectionAction::None);
+            for _ in 0..30 {
+                dp += 2.0;
+                out = p.apply(cmd, dp, 150.0, 0.3, 48.0, -5.0, 0.1);
+            }
+            (out, p.last_prediction())
+        };
+        let ((cmd, action), pred) = rising(-0.02);
+        // The pipe alone (0.3 kg/s x 2 s x 48 Pa/kg + 5 Pa/s x 2 s) puts it ~10 Pa over.
+        assert!(pred.predicted_pa > h + 8.0, "{pred:?}");
+        assert_eq!(action, ProtectionAction::Hold);
+        // The excess over BLEED_TIME_S: ten times the law's -0.02 kg/s.
+        let want = ((pred.predicted_pa - h) / (48.0 * BLEED_TIME_S)).min(0.5);
+        assert_eq!(cmd, -want);
+        assert!(cmd <= -0.15, "{cmd}");
+        // An inflation command gets the same; a deeper deflation than the bleed passes.
+        assert_eq!(rising(0.3).0.0, cmd);
+        assert_eq!(rising(-0.5).0, (-0.5, ProtectionAction::None));
+        // Just over the threshold the bleed is next to nothing.
+        let mut q = EnvelopeProtection::new(500.0, 0.5);
+        for _ in 0..200 {
+            q.apply(0.0, h - 2.0, 150.0, 0.0, 48.0, -1.5, 0.1);
+        }
+        let (c, a) = q.apply(0.1, h - 2.0, 150.0, 0.0, 48.0, -1.5, 0.1);
+        let over = q.last_prediction().predicted_pa - h;
+        assert!(over > 0.0 && over < 2.0, "{over}");
+        assert_eq!(a, ProtectionAction::Hold);
+        assert!(c > -0.05 && c <= 0.0, "{c}");
+        // With an empty ballonet there is nothing to let out: 0.
+        let mut e = EnvelopeProtection::new(500.0, 0.5);
+        for _ in 0..200 {
+            e.apply(0.0, h - 2.0, 0.0, 0.0, 48.0, -1.5, 0.1);
+        }
+        assert_eq!(
+            e.apply(0.1, h - 2.0, 0.0, 0.0, 48.0, -1.5, 0.1),
+            (0.0, ProtectionAction::Hold)
         );
     }
 
