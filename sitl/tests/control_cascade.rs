@@ -391,8 +391,8 @@ fn climb_10_to_15_km_perfect_sensors() {
 
 /// Without sun the gases are at most ~1 K from ambient (they cool on the way up and warm
 /// on the way down by compression) and the heaviness margin at 10 km is ample: both steps
-/// within 10 % of the bound (measured: climb 2 292 s vs 2 194 s, descent 4 760 s vs
-/// 4 671 s).
+/// within 10 % of the bound at the limit (measured: climb 2 292 s vs 2 194 s, descent
+/// 4 334 s vs 4 231 s).
 #[test]
 fn steps_without_sun_within_10_percent_of_the_bound() {
     let mut cfg = Config::default();
@@ -411,12 +411,12 @@ fn steps_without_sun_within_10_percent_of_the_bound() {
     }
 }
 
-/// The same steps with the default sensor noise: holds within 10 m. The climb and the
-/// descent's first 90 % stay within 10 % of the bound. The whole descent is within 15 %
-/// only: the noise lets the truth dp peak at ~455 Pa, the bound is computed at that peak
-/// (so that it still covers the run), and in the sunlit tail, where the heaviness margin
-/// is a few pascals, 5 Pa more ceiling is a much faster bound (measured: 10 925 s vs
-/// 9 920 s, +10.1 %).
+/// The same steps with the default sensor noise: holds within 10 m, the descent within
+/// 15 % of the bound at the 500 Pa limit (the goal's allowance for noise) and the climb
+/// within 10 %. Measured: descent 7 283 s vs 6 741 s (+8.0 %, the same as with perfect
+/// sensors: the ceiling's margin is the same whatever the sensors do), climb 1 944 s vs
+/// 1 873 s. (With the old 450 Pa ceiling the noisy descent was +10.1 % against a bound
+/// computed at its own 455 Pa peak.)
 #[test]
 fn descent_and_climb_with_default_noise() {
     let (f, settle, seg, b) = step_run(Config::default(), 20_000.0, 10_000.0, 3_000.0, 16_000.0);
