@@ -240,7 +240,6 @@ fn literal_current_reading_chatters_and_barely_leaves_the_float() {
 #[test]
 fn literal_target_reading_asks_for_far_more_than_the_envelope_limit() {
     let s = fly(literal_target(), 20_000.0, 10_000.0, SETTLE_S, 8_000.0);
-    println!("{s:?}");
     assert!(!s.burst);
     assert!(s.max_implied_dp_pa > 5_000.0, "{}", s.max_implied_dp_pa);
     assert!(s.max_dp_cmd_pa < 500.0, "{}", s.max_dp_cmd_pa);
