@@ -134,3 +134,39 @@ fn batch_mode_writes_one_row_per_run() {
         assert!(cols[5].parse::<f64>().unwrap() < 500.0, "{row}");
     }
 }
+
+/// `--vary SEED` flies the same variation as the batch row of that seed, with the full
+/// outputs; without `--in-process` it is refused.
+#[test]
+fn vary_flies_the_batch_row_of_its_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (batch_dir, one_dir) = (dir.path().join("batch"), dir.path().join("one"));
+    let run = |args: &[&str], out: &std::path::Path| {
+        let o = sitl()
+            .args(["mission/profile_timed.plan", "--in-process", "--no-plots"])
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run(&["--batch", "1", "--seed", "7005"], &batch_dir);
+    run(&["--vary", "7005"], &one_dir);
+    let csv = std::fs::read_to_string(batch_dir.join("batch.csv")).unwrap();
+    let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one_dir.join("summary.json")).unwrap())
+            .unwrap();
+    let max_dp = summary["max_dp_pa"].as_f64().unwrap();
+    assert_eq!(row[5], format!("{max_dp:.2}"), "{row:?}");
+    assert!(one_dir.join("timeseries.csv").exists());
+
+    let o = sitl()
+        .args(["mission/profile_timed.plan", "--vary", "7005", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--vary"));
+}
