@@ -6,7 +6,8 @@
 //!
 //! - **Protection must not trip while the law rides the ceiling.** Protection
 //!   ([`super::protection`]) deflates when its present dp reaches `L - deflate_margin`
-//!   and refuses inflation when its prediction reaches the same threshold
+//!   and refuses inflation (letting the predicted excess out) when its prediction
+//!   reaches the same threshold
 //!   (`deflate_margin` = the dp sensor's bias bound plus a reserve for what the
 //!   prediction misses after it acts). The law keeps the covered noise of those inputs
 //!   below it: the *clearance* is the standard deviation of each input during a noisy
@@ -91,8 +92,9 @@ pub struct CeilingBudget {
     /// Coverage factor on the noise terms that guard the truth and the deflation
     /// (one-sided; 5 sigma: 2.9e-7 per look).
     pub coverage_sigmas: f64,
-    /// Coverage factor of the clearance under protection's hold threshold. A hold only
-    /// refuses inflation for a sample (a nuisance, not a hazard): 4 sigma, 3.2e-5 per
+    /// Coverage factor of the clearance under protection's hold threshold. A hold on
+    /// noise refuses inflation for a sample and lets out what the prediction strays over
+    /// (~0.02 kg/s per pascal: a nuisance, not a hazard): 4 sigma, 3.2e-5 per
     /// look, with the prediction's ~2 s correlation ~0.2 holds per 10^4 s ride.
     pub nuisance_sigmas: f64,
     /// Wander of the truth dp while riding that the linear loop model leaves out, Pa (1
@@ -130,7 +132,8 @@ impl CeilingBudget {
         self.dp_bias_bound_pa + self.prediction_reserve_pa
     }
 
-    /// Protection refuses inflation at `limit - this` (predicted dp), Pa: the same as the
+    /// Protection refuses inflation (and lets the excess out) at `limit - this`
+    /// (predicted dp), Pa: the same as the
     /// deflate margin. The prediction is never below the present dp it adds to, so the
     /// hold acts first; the law's clearance below keeps both from tripping on noise.
     pub fn hold_margin_pa(&self) -> f64 {
