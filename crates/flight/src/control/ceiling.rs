@@ -133,9 +133,9 @@ impl CeilingBudget {
     }
 
     /// Protection refuses inflation (and lets the excess out) at `limit - this`
-    /// (predicted dp), Pa: the same as the
-    /// deflate margin. The prediction is never below the present dp it adds to, so the
-    /// hold acts first; the law's clearance below keeps both from tripping on noise.
+    /// (predicted dp), Pa: the same as the deflate margin. The prediction is never below
+    /// the present dp it adds to, so the hold acts first; the law's clearance below keeps
+    /// both from tripping on noise.
     pub fn hold_margin_pa(&self) -> f64 {
         self.deflate_margin_pa()
     }
