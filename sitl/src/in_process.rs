@@ -427,10 +427,24 @@ pub fn run_in_process_fenced(
     mission_name: &str,
     opts: &RunOptions,
 ) -> Result<Run, balloon_flight::autopilot::Refusal> {
+    run_in_process_believing(cfg, &cfg.vehicle(), items, fence, mission_name, opts)
+}
+
+/// The same, with the autopilot's parameters taken from `believed` instead of the
+/// simulated vehicle (a dispersed batch: the truth's blower and launch fill differ from
+/// what the autopilot was told).
+pub fn run_in_process_believing(
+    cfg: &Config,
+    believed: &balloon_physics::vehicle::VehicleDescription,
+    items: Vec<MissionItem>,
+    fence: Vec<MissionItem>,
+    mission_name: &str,
+    opts: &RunOptions,
+) -> Result<Run, balloon_flight::autopilot::Refusal> {
     let started = Instant::now();
     let mut sim = Simulator::new(cfg);
     let mut sensors = SensorModel::for_config(cfg);
-    let params = VehicleParams::from_description(&cfg.vehicle());
+    let params = VehicleParams::from_description(believed);
     let settings = Settings {
         controller: opts.controller,
         fence_action: opts.fence_action,
@@ -449,8 +463,12 @@ pub fn run_in_process_fenced(
     let mut step: u64 = 0;
     let mut completed_at: Option<f64> = None;
     let mut row = Vec::with_capacity(series.column_count());
+    // The truth dp's maximum over every model step (0.1 s), not only the 1 s samples of
+    // the series: the figure that is held against the envelope limit.
+    let mut max_dp_every_step_pa = f64::NEG_INFINITY;
     loop {
         let out = sim.outputs();
+        max_dp_every_step_pa = max_dp_every_step_pa.max(out.dp_pa);
         let readings = sensors.measure(&out);
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
@@ -505,6 +523,9 @@ pub fn run_in_process_fenced(
     }
 
     let mut summary = summarise(&series, opts.controller, mission_name);
+    if max_dp_every_step_pa.is_finite() {
+        summary.max_dp_pa = max_dp_every_step_pa;
+    }
     summary.completed = completed_at.is_some();
     summary.burst = sim.state.phase == Phase::Burst;
     summary.sim_time_s = sim.time_s();

@@ -1255,7 +1255,7 @@ impl Autopilot {
             && self.mode != FlightMode::Manual
             && let Some(target) = self.target_altitude_m
         {
-            let ceiling = self.params.dp_limit_pa - CascadeConfig::default().dp_margin_pa;
+            let ceiling = CascadeConfig::default().working_ceiling_pa(&self.params, est);
             if let Some(msg) =
                 self.reach
                     .update(est, target, ceiling, self.settings.executor.acceptance_m)
@@ -1273,12 +1273,16 @@ impl Autopilot {
     fn protect(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) -> ActuatorCommand {
         let dp_per_kg_pa =
             balloon_physics::atmosphere::R_AIR_JKGK * est.air_temperature_k / self.params.volume_m3;
+        let ambient_rate_pa_s = -est.ambient_density_kgm3
+            * balloon_physics::atmosphere::Atmosphere::gravity_mps2(est.altitude_m)
+            * est.vertical_speed_mps;
         let (cmd, action) = self.protection.apply(
             self.raw_cmd_kgs,
             est.dp_pa,
             est.ballonet_air_kg,
             flow_kgs,
             dp_per_kg_pa,
+            ambient_rate_pa_s,
             dt_s,
         );
         // Reported when protection starts acting, at most once per PROTECTION_EVENT_GAP_S of
@@ -1384,13 +1388,13 @@ mod tests {
 
     /// Samples `from..to` (sample numbers at `DT_S`) of a vehicle at `altitude_m`, with the
     /// clock starting at `t0_s`; returns the commands. So that the command has something to
-    /// respond to, the envelope reads 490 Pa (at its limit) over samples 600..700.
+    /// respond to, the envelope reads 500 Pa (at its limit) over samples 600..700.
     fn fly(ap: &mut Autopilot, t0_s: f64, from: u32, to: u32, altitude_m: f64) -> Vec<f64> {
         (from..to)
             .map(|k| {
                 let mut m = readings(t0_s + f64::from(k) * DT_S, altitude_m);
                 if (600..700).contains(&k) {
-                    m.dp_pa = 490.0;
+                    m.dp_pa = 500.0;
                 }
                 ap.on_measurements(&m).blower_cmd_kgs
             })
