@@ -21,6 +21,11 @@ const SENSORS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_AB
     .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
     .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
     .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
+/// With the sensors the pre-arm check is present: healthy while the vehicle can be released.
+const PRESENT: MavSysStatusSensor = SENSORS.union(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+/// The geofence health bit: set while not breached, with or without a fence (MAVProxy reads a
+/// clear bit as a breach).
+const FENCE_OK: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
 
 fn assert_no_extended_sensor(d: &SYS_STATUS_DATA) {
     let none = MavSysStatusSensorExtended::empty();
@@ -44,32 +49,26 @@ async fn sys_status_reports_the_real_sensors_healthy_only_while_fresh() {
     // Before any sensor data: present and enabled, not healthy; no recovery system.
     let d = sys_status(&gcs).await;
     assert_no_extended_sensor(&d);
-    assert_eq!(d.onboard_control_sensors_present, SENSORS);
-    assert_eq!(d.onboard_control_sensors_enabled, SENSORS);
-    assert_eq!(
-        d.onboard_control_sensors_health,
-        MavSysStatusSensor::empty()
-    );
+    assert_eq!(d.onboard_control_sensors_present, PRESENT);
+    assert_eq!(d.onboard_control_sensors_enabled, PRESENT);
+    assert_eq!(d.onboard_control_sensors_health, FENCE_OK);
 
     // Fresh data: healthy.
     sim_step(&sim, 1_000_000).await;
     let d = sys_status(&gcs).await;
     assert_no_extended_sensor(&d);
-    assert_eq!(d.onboard_control_sensors_health, SENSORS);
+    assert_eq!(d.onboard_control_sensors_health, PRESENT | FENCE_OK);
 
     // Silence longer than the timeout: not healthy any more.
     tokio::time::sleep(SIM_TIMEOUT + Duration::from_millis(200)).await;
     let d = sys_status(&gcs).await;
-    assert_eq!(
-        d.onboard_control_sensors_health,
-        MavSysStatusSensor::empty()
-    );
-    assert_eq!(d.onboard_control_sensors_present, SENSORS);
+    assert_eq!(d.onboard_control_sensors_health, FENCE_OK);
+    assert_eq!(d.onboard_control_sensors_present, PRESENT);
 
     // The link back: healthy again.
     sim_step(&sim, 1_100_000).await;
     assert_eq!(
         sys_status(&gcs).await.onboard_control_sensors_health,
-        SENSORS
+        PRESENT | FENCE_OK
     );
 }

@@ -21,6 +21,8 @@
 //! | `REQUEST_MESSAGE` | p1 message id (p2 mode index for `AVAILABLE_MODES`) | TEMPORARILY_REJECTED with nothing to report yet, UNSUPPORTED for a message the vehicle does not produce |
 //! | `REQUEST_AUTOPILOT_CAPABILITIES`, `GET_HOME_POSITION` | | ACCEPTED and the message |
 //! | `SET_MESSAGE_INTERVAL` | p1 message id, p2 interval us (-1 off, 0 default) | DENIED for a non-finite interval, UNSUPPORTED for a message the vehicle does not produce |
+//! | `GET_MESSAGE_INTERVAL` | p1 message id | ACCEPTED and `MESSAGE_INTERVAL` from the requester's schedule; DENIED for an id outside 0..65535 |
+//! | `REQUEST_PROTOCOL_VERSION` (deprecated) | | ACCEPTED and `PROTOCOL_VERSION` |
 //! | anything else, including ids the dialect lacks | | UNSUPPORTED |
 //!
 //! "core" means: the flight core decides; a refusal is `MAV_RESULT_DENIED` and a STATUSTEXT
@@ -80,6 +82,9 @@ pub enum Effect {
         message_id: u32,
         interval_s: Option<f64>,
     },
+    /// Send the requester `MESSAGE_INTERVAL` for this message, from its own schedule
+    /// ([`streams::message_interval`]).
+    ReportInterval { message_id: u32 },
     /// Tell the operator (STATUSTEXT to every ground station).
     Notice {
         severity: StatusSeverity,
@@ -189,6 +194,13 @@ fn frame_param(p: f32) -> u8 {
     p as u8
 }
 
+/// The message id a GET_MESSAGE_INTERVAL / REQUEST_MESSAGE(MESSAGE_INTERVAL) asks about: a
+/// whole number in 0..=65535 (`MESSAGE_INTERVAL.message_id` is a u16).
+fn interval_subject(p: f32) -> Option<u32> {
+    (p.is_finite() && p.fract() == 0.0 && (0.0..=f32::from(u16::MAX)).contains(&p))
+        .then_some(p as u32)
+}
+
 /// The altitude target of a command, or its refusal for the frame.
 fn altitude_target(
     command: u16,
@@ -282,6 +294,16 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
                 None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
             }
         }
+        // The replacement of GET_MESSAGE_INTERVAL: p2 is the message asked about.
+        MavCmd::MAV_CMD_REQUEST_MESSAGE if p[0] as u32 == MESSAGE_INTERVAL_DATA::ID => {
+            match interval_subject(p[1]) {
+                Some(message_id) => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::ReportInterval { message_id }],
+                ),
+                None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+            }
+        }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
             let id = p[0] as u32;
             match streams::availability(id, state.have_sensor_data) {
@@ -309,6 +331,25 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
             MavResult::MAV_RESULT_ACCEPTED,
             vec![Effect::Reply(Requested::Message(HOME_POSITION_DATA::ID))],
         ),
+        #[allow(deprecated)]
+        MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => done(
+            MavResult::MAV_RESULT_ACCEPTED,
+            vec![Effect::Reply(Requested::Message(
+                #[allow(deprecated)]
+                PROTOCOL_VERSION_DATA::ID,
+            ))],
+        ),
+        // Answered for any id (the interval says whether the message exists: 0 when the
+        // vehicle never builds it); the interval is the requester's, as SET_MESSAGE_INTERVAL's.
+        // Deprecated for REQUEST_MESSAGE(MESSAGE_INTERVAL) and still what clients send.
+        #[allow(deprecated)]
+        MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => match interval_subject(p[0]) {
+            Some(message_id) => done(
+                MavResult::MAV_RESULT_ACCEPTED,
+                vec![Effect::ReportInterval { message_id }],
+            ),
+            None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+        },
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
             let (id, us) = (p[0] as u32, p[1]);
             if !us.is_finite() {
@@ -521,6 +562,61 @@ mod tests {
             "{}",
             n[0].1
         );
+    }
+
+    // ---- What ground stations ask for on connection ----
+
+    #[test]
+    #[allow(deprecated)] // PROTOCOL_VERSION, GET_MESSAGE_INTERVAL: what QGC / MAVSDK send
+    fn protocol_version_is_requestable_both_ways() {
+        // Regression: REQUEST_MESSAGE(300) was UNSUPPORTED and QGC capped the link at MAVLink 1.
+        for d in [
+            decide_long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                p12(PROTOCOL_VERSION_DATA::ID as f32, NAN),
+            ),
+            decide_long(MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION, p12(1.0, NAN)),
+        ] {
+            assert_eq!(
+                d,
+                done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::Reply(Requested::Message(PROTOCOL_VERSION_DATA::ID))]
+                )
+            );
+        }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn get_message_interval_reports_for_any_whole_id_and_denies_the_rest() {
+        let want = |message_id| {
+            done(
+                MavResult::MAV_RESULT_ACCEPTED,
+                vec![Effect::ReportInterval { message_id }],
+            )
+        };
+        assert_eq!(
+            decide_long(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, p12(33.0, NAN)),
+            want(33)
+        );
+        assert_eq!(
+            decide_long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                p12(MESSAGE_INTERVAL_DATA::ID as f32, 141.0)
+            ),
+            want(141)
+        );
+        for bad in [NAN, -1.0, 65_536.0, 33.5, f32::INFINITY] {
+            assert_eq!(
+                result_of(&decide_long(
+                    MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
+                    p12(bad, NAN)
+                )),
+                Some(MavResult::MAV_RESULT_DENIED),
+                "{bad}"
+            );
+        }
     }
 
     // ---- The ids: the dialect's, and the core's numbers agree with it ----

@@ -11,6 +11,7 @@
 //! | PARAM_* | [`super::params`] | replies, reconfigures the core, saves the parameter file |
 //! | MISSION_* | [`super::mission_protocol`] | replies, announces MISSION_CURRENT, keeps the mission store |
 //! | SETUP_SIGNING | [`super::signing::setup_decision`] | writes the key file, then sets the key; a STATUSTEXT either way |
+//! | TIMESYNC | [`super::streams::timesync_reply`] | answers a request at once |
 //!
 //! Failsafes: a HEARTBEAT of type GCS from another system is the ground-station link's
 //! fact (wall time since boot); the link check runs on the heartbeat timer; the decisions
@@ -64,7 +65,7 @@ use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Pe
 use super::refusals::{self, RefusalReports};
 use super::signing::{self as sign, SetupDecision, Signing, SigningKey};
 use super::statustext::{StatusSeverity, StatusTexts};
-use super::streams::{LinkSchedules, Telemetry};
+use super::streams::{self, LinkSchedules, Telemetry};
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received, SharedSigning, modes, params};
 use crate::flight_log::FlightLog;
 use crate::storage::mission::{self as store, StoredMission};
@@ -725,6 +726,14 @@ impl Vehicle {
             {
                 self.ap.gcs_heartbeat(self.boot.elapsed().as_secs_f64());
             }
+            // TIMESYNC requests are answered at once (the round trip is what the sender
+            // measures); replies to someone else's requests are ignored.
+            MavMessage::TIMESYNC(d) => {
+                let now_ns = (self.ap.time_s() * 1e9) as i64;
+                if let Some(reply) = streams::timesync_reply(&d, header, self.identity, now_ns) {
+                    self.reply(link, peer, &reply).await;
+                }
+            }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;
                 let refusal = match commands::position_target(d.alt, frame, &self.command_state()) {
@@ -924,6 +933,11 @@ impl Vehicle {
                 } => self.schedules[link]
                     .for_peer(peer)
                     .set_interval(message_id, interval_s),
+                Effect::ReportInterval { message_id } => {
+                    let msg =
+                        streams::message_interval(message_id, self.schedules[link].for_peer(peer));
+                    self.reply(link, peer, &msg).await;
+                }
                 Effect::Notice { severity, text } => self.statustext(severity, &text).await,
             }
         }

@@ -15,7 +15,13 @@
 //!   GPS) are present and enabled when there is such a link, and healthy only while it
 //!   delivers fresh sensor sets and the core has an estimate; the extended sensor fields are
 //!   empty (the generated bitflags' `Default` would be their first flag, a recovery system);
-//!   no battery (`voltage_battery` 65535, current and remaining -1).
+//!   no battery (`voltage_battery` 65535, current and remaining -1). PREARM_CHECK is present with
+//!   a sensor link and healthy while the vehicle can really be released
+//!   ([`Telemetry::ready_to_release`]; MAVSDK's `is_armable`). The geofence health bit is "not
+//!   breached", set with or without a fence, as ArduPilot sends it.
+//! - `LOCAL_POSITION_NED`: north/east of home from the GNSS fix, down from the estimate.
+//! - On request: `PROTOCOL_VERSION` ([`protocol_version`]), `MESSAGE_INTERVAL` of one client's
+//!   schedule ([`message_interval`]); `TIMESYNC` answers ([`timesync_reply`]).
 //! - Position, altitude, speeds: the core's estimate (the home altitude before the first
 //!   one); latitude/longitude and horizontal velocity from the simulator's `HIL_GPS` (home
 //!   before the first fix); attitude from `HIL_STATE_QUATERNION`.
@@ -39,11 +45,13 @@ use std::time::Instant;
 
 use mavlink::MessageData;
 
+use super::codec::Identity;
 use super::dialect::*;
 use super::hil::Hil;
 use super::mission_protocol;
 use super::modes;
 use balloon_flight::autopilot::{Autopilot, MissionState as CoreMissionState};
+use balloon_flight::fence::{LatLon, local_en_m};
 use balloon_flight::sensor_check::Sensor;
 
 /// A periodic message and its default rate.
@@ -69,6 +77,7 @@ pub const STREAMS: &[Stream] = &[
     stream(CURRENT_MODE_DATA::ID, 0.5),
     stream(GPS_RAW_INT_DATA::ID, 1.0),
     stream(ESTIMATOR_STATUS_DATA::ID, 1.0),
+    stream(LOCAL_POSITION_NED_DATA::ID, 1.0),
 ];
 
 const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
@@ -89,6 +98,66 @@ const HEARTBEAT_MAVLINK_VERSION: u8 = MINOR_MAVLINK_VERSION;
 const FLIGHT_SW_VERSION: u32 = 0x0001_0000;
 /// `AUTOPILOT_VERSION.uid`: this base plus the system id, so vehicles on one network differ.
 const UID_BASE: u64 = 0xBA11_0000;
+/// `PROTOCOL_VERSION.version` / `max_version`: MAVLink 2 (the spec's 200), the version the
+/// vehicle sends; `min_version` 100: MAVLink 1 frames are accepted too.
+const MAVLINK_VERSION_2: u16 = 200;
+const MAVLINK_VERSION_1: u16 = 100;
+
+/// `PROTOCOL_VERSION`: MAVLink 2 sent, 1 and 2 accepted. The hashes are unknown (zero, as the
+/// spec allows): the vehicle is built from the `mavlink` crate's generated dialect, not from a
+/// C library with a git hash. QGroundControl caps a vehicle that does not answer at MAVLink 1.
+/// The message is deprecated in the dialect (2025-11) and still requested by QGroundControl's
+/// initial connection, hence the `allow`.
+#[allow(deprecated)]
+pub fn protocol_version() -> MavMessage {
+    MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+        version: MAVLINK_VERSION_2,
+        min_version: MAVLINK_VERSION_1,
+        max_version: MAVLINK_VERSION_2,
+        spec_version_hash: [0; 8],
+        library_version_hash: [0; 8],
+    })
+}
+
+/// The answer to a `TIMESYNC` request (`tc1` 0), as PX4 and ArduPilot give it: `tc1` = the
+/// vehicle's clock in ns, `ts1` echoed, addressed to the requester. `None` for a reply (`tc1`
+/// non-zero: the vehicle does not synchronise to anyone) or a request for another system or
+/// component.
+///
+/// The clock is the one of the vehicle's own timestamps (`time_boot_ms`, `time_usec`): flight
+/// time, the simulator's clock in lockstep (`now_ns`). It is at least 1 ns, because a `tc1` of 0
+/// would make the answer a request.
+pub fn timesync_reply(
+    request: &TIMESYNC_DATA,
+    requester: &mavlink::MavHeader,
+    us: Identity,
+    now_ns: i64,
+) -> Option<MavMessage> {
+    if request.tc1 != 0 || !us.is_addressed_by(request.target_system, request.target_component) {
+        return None;
+    }
+    Some(MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1: now_ns.max(1),
+        ts1: request.ts1,
+        target_system: requester.system_id as u8,
+        target_component: requester.component_id,
+    }))
+}
+
+/// `MESSAGE_INTERVAL` for `message_id` as one client's schedule has it: the interval in us,
+/// -1 when the vehicle builds the message but does not stream it to this client (switched off,
+/// or only sent on request), 0 when it never builds it (the spec's "not available").
+pub fn message_interval(message_id: u32, schedule: &Schedule) -> MavMessage {
+    let interval_us = match schedule.interval_s(message_id) {
+        Some(s) => (s * 1e6).round().clamp(1.0, f64::from(i32::MAX)) as i32,
+        None if produces(message_id) => -1,
+        None => 0,
+    };
+    MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+        interval_us,
+        message_id: u16::try_from(message_id).unwrap_or(u16::MAX),
+    })
+}
 
 /// The default interval of a periodic message, s; `None` if it is not one.
 pub fn default_interval_s(message_id: u32) -> Option<f64> {
@@ -112,12 +181,15 @@ pub enum Availability {
 }
 
 /// Whether message `message_id` is available, given whether sensor data has arrived.
+#[allow(deprecated)] // PROTOCOL_VERSION, see `protocol_version`
 pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
     match message_id {
         SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID if !have_sensor_data => {
             Availability::NotYet
         }
-        HEARTBEAT_DATA::ID | AUTOPILOT_VERSION_DATA::ID => Availability::Now,
+        HEARTBEAT_DATA::ID | AUTOPILOT_VERSION_DATA::ID | PROTOCOL_VERSION_DATA::ID => {
+            Availability::Now
+        }
         id if default_interval_s(id).is_some() => Availability::Now,
         _ => Availability::Never,
     }
@@ -258,6 +330,7 @@ impl Telemetry<'_> {
 
     /// The message with this id, built now (None if the vehicle does not produce it, or has
     /// nothing to report yet).
+    #[allow(deprecated)] // PROTOCOL_VERSION, see `protocol_version`
     pub fn message(&self, message_id: u32) -> Option<MavMessage> {
         let ap = self.ap;
         let est = ap.estimate();
@@ -363,6 +436,30 @@ impl Telemetry<'_> {
                 ..Default::default()
             }),
             AUTOPILOT_VERSION_DATA::ID => self.autopilot_version(),
+            PROTOCOL_VERSION_DATA::ID => protocol_version(),
+            LOCAL_POSITION_NED_DATA::ID => {
+                // North/east of home from the GNSS fix (there is no horizontal estimate), down
+                // from the altitude estimate; velocities likewise.
+                let (east_m, north_m) = local_en_m(
+                    LatLon {
+                        latitude_deg: self.home_lat_deg,
+                        longitude_deg: self.home_lon_deg,
+                    },
+                    LatLon {
+                        latitude_deg: f64::from(lat) * 1e-7,
+                        longitude_deg: f64::from(lon) * 1e-7,
+                    },
+                );
+                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: self.time_boot_ms(),
+                    x: north_m as f32,
+                    y: east_m as f32,
+                    z: -(alt - home) as f32,
+                    vx: f32::from(x.vn_cms) / 100.0,
+                    vy: f32::from(x.ve_cms) / 100.0,
+                    vz: -vs as f32,
+                })
+            }
             GPS_RAW_INT_DATA::ID => {
                 let r = self.hil.last_readings;
                 MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
@@ -420,6 +517,21 @@ impl Telemetry<'_> {
         })
     }
 
+    /// Whether a release now would be a controlled flight: a sensor link delivering fresh,
+    /// accepted sets, an estimate flown on a GNSS fix, no failsafe engaged, no flight
+    /// termination, inside the geofence. SYS_STATUS's PREARM_CHECK health bit; arming and
+    /// NAV_TAKEOFF do not refuse on it (the core's rules stay as they are).
+    pub fn ready_to_release(&self) -> bool {
+        let ap = self.ap;
+        self.hil_enabled
+            && self.sensors_fresh
+            && !ap.link_lost()
+            && ap.estimate().is_some_and(|e| e.gnss_used)
+            && !ap.in_failsafe()
+            && !ap.is_terminated()
+            && ap.breach().is_none()
+    }
+
     /// SYS_STATUS: the sensors as they are (see the module docs).
     pub fn sys_status(&self) -> MavMessage {
         let mut sensors = if self.hil_enabled {
@@ -467,10 +579,22 @@ impl Telemetry<'_> {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
             }
         }
+        // Pre-arm check: present with a sensor link, healthy while the vehicle can really be
+        // released (see `ready_to_release`). MAVSDK's `is_armable` is this bit.
+        if self.hil_enabled {
+            sensors |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            if self.ready_to_release() {
+                health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            }
+        }
+        // The geofence's health bit is "not breached" whether or not a fence is installed, as
+        // ArduPilot sends it: MAVProxy says "fence breach" when the bit goes from set to clear
+        // and read the masked bit of a vehicle without a fence as a breach on connect.
+        let fence_bit = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: sensors,
             onboard_control_sensors_enabled: sensors,
-            onboard_control_sensors_health: health & sensors,
+            onboard_control_sensors_health: health & (sensors | fence_bit),
             voltage_battery: u16::MAX,
             current_battery: -1,
             battery_remaining: -1,
@@ -657,6 +781,11 @@ mod tests {
         .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
         .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
         .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
+    /// The sensors and the pre-arm check, present with a sensor link.
+    const PRESENT: MavSysStatusSensor =
+        SENSORS.union(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+    /// The geofence's health bit: not breached (set with or without a fence).
+    const FENCE_OK: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
 
     #[test]
     fn sys_status_reports_no_recovery_system_or_other_extended_sensor() {
@@ -686,7 +815,7 @@ mod tests {
     #[test]
     fn sys_status_sensors_are_healthy_only_while_fresh_data_arrives() {
         let (mut ap, mut hil) = (autopilot(), Hil::default());
-        // Before any data: present and enabled, not healthy.
+        // Before any data: present and enabled, not healthy (the fence bit: not breached).
         let d = sys_status(&view(&ap, &hil, true, false));
         assert_eq!(
             (
@@ -694,24 +823,18 @@ mod tests {
                 d.onboard_control_sensors_enabled,
                 d.onboard_control_sensors_health
             ),
-            (SENSORS, SENSORS, MavSysStatusSensor::empty())
+            (PRESENT, PRESENT, FENCE_OK)
         );
         fly_one_sample(&mut ap, &mut hil);
         let d = sys_status(&view(&ap, &hil, true, true));
-        assert_eq!(d.onboard_control_sensors_health, SENSORS);
+        assert_eq!(d.onboard_control_sensors_health, PRESENT | FENCE_OK);
         // Stale data: not healthy, even before the failsafe has engaged.
         let d = sys_status(&view(&ap, &hil, true, false));
-        assert_eq!(
-            d.onboard_control_sensors_health,
-            MavSysStatusSensor::empty()
-        );
+        assert_eq!(d.onboard_control_sensors_health, FENCE_OK);
         // The failsafe engaged: not healthy.
         ap.set_link_lost(true);
         let d = sys_status(&view(&ap, &hil, true, true));
-        assert_eq!(
-            d.onboard_control_sensors_health,
-            MavSysStatusSensor::empty()
-        );
+        assert_eq!(d.onboard_control_sensors_health, FENCE_OK);
         // No battery.
         assert_eq!(
             (d.voltage_battery, d.current_battery, d.battery_remaining),
@@ -727,10 +850,138 @@ mod tests {
             d.onboard_control_sensors_present,
             MavSysStatusSensor::empty()
         );
+        assert_eq!(d.onboard_control_sensors_health, FENCE_OK);
+    }
+
+    #[test]
+    fn timesync_answers_requests_with_our_clock_and_echoes_ts1() {
+        let us = Identity::new(1, 1).unwrap();
+        let gcs = mavlink::MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let request = TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 123_456_789,
+            ..Default::default()
+        };
+        let Some(MavMessage::TIMESYNC(r)) = timesync_reply(&request, &gcs, us, 5_000_000_000)
+        else {
+            panic!()
+        };
+        assert_eq!((r.tc1, r.ts1), (5_000_000_000, 123_456_789));
+        assert_eq!((r.target_system, r.target_component), (255, 190));
+        // Before the first sensor sample the clock is 0: still a reply, not a request.
+        let Some(MavMessage::TIMESYNC(r)) = timesync_reply(&request, &gcs, us, 0) else {
+            panic!()
+        };
+        assert_eq!(r.tc1, 1);
+        // A reply (tc1 set) and a request for another system get nothing.
+        let reply = TIMESYNC_DATA { tc1: 7, ..request };
+        assert!(timesync_reply(&reply, &gcs, us, 1).is_none());
+        let other = TIMESYNC_DATA {
+            target_system: 2,
+            ..request
+        };
+        assert!(timesync_reply(&other, &gcs, us, 1).is_none());
+    }
+
+    #[test]
+    fn message_interval_is_the_clients_own() {
+        let mut s = Schedule::new();
+        let interval = |id, s: &Schedule| match message_interval(id, s) {
+            MavMessage::MESSAGE_INTERVAL(d) => (d.message_id, d.interval_us),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(interval(SYS_STATUS_DATA::ID, &s), (1, 1_000_000));
+        assert_eq!(interval(HOME_POSITION_DATA::ID, &s), (242, 5_000_000));
+        s.set_interval(ALTITUDE_DATA::ID, Some(0.1));
+        assert_eq!(interval(ALTITUDE_DATA::ID, &s), (141, 100_000));
+        s.set_interval(ALTITUDE_DATA::ID, None);
+        assert_eq!(interval(ALTITUDE_DATA::ID, &s), (141, -1), "switched off");
+        // Built on request only: -1; never built: 0 (not available).
+        assert_eq!(interval(AUTOPILOT_VERSION_DATA::ID, &s), (148, -1));
+        assert_eq!(interval(STATUSTEXT_DATA::ID, &s), (253, 0));
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn protocol_version_says_mavlink_2_sent_1_and_2_accepted() {
+        let MavMessage::PROTOCOL_VERSION(p) = protocol_version() else {
+            panic!()
+        };
+        assert_eq!((p.version, p.min_version, p.max_version), (200, 100, 200));
         assert_eq!(
-            d.onboard_control_sensors_health,
-            MavSysStatusSensor::empty()
+            availability(PROTOCOL_VERSION_DATA::ID, false),
+            Availability::Now
         );
+    }
+
+    #[test]
+    fn local_position_ned_is_relative_to_home_down_positive() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        let t = view(&ap, &hil, true, true);
+        let MavMessage::LOCAL_POSITION_NED(l) = t.message(LOCAL_POSITION_NED_DATA::ID).unwrap()
+        else {
+            panic!()
+        };
+        // No GNSS fix yet in the extras: at home; the estimate at the home altitude.
+        assert_eq!((l.x, l.y), (0.0, 0.0));
+        let est = ap.estimate().unwrap();
+        let home = ap.params().home_altitude_m;
+        assert!(
+            (f64::from(l.z) + (est.altitude_m - home)).abs() < 1e-3,
+            "{} vs {}",
+            l.z,
+            est.altitude_m - home
+        );
+        assert!((f64::from(l.vz) + est.vertical_speed_mps).abs() < 1e-3);
+    }
+
+    #[test]
+    fn prearm_check_is_healthy_only_when_the_vehicle_can_be_released() {
+        let bit = MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        let d = sys_status(&view(&ap, &hil, true, false));
+        assert!(d.onboard_control_sensors_present.contains(bit));
+        assert!(!d.onboard_control_sensors_health.contains(bit), "no data");
+        fly_one_sample(&mut ap, &mut hil);
+        assert!(
+            sys_status(&view(&ap, &hil, true, true))
+                .onboard_control_sensors_health
+                .contains(bit)
+        );
+        assert!(
+            !sys_status(&view(&ap, &hil, true, false))
+                .onboard_control_sensors_health
+                .contains(bit),
+            "stale data"
+        );
+        ap.set_link_lost(true);
+        assert!(
+            !sys_status(&view(&ap, &hil, true, true))
+                .onboard_control_sensors_health
+                .contains(bit),
+            "failsafe"
+        );
+        // Without a sensor link there is no pre-arm check to pass.
+        let (ap, hil) = (autopilot(), Hil::default());
+        let d = sys_status(&view(&ap, &hil, false, false));
+        assert!(!d.onboard_control_sensors_present.contains(bit));
+    }
+
+    #[test]
+    fn geofence_health_bit_is_set_without_a_fence() {
+        // Regression: MAVProxy said "fence breach" on connect because the bit was masked off
+        // by presence for a vehicle without a fence.
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        let d = sys_status(&view(&ap, &hil, true, true));
+        let fence = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+        assert!(!d.onboard_control_sensors_present.contains(fence));
+        assert!(d.onboard_control_sensors_health.contains(fence));
     }
 
     #[test]
@@ -739,7 +990,7 @@ mod tests {
         // The numbers the table had before it was keyed by the dialect: nothing moved.
         assert_eq!(
             ids,
-            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230]
+            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32]
         );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);
