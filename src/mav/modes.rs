@@ -4,7 +4,8 @@
 //! (`DO_SET_MODE`, `DO_SET_STANDARD_MODE`). Pure.
 //!
 //! Ground stations name a GENERIC autopilot's modes by the PX4 encoding (MAVSDK: "hold" is
-//! AUTO/LOITER, "mission" AUTO/MISSION; pymavlink through `custom_mode_map.json`), so the
+//! AUTO/LOITER, "mission" AUTO/MISSION; MAVProxy through `tools/mavproxy/balloon_modes.py`,
+//! which learns [`MODES`] from `AVAILABLE_MODES`; QGroundControl from `AVAILABLE_MODES`), so the
 //! vehicle's three modes are sent that way:
 //!
 //! | flight mode | custom mode (PX4 main / sub) | standard mode | AVAILABLE_MODES index |

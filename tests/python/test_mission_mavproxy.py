@@ -4,10 +4,12 @@ changes by name, then the shipped profile: `wp load mission/profile_event.waypoi
 and `wp save` round-trip it, `wp set 1` skips the home row, `mode MISSION`, `arm throttle`, and
 the vehicle reaches the first target (20 km); `wp clear` clears the mission.
 
-Mode names for a non-PX4, non-ArduPilot vehicle come from pymavlink's per-MAV_TYPE table; the
-test gives MAVProxy a `~/.pymavlink/custom_mode_map.json` (HOME points at the test's directory)
-naming the three PX4-encoded custom modes of MAV_TYPE_FREE_BALLOON (8), as docs/mavlink.md
-tells users to do.
+Mode names for a non-PX4, non-ArduPilot vehicle come from pymavlink's per-MAV_TYPE table, which
+has no MAV_TYPE_FREE_BALLOON entry; the shipped MAVProxy module `tools/mavproxy/balloon_modes.py`
+fills it from the vehicle's AVAILABLE_MODES (no hand-made `~/.pymavlink/custom_mode_map.json`:
+HOME points at an empty directory of the test). MAVProxy's fence module is loaded and must not
+say "fence breach" (it did, for a vehicle without a fence, before SYS_STATUS set the geofence
+health bit).
 
 A pymavlink observer on the same udpin port checks what the vehicle really does (heartbeat
 mode and armed bit, mission items, altitude); MAVProxy's own output is checked too.
@@ -15,7 +17,6 @@ mode and armed bit, mission items, altitude); MAVProxy's own output is checked t
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
@@ -35,10 +36,7 @@ class MavProxy:
 
     def __init__(self, spawn, gcs_port: int, tmp_path: Path, repo_root: Path):
         home = tmp_path / "home"
-        (home / ".pymavlink").mkdir(parents=True)
-        (home / ".pymavlink" / "custom_mode_map.json").write_text(
-            json.dumps({str(MAV.MAV_TYPE_FREE_BALLOON): {str(v): k for k, v in MODES.items()}})
-        )
+        home.mkdir(parents=True)
         mavproxy = Path(sys.executable).parent / "mavproxy.py"
         self.proc = spawn(
             [
@@ -46,12 +44,13 @@ class MavProxy:
                 mavproxy,
                 f"--master=udpout:127.0.0.1:{gcs_port}",
                 # No ftp module: parameters are fetched at once instead of after FTP attempts.
-                "--default-modules=log,wp,param,arm,mode,cmdlong,misc",
+                "--default-modules=log,wp,param,arm,mode,cmdlong,misc,fence",
+                "--load-module=balloon_modes",
                 f"--state-basedir={tmp_path / 'mavproxy'}",
                 "--source-system=255",
             ],
             name="mavproxy",
-            env={"HOME": str(home), "PYTHONUNBUFFERED": "1"},
+            env={"HOME": str(home), "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(repo_root / "tools" / "mavproxy")},
             cwd=repo_root,
             stdin=subprocess.PIPE,
         )
@@ -75,6 +74,16 @@ class MavProxy:
             assert self.proc.alive(), f"MAVProxy exited:\n{text[-3000:]}"
             time.sleep(0.1)
         raise AssertionError(f"MAVProxy never printed {pattern!r}; output since:\n{self.proc.log()[self.read_to:][-3000:]}")
+
+
+def seen_anywhere(mp: MavProxy, pattern: str, timeout_s: float = 30.0):
+    """Waits until MAVProxy's whole output contains `pattern` (printed at any time so far)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if re.search(pattern, mp.proc.log()):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"MAVProxy never printed {pattern!r}:\n{mp.proc.log()[-3000:]}")
 
 
 def observer_current(m, predicate, timeout_s=10.0):
@@ -108,7 +117,8 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     shown = mp.wait_for(r"CTRL_PERIOD\s+[\d.]+")
     assert re.search(r"CTRL_DELTA\s+20\.0", shown) and re.search(r"CTRL_KIND\s+2\.0", shown), shown
 
-    # Modes by name, confirmed by the vehicle's heartbeat.
+    # Modes by name, learnt from the vehicle, confirmed by the vehicle's heartbeat.
+    seen_anywhere(mp, r"balloon_modes: 3 modes of system 1: MANUAL, ALTHOLD, MISSION")
     for name in ("MANUAL", "ALTHOLD"):
         mp.send(f"mode {name}")
         mp.wait_for(rf"AP: Mode \w+ -> {name}")
@@ -180,3 +190,4 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     observer_current(observer, lambda c: c.total == 0 and c.mission_state == MAV.MISSION_STATE_NO_MISSION)
     heartbeat_where(observer, lambda hb: hb.custom_mode == MODES["ALTHOLD"])
     assert os.path.getsize(tmp_path / "mission.store") > 0
+    assert "fence breach" not in mp.proc.log()
