@@ -48,7 +48,9 @@ struct Cli {
     /// Without a subcommand the autopilot runs.
     #[command(subcommand)]
     command: Option<Command>,
-    /// Ground-station / API endpoint (repeatable): udpout:HOST:PORT or udpin:ADDR:PORT.
+    /// Ground-station / API endpoint (repeatable): udpout:HOST:PORT, udpin:ADDR:PORT,
+    /// tcpin:ADDR:PORT, tcpout:HOST:PORT or serial:DEVICE:BAUD (options after `?`:
+    /// signing-setup, high-latency; udpout also bind=ADDR).
     /// Default: udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540.
     #[arg(long = "gcs")]
     gcs: Vec<String>,
@@ -112,8 +114,10 @@ enum MissionCommand {
 
 fn offset(e: &str, n: u16) -> Result<Endpoint> {
     let mut ep: Endpoint = e.parse().map_err(|err| usage(format!("{e}: {err}")))?;
-    let port = ep.port_mut();
-    if *port != 0 {
+    // A serial device has no port: it is the same device whatever the instance.
+    if let Some(port) = ep.port_mut()
+        && *port != 0
+    {
         *port = port
             .checked_add(n)
             .ok_or_else(|| usage(format!("{e}: port + instance > 65535")))?;

@@ -105,7 +105,7 @@ impl GroundClient {
         let endpoint = Endpoint::UdpIn {
             host: "127.0.0.1".into(),
             port: 0,
-            signing_setup: false,
+            options: super::endpoint::LinkOptions::default(),
         };
         let identity =
             Identity::new(CLIENT_SYSTEM_ID, CLIENT_COMPONENT_ID).unwrap_or(Identity::DEFAULT);

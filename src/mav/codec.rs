@@ -16,6 +16,13 @@
 //! good frames yields exactly one [`CodecError`], named after the first candidate in the run
 //! (or [`CodecError::NoFrame`] if the run holds no frame marker at all).
 //!
+//! # In: byte streams (TCP, serial)
+//! [`StreamDecoder`] is the same scanner for a byte stream: bytes come in arbitrary chunks, so
+//! a frame cut by the end of a chunk is kept until the rest arrives instead of being reported
+//! truncated. A marker whose announced frame could still complete waits for at most one frame
+//! length (280 bytes); a false marker in noise is then rejected like any bad candidate and the
+//! scan resumes one byte later, so a radio link's noise never blocks the frames behind it.
+//!
 //! # Unknown command ids
 //! The ardupilotmega dialect of `mavlink` 0.21 types `COMMAND_LONG.command` and
 //! `COMMAND_INT.command` as the `MavCmd` enum, and its parser fails with
@@ -476,6 +483,89 @@ impl Iterator for Frames<'_> {
     }
 }
 
+/// The longest MAVLink frame: a signed MAVLink 2 frame with a 255-byte payload.
+pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + 255 + CHECKSUM_LEN + SIGNATURE_LEN;
+
+/// The frames of a byte stream, fed in chunks as they arrive (see the module docs). Pure.
+#[derive(Debug, Default, Clone)]
+pub struct StreamDecoder {
+    /// Bytes received and not yet consumed: at most one incomplete frame candidate (and the
+    /// bytes after its marker) between two calls.
+    buf: Vec<u8>,
+}
+
+impl StreamDecoder {
+    /// Bytes held for a frame that has not arrived whole yet.
+    pub fn pending_len(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Feeds `bytes`; returns the frames and rejected runs complete so far, and how many
+    /// bytes they consumed (frames plus skipped bytes; the rest is held for the next call).
+    pub fn push(&mut self, bytes: &[u8]) -> (Vec<Result<Frame, CodecError>>, usize) {
+        self.buf.extend_from_slice(bytes);
+        let mut out = Vec::new();
+        let mut run_start = 0;
+        let mut first_error: Option<CodecError> = None;
+        let mut at = 0;
+        let consumed = loop {
+            let Some(offset) = self.buf[at..]
+                .iter()
+                .position(|&b| b == STX_V1 || b == STX_V2)
+            else {
+                // No marker left: everything from the run's start is garbage.
+                if run_start < self.buf.len() {
+                    out.push(Err(first_error.take().unwrap_or(CodecError::NoFrame {
+                        bytes: self.buf.len() - run_start,
+                    })));
+                }
+                break self.buf.len();
+            };
+            let start = at + offset;
+            match parse_frame(&self.buf[start..]) {
+                Ok(frame) => {
+                    if start > run_start {
+                        out.push(Err(first_error.take().unwrap_or(CodecError::NoFrame {
+                            bytes: start - run_start,
+                        })));
+                    }
+                    first_error = None;
+                    run_start = start + frame.bytes.len();
+                    at = run_start;
+                    out.push(Ok(frame));
+                }
+                // Not complete yet, and no complete frame behind it that would prove it a
+                // false marker: keep it (and report the garbage before it, if any).
+                Err(CodecError::Truncated { .. })
+                    if self.buf.len() - start < MAX_FRAME_LEN
+                        && !self.complete_frame_after(start) =>
+                {
+                    if start > run_start {
+                        out.push(Err(first_error.take().unwrap_or(CodecError::NoFrame {
+                            bytes: start - run_start,
+                        })));
+                    }
+                    break start;
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    at = start + 1;
+                }
+            }
+        };
+        self.buf.drain(..consumed);
+        (out, consumed)
+    }
+
+    /// Whether a valid frame starts somewhere after `start`: then the candidate at `start`,
+    /// which announces a frame longer than what arrived, is noise (waiting for it would hold
+    /// up a real command until a frame length of further bytes came).
+    fn complete_frame_after(&self, start: usize) -> bool {
+        (start + 1..self.buf.len())
+            .any(|p| matches!(self.buf[p], STX_V1 | STX_V2) && parse_frame(&self.buf[p..]).is_ok())
+    }
+}
+
 /// Parses the frame that starts at `buf[0]` (a marker byte).
 fn parse_frame(buf: &[u8]) -> Result<Frame, CodecError> {
     let truncated = |needed: usize| CodecError::Truncated {
@@ -886,6 +976,67 @@ mod tests {
             errors[0],
             CodecError::Truncated { needed: 208, .. }
         ));
+    }
+
+    /// Feeds `chunks` one by one; all frames and errors, and the bytes consumed.
+    fn stream(chunks: &[&[u8]]) -> (Vec<Frame>, Vec<CodecError>, usize, StreamDecoder) {
+        let mut d = StreamDecoder::default();
+        let (mut frames, mut errors, mut consumed) = (Vec::new(), Vec::new(), 0);
+        for c in chunks {
+            let (items, n) = d.push(c);
+            consumed += n;
+            for item in items {
+                match item {
+                    Ok(f) => frames.push(f),
+                    Err(e) => errors.push(e),
+                }
+            }
+        }
+        (frames, errors, consumed, d)
+    }
+
+    #[test]
+    fn stream_decoder_keeps_a_frame_cut_across_chunks() {
+        let a = v2(gcs(1), &heartbeat());
+        let b = v1(gcs(2), &heartbeat());
+        let mut all = a.clone();
+        all.extend(&b);
+        // Every split point, and byte by byte.
+        for cut in 0..=all.len() {
+            let (frames, errors, consumed, d) = stream(&[&all[..cut], &all[cut..]]);
+            assert!(errors.is_empty(), "cut {cut}: {errors:?}");
+            assert_eq!(frames.len(), 2, "cut {cut}");
+            assert_eq!((consumed, d.pending_len()), (all.len(), 0));
+        }
+        let bytes: Vec<&[u8]> = all.chunks(1).collect();
+        let (frames, errors, _, _) = stream(&bytes);
+        assert_eq!((frames.len(), errors.len()), (2, 0));
+    }
+
+    #[test]
+    fn stream_decoder_reports_garbage_and_resumes_after_a_false_marker() {
+        let hb = v2(gcs(3), &heartbeat());
+        // Noise, then a false marker announcing a long frame, then a real frame: the real
+        // frame comes out at once, not after 200 more bytes.
+        let mut buf = b"noise".to_vec();
+        buf.extend([STX_V1, 200, 7]);
+        buf.extend(&hb);
+        let (frames, errors, consumed, d) = stream(&[&buf]);
+        assert_eq!(frames.len(), 1);
+        assert_eq!(errors.len(), 1, "{errors:?}");
+        assert_eq!((consumed, d.pending_len()), (buf.len(), 0));
+        // A lone marker at the end waits; garbage with no marker is consumed.
+        let (frames, errors, consumed, d) = stream(&[b"abc", &[STX_V2, 9]]);
+        assert!(frames.is_empty());
+        assert_eq!(errors, vec![CodecError::NoFrame { bytes: 3 }]);
+        assert_eq!((consumed, d.pending_len()), (3, 2));
+        // A false marker with nothing valid behind it is given up after one frame length.
+        let mut junk = vec![STX_V1, 250];
+        junk.extend(std::iter::repeat_n(0x55, MAX_FRAME_LEN));
+        let (frames, errors, consumed, d) = stream(&[&junk]);
+        assert!(frames.is_empty());
+        assert_eq!(errors.len(), 1);
+        assert_eq!((consumed, d.pending_len()), (junk.len(), 0));
     }
 
     #[test]

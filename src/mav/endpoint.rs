@@ -65,6 +65,15 @@ pub fn gcs_or_default(given: &[String]) -> Vec<String> {
     }
 }
 
+/// The options of a link, given after `?` in its URL.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkOptions {
+    /// `signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
+    pub signing_setup: bool,
+    /// `high-latency`: a satellite-modem link (see `super::high_latency`).
+    pub high_latency: bool,
+}
+
 /// A parsed MAVLink endpoint URL.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Endpoint {
@@ -78,8 +87,8 @@ pub enum Endpoint {
         /// `?bind=ADDR`: the local address to send from; `None`: loopback for a loopback
         /// remote, else every interface.
         bind: Option<IpAddr>,
-        /// `?signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
-        signing_setup: bool,
+        /// The options after `?`.
+        options: LinkOptions,
     },
     /// `udpin:ADDR:PORT`: bind `ADDR:PORT` and serve every peer that sends to it.
     UdpIn {
@@ -89,8 +98,38 @@ pub enum Endpoint {
         ///
         /// [`MavLink::local_addr`]: crate::mav::link::MavLink::local_addr
         port: u16,
-        /// `?signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
-        signing_setup: bool,
+        /// The options after `?`.
+        options: LinkOptions,
+    },
+    /// `tcpin:ADDR:PORT`: listen on `ADDR:PORT` and serve every client that connects (as
+    /// ArduPilot SITL's 5760), up to [`MAX_PEERS`] at once.
+    TcpIn {
+        /// Local address to listen on.
+        host: String,
+        /// Local TCP port; 0 lets the OS pick one.
+        port: u16,
+        /// The options after `?`.
+        options: LinkOptions,
+    },
+    /// `tcpout:HOST:PORT`: connect to `HOST:PORT`, and again (every second) whenever the
+    /// connection is lost or refused.
+    TcpOut {
+        /// Remote host name or IP address.
+        host: String,
+        /// Remote TCP port, 1..=65535.
+        port: u16,
+        /// The options after `?`.
+        options: LinkOptions,
+    },
+    /// `serial:DEVICE:BAUD`: a serial device (a telemetry radio, a USB link), raw 8N1 at one
+    /// of [`SERIAL_BAUDS`], reopened every second while it is missing.
+    Serial {
+        /// The device path (`/dev/ttyUSB0`).
+        device: String,
+        /// Baud rate.
+        baud: u32,
+        /// The options after `?`.
+        options: LinkOptions,
     },
 }
 
@@ -98,13 +137,19 @@ pub enum Endpoint {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum EndpointParseError {
     /// No `scheme:` prefix at all.
-    #[error("endpoint {url:?}: expected `udpin:ADDR:PORT` or `udpout:HOST:PORT`")]
+    #[error(
+        "endpoint {url:?}: expected `udpin:ADDR:PORT`, `udpout:HOST:PORT`, `tcpin:ADDR:PORT`, \
+         `tcpout:HOST:PORT` or `serial:DEVICE:BAUD`"
+    )]
     MissingScheme {
         /// The URL as given.
         url: String,
     },
-    /// A scheme other than `udpin` / `udpout`.
-    #[error("endpoint {url:?}: unknown scheme {scheme:?}, expected `udpin` or `udpout`")]
+    /// A scheme other than `udpin`, `udpout`, `tcpin`, `tcpout`, `serial`.
+    #[error(
+        "endpoint {url:?}: unknown scheme {scheme:?}, expected `udpin`, `udpout`, `tcpin`, \
+         `tcpout` or `serial`"
+    )]
     UnknownScheme {
         /// The URL as given.
         url: String,
@@ -139,10 +184,24 @@ pub enum EndpointParseError {
         /// The URL as given.
         url: String,
     },
+    /// A `serial:` URL without `:BAUD` after the device.
+    #[error("endpoint {url:?}: expected `serial:DEVICE:BAUD`")]
+    MissingBaud {
+        /// The URL as given.
+        url: String,
+    },
+    /// A baud rate that is not one of [`SERIAL_BAUDS`].
+    #[error("endpoint {url:?}: baud rate {baud:?} is not one of {SERIAL_BAUDS:?}")]
+    BadBaud {
+        /// The URL as given.
+        url: String,
+        /// The baud text found.
+        baud: String,
+    },
     /// An option after `?` that is unknown, misspelt, or not for this mode.
     #[error(
-        "endpoint {url:?}: option {option:?} not understood (udpout: bind=ADDR, \
-         signing-setup; udpin: signing-setup)"
+        "endpoint {url:?}: option {option:?} not understood (any link: signing-setup, \
+         high-latency; udpout also bind=ADDR)"
     )]
     BadOption {
         /// The URL as given.
@@ -163,9 +222,8 @@ impl FromStr for Endpoint {
             .ok_or_else(|| EndpointParseError::MissingScheme { url: owned() })?;
         // MAVSDK writes `udpin://0.0.0.0:14540`, pymavlink `udpin:0.0.0.0:14550`.
         let rest = rest.strip_prefix("//").unwrap_or(rest);
-        let is_out = match scheme {
-            "udpout" => true,
-            "udpin" => false,
+        let kind = match scheme {
+            "udpout" | "udpin" | "tcpin" | "tcpout" | "serial" => scheme,
             _ => {
                 return Err(EndpointParseError::UnknownScheme {
                     url: owned(),
@@ -173,22 +231,10 @@ impl FromStr for Endpoint {
                 });
             }
         };
-        let (host, port_text) = split_host_port(url, rest)?;
-        if host.is_empty() {
-            return Err(EndpointParseError::EmptyHost { url: owned() });
-        }
-        let port: u16 = port_text
-            .parse()
-            .ok()
-            .filter(|&p| !is_out || p != 0)
-            .ok_or_else(|| EndpointParseError::BadPort {
-                url: owned(),
-                port: port_text.to_string(),
-                allowed: if is_out { "1..=65535" } else { "0..=65535" },
-            })?;
-        let host = host.to_string();
+        let is_udpout = kind == "udpout";
         let mut bind = None;
         let mut signing_setup = false;
+        let mut high_latency = false;
         for option in options.split('&').filter(|o| !o.is_empty()) {
             let bad = || EndpointParseError::BadOption {
                 url: owned(),
@@ -196,45 +242,127 @@ impl FromStr for Endpoint {
             };
             match option.split_once('=') {
                 None if option == "signing-setup" => signing_setup = true,
-                Some(("bind", addr)) if is_out => {
+                None if option == "high-latency" => high_latency = true,
+                Some(("bind", addr)) if is_udpout => {
                     let addr = addr.trim_start_matches('[').trim_end_matches(']');
                     bind = Some(addr.parse::<IpAddr>().map_err(|_| bad())?);
                 }
                 _ => return Err(bad()),
             }
         }
-        Ok(if is_out {
-            Endpoint::UdpOut {
+        let options = LinkOptions {
+            signing_setup,
+            high_latency,
+        };
+        if kind == "serial" {
+            let (device, baud_text) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| EndpointParseError::MissingBaud { url: owned() })?;
+            if device.is_empty() {
+                return Err(EndpointParseError::EmptyHost { url: owned() });
+            }
+            let baud = baud_text
+                .parse::<u32>()
+                .ok()
+                .filter(|b| SERIAL_BAUDS.contains(b))
+                .ok_or_else(|| EndpointParseError::BadBaud {
+                    url: owned(),
+                    baud: baud_text.to_string(),
+                })?;
+            return Ok(Endpoint::Serial {
+                device: device.to_string(),
+                baud,
+                options,
+            });
+        }
+        let (host, port_text) = split_host_port(url, rest)?;
+        if host.is_empty() {
+            return Err(EndpointParseError::EmptyHost { url: owned() });
+        }
+        // A remote port 0 cannot be sent to; a local one lets the OS pick.
+        let remote = kind == "udpout" || kind == "tcpout";
+        let port: u16 = port_text
+            .parse()
+            .ok()
+            .filter(|&p| !remote || p != 0)
+            .ok_or_else(|| EndpointParseError::BadPort {
+                url: owned(),
+                port: port_text.to_string(),
+                allowed: if remote { "1..=65535" } else { "0..=65535" },
+            })?;
+        let host = host.to_string();
+        Ok(match kind {
+            "udpout" => Endpoint::UdpOut {
                 host,
                 port,
                 bind,
-                signing_setup,
-            }
-        } else {
-            Endpoint::UdpIn {
+                options,
+            },
+            "udpin" => Endpoint::UdpIn {
                 host,
                 port,
-                signing_setup,
-            }
+                options,
+            },
+            "tcpin" => Endpoint::TcpIn {
+                host,
+                port,
+                options,
+            },
+            _ => Endpoint::TcpOut {
+                host,
+                port,
+                options,
+            },
         })
     }
 }
 
+/// The baud rates a `serial:` endpoint accepts: the standard POSIX / Linux rates from 1200 up
+/// (SiK telemetry radios default to 57600, USB links often 115200 or more).
+pub const SERIAL_BAUDS: [u32; 21] = [
+    1200, 2400, 4800, 9600, 19200, 38400, 57600, 115_200, 230_400, 460_800, 500_000, 576_000,
+    921_600, 1_000_000, 1_152_000, 1_500_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000,
+    4_000_000,
+];
+
 impl Endpoint {
-    /// The remote port (`udpout`) or the local one (`udpin`).
-    pub fn port_mut(&mut self) -> &mut u16 {
+    /// The remote port (`udpout`, `tcpout`) or the local one (`udpin`, `tcpin`); `None` for a
+    /// serial device.
+    pub fn port_mut(&mut self) -> Option<&mut u16> {
         match self {
-            Endpoint::UdpOut { port, .. } | Endpoint::UdpIn { port, .. } => port,
+            Endpoint::UdpOut { port, .. }
+            | Endpoint::UdpIn { port, .. }
+            | Endpoint::TcpIn { port, .. }
+            | Endpoint::TcpOut { port, .. } => Some(port),
+            Endpoint::Serial { .. } => None,
+        }
+    }
+
+    /// The link options given after `?`.
+    pub fn options(&self) -> LinkOptions {
+        match self {
+            Endpoint::UdpOut { options, .. }
+            | Endpoint::UdpIn { options, .. }
+            | Endpoint::TcpIn { options, .. }
+            | Endpoint::TcpOut { options, .. }
+            | Endpoint::Serial { options, .. } => *options,
         }
     }
 
     /// Whether the operator marked this link `signing-setup`.
     pub fn signing_setup(&self) -> bool {
-        match self {
-            Endpoint::UdpOut { signing_setup, .. } | Endpoint::UdpIn { signing_setup, .. } => {
-                *signing_setup
-            }
-        }
+        self.options().signing_setup
+    }
+
+    /// Whether the operator marked this link `high-latency`.
+    pub fn high_latency(&self) -> bool {
+        self.options().high_latency
+    }
+
+    /// `true` for the links whose clients are tracked one by one (`udpin`, `tcpin`): each gets
+    /// its own telemetry rates; the others have one remote.
+    pub fn serves_many(&self) -> bool {
+        matches!(self, Endpoint::UdpIn { .. } | Endpoint::TcpIn { .. })
     }
 
     /// A `udpout` endpoint to `addr` with no options.
@@ -243,7 +371,7 @@ impl Endpoint {
             host: addr.ip().to_string(),
             port: addr.port(),
             bind: None,
-            signing_setup: false,
+            options: LinkOptions::default(),
         }
     }
 }
@@ -284,24 +412,37 @@ impl fmt::Display for Endpoint {
                 host, port, bind, ..
             } => ("udpout", host, port, *bind),
             Endpoint::UdpIn { host, port, .. } => ("udpin", host, port, None),
+            Endpoint::TcpIn { host, port, .. } => ("tcpin", host, port, None),
+            Endpoint::TcpOut { host, port, .. } => ("tcpout", host, port, None),
+            Endpoint::Serial { device, baud, .. } => {
+                write!(f, "serial:{device}:{baud}")?;
+                return write_options(f, None, self.options());
+            }
         };
         if host.contains(':') {
             write!(f, "{scheme}:[{host}]:{port}")?;
         } else {
             write!(f, "{scheme}:{host}:{port}")?;
         }
-        let mut options = Vec::new();
-        if let Some(b) = bind {
-            options.push(format!("bind={b}"));
-        }
-        if self.signing_setup() {
-            options.push("signing-setup".to_string());
-        }
-        if !options.is_empty() {
-            write!(f, "?{}", options.join("&"))?;
-        }
-        Ok(())
+        write_options(f, bind, self.options())
     }
+}
+
+fn write_options(f: &mut fmt::Formatter<'_>, bind: Option<IpAddr>, o: LinkOptions) -> fmt::Result {
+    let mut options = Vec::new();
+    if let Some(b) = bind {
+        options.push(format!("bind={b}"));
+    }
+    if o.signing_setup {
+        options.push("signing-setup".to_string());
+    }
+    if o.high_latency {
+        options.push("high-latency".to_string());
+    }
+    if !options.is_empty() {
+        write!(f, "?{}", options.join("&"))?;
+    }
+    Ok(())
 }
 
 /// A bound socket for an endpoint, and the fixed remote of a `udpout` endpoint.
@@ -331,7 +472,8 @@ pub fn udpout_local(remote: SocketAddr, bind: Option<IpAddr>) -> (IpAddr, bool) 
 }
 
 impl Endpoint {
-    /// Resolves the host and binds a socket.
+    /// Resolves the host and binds a UDP socket (an error for the stream endpoints, which
+    /// `super::stream` opens).
     ///
     /// `udpout` binds [`udpout_local`] on an ephemeral port; `udpin` binds the given address
     /// and port (port 0 picks a free one).
@@ -364,11 +506,17 @@ impl Endpoint {
                     warning: None,
                 })
             }
+            Endpoint::TcpIn { .. } | Endpoint::TcpOut { .. } | Endpoint::Serial { .. } => {
+                Err(std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    format!("{self} is not a UDP endpoint"),
+                ))
+            }
         }
     }
 }
 
-async fn resolve(host: &str, port: u16) -> std::io::Result<SocketAddr> {
+pub(crate) async fn resolve(host: &str, port: u16) -> std::io::Result<SocketAddr> {
     if let Ok(ip) = host.parse::<IpAddr>() {
         return Ok(SocketAddr::new(ip, port));
     }
@@ -562,7 +710,7 @@ mod tests {
                 host: "127.0.0.1".into(),
                 port: 14550,
                 bind: None,
-                signing_setup: false,
+                options: LinkOptions::default(),
             }
         );
         assert_eq!(
@@ -570,7 +718,7 @@ mod tests {
             Endpoint::UdpIn {
                 host: "0.0.0.0".into(),
                 port: 14540,
-                signing_setup: false,
+                options: LinkOptions::default(),
             }
         );
         assert_eq!(
@@ -579,7 +727,7 @@ mod tests {
                 host: "gcs.local".into(),
                 port: 14550,
                 bind: None,
-                signing_setup: false,
+                options: LinkOptions::default(),
             }
         );
     }
@@ -609,7 +757,7 @@ mod tests {
         let want = Endpoint::UdpIn {
             host: "::1".into(),
             port: 14550,
-            signing_setup: false,
+            options: LinkOptions::default(),
         };
         assert_eq!(parse("udpin:[::1]:14550").unwrap(), want);
         assert_eq!(parse("udpin:::1:14550").unwrap(), want);
@@ -672,6 +820,94 @@ mod tests {
     }
 
     #[test]
+    fn parses_tcp_and_serial_endpoints() {
+        let plain = LinkOptions::default();
+        assert_eq!(
+            parse("tcpin:0.0.0.0:5760").unwrap(),
+            Endpoint::TcpIn {
+                host: "0.0.0.0".into(),
+                port: 5760,
+                options: plain,
+            }
+        );
+        assert_eq!(
+            parse("tcpout://gcs.local:5760").unwrap(),
+            Endpoint::TcpOut {
+                host: "gcs.local".into(),
+                port: 5760,
+                options: plain,
+            }
+        );
+        assert_eq!(
+            parse("serial:/dev/ttyUSB0:57600?high-latency").unwrap(),
+            Endpoint::Serial {
+                device: "/dev/ttyUSB0".into(),
+                baud: 57600,
+                options: LinkOptions {
+                    high_latency: true,
+                    ..plain
+                },
+            }
+        );
+        // MAVSDK's spelling of a serial URL.
+        assert_eq!(
+            parse("serial:///dev/ttyACM0:115200").unwrap(),
+            parse("serial:/dev/ttyACM0:115200").unwrap()
+        );
+        for s in [
+            "tcpin:0.0.0.0:5760",
+            "tcpout:10.0.0.1:5760?signing-setup",
+            "serial:/dev/ttyUSB0:57600",
+            "serial:/dev/pts/3:115200?signing-setup&high-latency",
+        ] {
+            assert_eq!(parse(s).unwrap().to_string(), s);
+        }
+        assert!(parse("tcpin:0.0.0.0:5760").unwrap().serves_many());
+        assert!(!parse("tcpout:1.2.3.4:5760").unwrap().serves_many());
+        assert!(
+            parse("serial:/dev/ttyUSB0:57600")
+                .unwrap()
+                .port_mut()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn tcp_and_serial_errors_name_the_field_and_the_allowed_values() {
+        assert!(matches!(
+            parse("tcpout:1.2.3.4:0"),
+            Err(EndpointParseError::BadPort { .. })
+        ));
+        assert!(matches!(
+            parse("tcpin:0.0.0.0:0"),
+            Ok(Endpoint::TcpIn { port: 0, .. })
+        ));
+        assert!(matches!(
+            parse("serial:/dev/ttyUSB0"),
+            Err(EndpointParseError::MissingBaud { .. })
+        ));
+        assert!(matches!(
+            parse("serial:/dev/ttyUSB0:fast"),
+            Err(EndpointParseError::BadBaud { .. })
+        ));
+        assert!(matches!(
+            parse("serial:ttyUSB0"),
+            Err(EndpointParseError::MissingBaud { .. })
+        ));
+        let err = parse("serial:/dev/ttyUSB0:56000").unwrap_err();
+        assert!(matches!(err, EndpointParseError::BadBaud { .. }));
+        assert!(err.to_string().contains("57600"), "{err}");
+        assert!(matches!(
+            parse("serial::57600"),
+            Err(EndpointParseError::EmptyHost { .. })
+        ));
+        assert!(matches!(
+            parse("tcpin:0.0.0.0:5760?bind=127.0.0.1"),
+            Err(EndpointParseError::BadOption { .. })
+        ));
+    }
+
+    #[test]
     fn options_bind_and_signing_setup_and_unknown_ones_refused_by_name() {
         assert_eq!(
             parse("udpout:10.0.0.1:14550?bind=10.0.0.2").unwrap(),
@@ -679,7 +915,7 @@ mod tests {
                 host: "10.0.0.1".into(),
                 port: 14550,
                 bind: Some("10.0.0.2".parse().unwrap()),
-                signing_setup: false,
+                options: LinkOptions::default(),
             }
         );
         assert!(

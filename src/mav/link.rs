@@ -18,6 +18,13 @@
 //!
 //! `udpout` links answer only their remote: a datagram from any other source is dropped whole
 //! and counted in [`LinkStats::foreign_source`].
+//!
+//! Stream links (`tcpin`, `tcpout`, `serial`: [`super::stream`]) carry the same frames in a
+//! byte stream: one [`StreamDecoder`] per connection keeps a frame cut across reads. Their peers
+//! are their open connections (a connected TCP client gets telemetry before it says anything; a
+//! serial device is one peer, [`super::stream::SERIAL_PEER`]). A connection coming or going is
+//! an operator notice ([`MavLink::take_notices`]), never an error: the link reconnects by
+//! itself.
 
 use std::collections::VecDeque;
 use std::io;
@@ -32,10 +39,12 @@ use tokio::net::UdpSocket;
 use tokio::time::Instant;
 
 use super::codec::{
-    self, CodecError, Identity, Inbound, RawCommandAck, Severity, encode, encode_command_ack,
+    self, CodecError, Frame, Identity, Inbound, RawCommandAck, Severity, StreamDecoder, encode,
+    encode_command_ack,
 };
 use super::endpoint::{DEFAULT_PEER_TIMEOUT, Endpoint, MAX_PEERS, PeerTable};
 use super::signing::{self, Refusal, SETUP_SIGNING_ID, Signing, Verdict};
+use super::stream::{StreamEvent, StreamIo};
 use super::tlog::{TlogError, TlogWriter};
 
 /// The vehicle's one signing state, shared by its ground links.
@@ -206,20 +215,28 @@ pub enum LinkError {
     /// The tlog could not be created or written.
     #[error(transparent)]
     Tlog(#[from] TlogError),
+    /// A stream link's background task ended (it never does while the link is open).
+    #[error("MAVLink stream link {endpoint} stopped")]
+    StreamStopped {
+        /// The endpoint.
+        endpoint: Endpoint,
+    },
 }
 
 impl LinkError {
     /// How serious this error is; see [`classify_io`].
     pub fn severity(&self) -> Severity {
         match self {
-            LinkError::Bind { .. } | LinkError::Tlog(_) => Severity::Fatal,
+            LinkError::Bind { .. } | LinkError::Tlog(_) | LinkError::StreamStopped { .. } => {
+                Severity::Fatal
+            }
             LinkError::Recv { source, .. } | LinkError::Send { source, .. } => classify_io(source),
         }
     }
 }
 
 /// Classifies a socket error. On UDP most errors concern one datagram or one peer, not the
-/// socket: an ICMP "port unreachable" from a ground station that closed shows up as
+/// socket (and on a stream link one connection): an ICMP "port unreachable" from a ground station that closed shows up as
 /// `ConnectionRefused` on the next call, a route flap as `NetworkUnreachable`, a full send
 /// buffer as `WouldBlock`. Anything else (a closed descriptor, no permission) is fatal.
 pub fn classify_io(err: &io::Error) -> Severity {
@@ -228,6 +245,8 @@ pub fn classify_io(err: &io::Error) -> Severity {
         Interrupted | WouldBlock | TimedOut => Severity::Transient,
         ConnectionRefused | ConnectionReset | ConnectionAborted | HostUnreachable
         | NetworkUnreachable | NetworkDown | AddrNotAvailable => Severity::Transient,
+        // A stream link's connection that went, or whose queue is full: that peer only.
+        NotConnected | BrokenPipe => Severity::Transient,
         // One datagram too large for the path (EMSGSIZE has no ErrorKind).
         _ if err.raw_os_error() == Some(EMSGSIZE) => Severity::Transient,
         _ => Severity::Fatal,
@@ -245,11 +264,34 @@ struct State {
     fallback_sequence: u8,
     /// The first tlog write error, reported once by the next `recv`/`send`.
     tlog_error: Option<TlogError>,
+    /// Stream links: the frame decoder of each connection.
+    decoders: std::collections::HashMap<SocketAddr, StreamDecoder>,
+    /// Stream links: the outgoing sequence of each connection.
+    stream_sequences: std::collections::HashMap<SocketAddr, u8>,
+    /// Connections that came or went, for the operator (taken by [`MavLink::take_notices`]).
+    notices: Vec<LinkNotice>,
 }
 
-/// A MAVLink link over one UDP socket.
+/// A connection of a stream link that came or went.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LinkNotice {
+    /// `true` when it came up, `false` when it went or failed.
+    pub up: bool,
+    /// What happened, for the operator.
+    pub text: String,
+}
+
+/// How a link moves bytes.
+enum Io {
+    /// `udpin` / `udpout`: one socket, one datagram per send.
+    Udp(UdpSocket),
+    /// `tcpin` / `tcpout` / `serial`.
+    Stream(StreamIo),
+}
+
+/// A MAVLink link over one UDP socket or one byte-stream transport.
 pub struct MavLink {
-    socket: UdpSocket,
+    io: Io,
     local: SocketAddr,
     endpoint: Endpoint,
     /// `Some` for `udpout`: broadcasts go here, heard or not.
@@ -274,28 +316,46 @@ impl std::fmt::Debug for MavLink {
 }
 
 impl MavLink {
-    /// Binds the endpoint's socket and opens the tlog, if any.
+    /// Binds the endpoint's socket (or starts its stream transport) and opens the tlog, if any.
     pub async fn open(endpoint: &Endpoint, config: LinkConfig) -> Result<Self, LinkError> {
         let bind_error = |source| LinkError::Bind {
             endpoint: endpoint.clone(),
             source,
         };
-        let bound = endpoint.bind().await.map_err(bind_error)?;
-        let local = bound.socket.local_addr().map_err(bind_error)?;
+        let (io, local, remote, warning) = match endpoint {
+            Endpoint::UdpIn { .. } | Endpoint::UdpOut { .. } => {
+                let bound = endpoint.bind().await.map_err(bind_error)?;
+                let local = bound.socket.local_addr().map_err(bind_error)?;
+                (Io::Udp(bound.socket), local, bound.remote, bound.warning)
+            }
+            Endpoint::TcpIn { host, port, .. } => {
+                let s = StreamIo::tcp_in(host, *port).await.map_err(bind_error)?;
+                let local = s.local_addr();
+                (Io::Stream(s), local, None, None)
+            }
+            Endpoint::TcpOut { host, port, .. } => {
+                let s = StreamIo::tcp_out(host, *port);
+                (Io::Stream(s), super::stream::SERIAL_PEER, None, None)
+            }
+            Endpoint::Serial { device, baud, .. } => {
+                let s = StreamIo::serial(device, *baud);
+                (Io::Stream(s), super::stream::SERIAL_PEER, None, None)
+            }
+        };
         let tlog = config.tlog.as_ref().map(TlogWriter::create).transpose()?;
-        tracing::info!(%endpoint, %local, remote = ?bound.remote, "MAVLink link open");
-        if let Some(w) = &bound.warning {
+        tracing::info!(%endpoint, %local, ?remote, "MAVLink link open");
+        if let Some(w) = &warning {
             tracing::warn!("{w}");
         }
         Ok(Self {
-            socket: bound.socket,
+            io,
             local,
             endpoint: endpoint.clone(),
-            remote: bound.remote,
+            remote,
             identity: config.identity,
             signing: config.signing,
             signing_link_id: config.signing_link_id,
-            warning: bound.warning,
+            warning,
             state: Mutex::new(State {
                 peers: PeerTable::new(config.peer_timeout, MAX_PEERS),
                 pending: VecDeque::new(),
@@ -304,8 +364,16 @@ impl MavLink {
                 last_tlog_flush: Instant::now(),
                 fallback_sequence: 0,
                 tlog_error: None,
+                decoders: Default::default(),
+                stream_sequences: Default::default(),
+                notices: Vec::new(),
             }),
         })
+    }
+
+    /// Connections of a stream link that came or went since the last call (empty for UDP).
+    pub fn take_notices(&self) -> Vec<LinkNotice> {
+        std::mem::take(&mut self.lock().notices)
     }
 
     /// The bound local address (the real port when the endpoint said port 0).
@@ -329,9 +397,13 @@ impl MavLink {
         self.warning.as_deref()
     }
 
-    /// Peers heard within the peer timeout, in the order first heard.
+    /// Peers heard within the peer timeout, in the order first heard (UDP); the open
+    /// connections (stream links).
     pub fn peers(&self) -> Vec<SocketAddr> {
-        self.lock().peers.live(Instant::now())
+        match &self.io {
+            Io::Udp(_) => self.lock().peers.live(Instant::now()),
+            Io::Stream(s) => s.connected(),
+        }
     }
 
     /// Where [`broadcast`](Self::broadcast) sends now: the fixed remote for `udpout`, every
@@ -363,10 +435,24 @@ impl MavLink {
                     return Ok(received);
                 }
             }
+            let socket = match &self.io {
+                Io::Udp(socket) => socket,
+                Io::Stream(s) => {
+                    match s.next().await {
+                        Some(event) => self.on_stream_event(event),
+                        None => {
+                            return Err(LinkError::StreamStopped {
+                                endpoint: self.endpoint.clone(),
+                            });
+                        }
+                    }
+                    continue;
+                }
+            };
             if buf.is_empty() {
                 buf = vec![0u8; RECV_BUFFER_LEN];
             }
-            match self.socket.recv_from(&mut buf).await {
+            match socket.recv_from(&mut buf).await {
                 Ok((n, peer)) => self.ingest(&buf[..n], peer),
                 Err(source) => {
                     let err = LinkError::Recv {
@@ -383,21 +469,68 @@ impl MavLink {
         }
     }
 
+    /// One event of a stream link: bytes through the connection's decoder into the pending
+    /// queue, a connection's coming or going into the notices. Synchronous, as `ingest`.
+    fn on_stream_event(&self, event: StreamEvent) {
+        match event {
+            StreamEvent::Data { peer, bytes } => {
+                let (items, consumed) = {
+                    let mut state = self.lock();
+                    state.stats.datagrams_in += 1;
+                    state.decoders.entry(peer).or_default().push(&bytes)
+                };
+                self.ingest_frames(items, consumed, peer, false);
+            }
+            StreamEvent::Up { peer, text } => {
+                tracing::info!(endpoint = %self.endpoint, "{text}");
+                let mut state = self.lock();
+                state.decoders.insert(peer, StreamDecoder::default());
+                state.stream_sequences.insert(peer, 0);
+                state.notices.push(LinkNotice { up: true, text });
+            }
+            StreamEvent::Closed { peer, text } | StreamEvent::Down { peer, text } => {
+                tracing::warn!(endpoint = %self.endpoint, "{text}");
+                let mut state = self.lock();
+                // A frame cut by the disconnection is gone with it.
+                if let Some(d) = state.decoders.remove(&peer) {
+                    state.stats.bytes_skipped += d.pending_len() as u64;
+                }
+                state.stream_sequences.remove(&peer);
+                state.notices.push(LinkNotice { up: false, text });
+            }
+        }
+    }
+
     /// Decodes one datagram into the pending queue. Synchronous: no await between the socket
     /// read and the queue, which is what makes `recv` cancel-safe.
     fn ingest(&self, datagram: &[u8], peer: SocketAddr) {
+        {
+            let mut state = self.lock();
+            state.stats.datagrams_in += 1;
+            if self.remote.is_some_and(|remote| remote != peer) {
+                // udpout answers its remote only: not parsed, not a peer, not logged.
+                state.stats.foreign_source += 1;
+                state.stats.bytes_skipped += datagram.len() as u64;
+                tracing::debug!(%peer, remote = ?self.remote, "datagram from a foreign source dropped");
+                return;
+            }
+        }
+        self.ingest_frames(codec::frames(datagram), datagram.len(), peer, true);
+    }
+
+    /// The frames (and rejected runs) of `len` received bytes from `peer` into the pending
+    /// queue, through signing, the counters, the tlog and (`udp`) the peer table.
+    fn ingest_frames(
+        &self,
+        items: impl IntoIterator<Item = Result<Frame, CodecError>>,
+        len: usize,
+        peer: SocketAddr,
+        udp: bool,
+    ) {
         let now = Instant::now();
         let wall = SystemTime::now();
         let mut state = self.lock();
         let state = &mut *state;
-        state.stats.datagrams_in += 1;
-        if self.remote.is_some_and(|remote| remote != peer) {
-            // udpout answers its remote only: not parsed, not a peer, not logged.
-            state.stats.foreign_source += 1;
-            state.stats.bytes_skipped += datagram.len() as u64;
-            tracing::debug!(%peer, remote = ?self.remote, "datagram from a foreign source dropped");
-            return;
-        }
         let mut signing = self
             .signing
             .as_ref()
@@ -408,7 +541,7 @@ impl MavLink {
         let mut accepted = 0usize;
         let mut talked = false;
         let mut authenticated_any = false;
-        for item in codec::frames(datagram) {
+        for item in items {
             match item {
                 Ok(frame) => {
                     in_frames += frame.bytes.len();
@@ -473,15 +606,17 @@ impl MavLink {
             }
         }
         drop(signing);
-        state.stats.bytes_skipped += (datagram.len() - in_frames) as u64;
+        state.stats.bytes_skipped += len.saturating_sub(in_frames) as u64;
         // Only a sender of accepted MAVLink becomes a peer: a port scanner, or a stranger
         // without the key once signing is on, gets no telemetry (unsigned heartbeats are
-        // accepted, see `super::signing`).
-        if accepted > 0 && state.peers.heard(peer, now, talked, authenticated_any) {
-            tracing::info!(%peer, local = %self.local, "new MAVLink peer");
-        }
-        for gone in state.peers.expire(now) {
-            tracing::info!(peer = %gone, "MAVLink peer timed out");
+        // accepted, see `super::signing`). A stream link's peers are its connections.
+        if udp {
+            if accepted > 0 && state.peers.heard(peer, now, talked, authenticated_any) {
+                tracing::info!(%peer, local = %self.local, "new MAVLink peer");
+            }
+            for gone in state.peers.expire(now) {
+                tracing::info!(peer = %gone, "MAVLink peer timed out");
+            }
         }
         Self::maybe_flush_tlog(state, now);
     }
@@ -534,6 +669,10 @@ impl MavLink {
         // sequence has no jump when it becomes a peer.
         let peer_seq = if Some(peer) == self.remote {
             None
+        } else if let Some(seq) = state.stream_sequences.get_mut(&peer) {
+            let s = *seq;
+            *seq = s.wrapping_add(1);
+            Some(s)
         } else {
             state.peers.take_sequence(peer)
         };
@@ -555,8 +694,12 @@ impl MavLink {
     }
 
     async fn transmit(&self, peer: SocketAddr, bytes: &[u8]) -> Result<(), LinkError> {
-        match self.socket.send_to(bytes, peer).await {
-            Ok(_) => {
+        let sent = match &self.io {
+            Io::Udp(socket) => socket.send_to(bytes, peer).await.map(|_| ()),
+            Io::Stream(s) => s.send(peer, bytes.to_vec()),
+        };
+        match sent {
+            Ok(()) => {
                 self.lock().stats.frames_out += 1;
                 Ok(())
             }

@@ -4,8 +4,11 @@
 //! of common). Everything MAVLink-shaped enters and leaves the vehicle here.
 //!
 //! # Layout
-//! - [`endpoint`]: `udpout:HOST:PORT` / `udpin:ADDR:PORT` URLs, binding, and the pure
-//!   [`PeerTable`](endpoint::PeerTable) (last-heard time and outgoing sequence per peer).
+//! - [`endpoint`]: `udpout:` / `udpin:` / `tcpin:` / `tcpout:` / `serial:` URLs, binding, and
+//!   the pure [`PeerTable`](endpoint::PeerTable) (last-heard time and outgoing sequence per
+//!   UDP peer).
+//! - [`stream`]: the byte-stream transports (TCP server and client, serial device): their
+//!   connections, reconnection, a bounded write queue per connection.
 //! - [`codec`]: datagram to frames (MAVLink 1 and 2, several per datagram, garbage skipped,
 //!   every rejection counted and [classified](codec::classify)); message to MAVLink 2 bytes with
 //!   the vehicle's [`Identity`](codec::Identity); raw `COMMAND_LONG` / `COMMAND_INT` /
@@ -38,8 +41,9 @@
 //!   chunking. Pure.
 //! - [`client`]: [`GroundClient`](client::GroundClient), the ground-station side that
 //!   `balloon-sitl` drives an autopilot process with (find it, command it, watch progress).
-//! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket:
-//!   `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions.
+//! - [`link`]: [`MavLink`](link::MavLink), the async (tokio) link over one socket or stream
+//!   transport: `recv`, `send_to`, `broadcast`, counters, optional tlog of both directions,
+//!   connection notices.
 //!
 //! The crate's own `udpin` connection is not used: it answers only the most recent sender and
 //! sends nothing before it has heard one, so a second ground station or a listen-only one
@@ -62,8 +66,7 @@
 //!   frames are accepted unchecked and anyone who can reach a ground port can command the
 //!   vehicle; with a key see [`signing`] (one key for every ground link; the simulator link is
 //!   never signed).
-//! - **UDP only.** No TCP, serial or radio-modem framing; a serial link would need a stream
-//!   decoder that keeps partial frames between reads (the codec works per datagram).
+//! - **Stream links have no flow control option** (RTS/CTS); a serial device is one peer.
 //! - **One dialect.** Messages outside ardupilotmega are counted as `unknown_message` and
 //!   dropped; their CRC cannot be checked, so they cannot be forwarded either (no routing).
 //! - **32-bit-system-id frames are never sent**; frames with the crate's non-standard 32-bit
@@ -102,6 +105,7 @@ pub mod refusals;
 pub mod server;
 pub mod signing;
 pub mod statustext;
+pub mod stream;
 pub mod streams;
 pub mod tlog;
 
@@ -112,5 +116,5 @@ pub use mavlink::{MavHeader, MavlinkVersion};
 
 pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 pub use endpoint::Endpoint;
-pub use link::{LinkConfig, LinkError, LinkStats, MavLink, Received, SharedSigning};
+pub use link::{LinkConfig, LinkError, LinkNotice, LinkStats, MavLink, Received, SharedSigning};
 pub use statustext::StatusSeverity;

@@ -231,9 +231,12 @@ impl Vehicle {
         };
         let schedules = links
             .iter()
-            .map(|l| match l.endpoint() {
-                Endpoint::UdpIn { .. } => LinkSchedules::per_peer(),
-                Endpoint::UdpOut { .. } => LinkSchedules::per_link(),
+            .map(|l| {
+                if l.endpoint().serves_many() {
+                    LinkSchedules::per_peer()
+                } else {
+                    LinkSchedules::per_link()
+                }
             })
             .collect();
         let mut pending_notices = Vec::new();
@@ -354,6 +357,7 @@ impl Vehicle {
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
                     self.report_refused_frames().await;
+                    self.report_link_notices().await;
                     self.persist_signing_timestamp(false).await;
                 }
                 _ = telemetry.tick() => self.telemetry().await,
@@ -451,6 +455,28 @@ impl Vehicle {
         for line in lines {
             tracing::warn!("{line}");
             self.statustext(StatusSeverity::Warning, &line).await;
+        }
+    }
+
+    /// Stream connections that came or went (a TCP client, a serial device), on stderr and as
+    /// STATUSTEXT to every ground station that can hear (a lost connection is a WARNING, a new
+    /// one a NOTICE). The simulator link's are logged and said too: it may be a serial cable.
+    async fn report_link_notices(&mut self) {
+        let notices: Vec<(usize, super::LinkNotice)> = self
+            .links
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| l.take_notices().into_iter().map(move |n| (i, n)))
+            .collect();
+        for (i, n) in notices {
+            let text = format!("link {i}: {}", n.text);
+            eprintln!("balloon-autopilot: {text}");
+            let severity = if n.up {
+                StatusSeverity::Notice
+            } else {
+                StatusSeverity::Warning
+            };
+            self.statustext(severity, &text).await;
         }
     }
 
