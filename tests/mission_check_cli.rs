@@ -114,3 +114,41 @@ fn vehicle_flags_and_the_subcommand_do_not_mix() {
     let (stdout, _) = text(&out);
     assert!(stdout.contains("--mission-store") && stdout.contains("mission"));
 }
+
+#[test]
+fn real_tool_files_warn_on_targets_at_the_start_and_list_every_error() {
+    // QGroundControl's SITL square: 30 m AMSL targets on a 10 m home, all within 50 m.
+    let out = autopilot(&[
+        "mission",
+        "check",
+        "tests/fixtures/missions/qgc_simple_square.plan",
+    ]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let warnings: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("warning: mission.items["))
+        .collect();
+    assert_eq!(warnings.len(), 5, "{stdout}");
+    assert!(
+        warnings[0].contains("target 30.0 m AMSL is within the 50 m acceptance band of home"),
+        "{}",
+        warnings[0]
+    );
+    // MAVSDK's sample: five commands a balloon cannot fly, all named, exit code 2.
+    let out = autopilot(&[
+        "mission",
+        "check",
+        "tests/fixtures/missions/mavsdk_qgroundcontrol_sample.plan",
+    ]);
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    for (item, command) in [(0, 178), (2, 205), (3, 2000), (7, 2001), (8, 20)] {
+        assert!(
+            stderr.contains(&format!(
+                "mission.items[{item}] (mission item {item}): command {command} is not supported"
+            )),
+            "item {item}: {stderr}"
+        );
+    }
+}

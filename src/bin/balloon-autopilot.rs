@@ -31,7 +31,7 @@ use balloon_autopilot::{storage, vehicle_file};
 use balloon_cli::{exit_with, usage, usage_of};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::mission::formats::{FileError, FileFormat, read_file};
-use balloon_flight::mission::validate;
+use balloon_flight::mission::{near_start_targets, validate_all};
 use balloon_flight::params::ParamStore;
 use balloon_flight::vehicle::VehicleParams;
 use balloon_physics::vehicle::VehicleDescription;
@@ -167,6 +167,12 @@ async fn run(cli: Cli) -> Result<()> {
     let mut warnings = Vec::new();
     if let Some(m) = &cli.mission {
         let file = balloon_flight::mission::read_file(m).map_err(|e| usage_of(&e))?;
+        for w in &file.warnings {
+            warnings.push(format!("{}: {w}", m.display()));
+        }
+        // Every invalid item at once, with its place in the file.
+        validate_all(&file.items, &ap.limits())
+            .map_err(|errors| usage(FileError::invalid(m, &file, errors).to_string()))?;
         ap.set_mission(file.items)
             .map_err(|e| usage(format!("{}: {e}", m.display())))?;
         // A `.plan`'s geoFence; a WPL file has none (and then the stored fence, if any, stays).
@@ -312,20 +318,13 @@ fn check(
 ) -> Result<()> {
     let (_, _, ap) = autopilot(config, params)?;
     let file = read_file(path).map_err(|e| usage(with_sources(&e)))?;
+    for w in &file.warnings {
+        println!("warning: {w}");
+    }
     let limits = ap.limits();
-    let plan = validate(&file.items, &limits).map_err(|error| {
-        let location = error
-            .item()
-            .and_then(|item| file.sources.get(item).copied());
-        usage(
-            FileError::Invalid {
-                path: path.to_owned(),
-                location,
-                error,
-            }
-            .to_string(),
-        )
-    })?;
+    // Every invalid item, one line each.
+    let plan = validate_all(&file.items, &limits)
+        .map_err(|errors| usage(FileError::invalid(path, &file, errors).to_string()))?;
     let format = match file.format {
         FileFormat::QgcPlan => "QGroundControl .plan",
         FileFormat::QgcWpl => "QGC WPL 110",
@@ -362,6 +361,15 @@ fn check(
     }
     for (seq, (step, source)) in plan.steps().iter().zip(&file.sources).enumerate() {
         println!("{seq:>4}  {:<18} {}", source.to_string(), step.describe());
+    }
+    // Targets the vehicle is already at when the item starts (the same check the vehicle
+    // makes on upload, where it is a STATUSTEXT).
+    for near in near_start_targets(&plan, limits.home_altitude_m, exec.acceptance_m) {
+        let at = file
+            .sources
+            .get(near.item)
+            .map_or(String::new(), |s| format!("{s}: "));
+        println!("warning: {at}{near}");
     }
     if plan.is_empty() {
         println!("(empty: uploading it clears the vehicle's mission)");

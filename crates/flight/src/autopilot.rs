@@ -63,7 +63,8 @@ use crate::failsafe::{
 use crate::fence::{Breach, Fence, FenceError, LatLon, validate_fence};
 use crate::landing::{LandingPrediction, Parachute, WindLog, predict_landing};
 use crate::mission::{
-    Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
+    Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, near_start_targets,
+    validate,
 };
 use crate::sensor_check::{
     FAILSAFE_REJECTIONS, RejectionReport, SensorCheck, SensorLimits, Verdict,
@@ -72,6 +73,9 @@ use crate::vehicle::VehicleParams;
 
 /// Shortest flight time between two envelope-protection events, s.
 const PROTECTION_EVENT_GAP_S: f64 = 30.0;
+/// Items completing at once that a new mission's events name one by one; the rest are
+/// counted in one more event (a STATUSTEXT each: a long list would flood a radio link).
+const NEAR_START_REPORTED: usize = 3;
 
 /// Flight modes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -708,6 +712,7 @@ impl Autopilot {
     }
 
     /// Validates and installs a mission. The previous mission stays on error.
+    /// Sets the mission (the `--mission` file, the store): see [`Self::replace_mission`].
     pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
         self.replace_mission(items)
             .map_err(|e| Refusal::Mission(e.to_string()))
@@ -733,6 +738,25 @@ impl Autopilot {
     }
 
     fn install_plan(&mut self, items: Vec<MissionItem>, plan: Plan) {
+        // Items that complete at once because the vehicle is already at their target when they
+        // start (from home, or from the current altitude in flight): said, not refused.
+        let start_m = match (self.released, self.estimate()) {
+            (true, Some(e)) => e.altitude_m,
+            _ => self.params.home_altitude_m,
+        };
+        let near = near_start_targets(&plan, start_m, self.settings.executor.acceptance_m);
+        let near_texts: Vec<String> = near
+            .iter()
+            .take(NEAR_START_REPORTED)
+            .map(ToString::to_string)
+            .chain((near.len() > NEAR_START_REPORTED).then(|| {
+                format!(
+                    "{} more mission items are within the acceptance band of where the vehicle \
+                     will be (mission check lists them)",
+                    near.len() - NEAR_START_REPORTED
+                )
+            }))
+            .collect();
         // `Settings::executor` was validated when the settings were made; should it ever be
         // invalid, fall back to the defaults rather than lose the mission.
         let exec = Executor::new(plan.clone(), self.settings.executor).unwrap_or_else(|e| {
@@ -758,6 +782,9 @@ impl Autopilot {
                 format!("Mission of {n} items accepted")
             },
         );
+        for text in near_texts {
+            self.event(Severity::Warning, text);
+        }
         if self.mode == FlightMode::Mission && self.armed {
             self.begin_or_resume_mission();
         }
@@ -1610,6 +1637,48 @@ mod tests {
         ap.on_measurements(&readings(30.0, 15_000.0));
         assert!(!ap.sensor_failsafe());
         assert!(ap.take_events()[0].text.contains("resuming"));
+    }
+
+    #[test]
+    fn a_mission_whose_targets_are_where_the_vehicle_will_be_is_accepted_with_warnings() {
+        // QGroundControl's simple_square.plan on this vehicle: 30 m AMSL targets, home 10 m.
+        let mut ap = autopilot();
+        let home = ap.params().home_altitude_m;
+        let items: Vec<MissionItem> = (0..5)
+            .map(|i| item(i, cmd::NAV_WAYPOINT, 0.0, (home + 20.0) as f32))
+            .chain([item(5, cmd::NAV_WAYPOINT, 0.0, 15_000.0)])
+            .collect();
+        ap.set_mission(items).unwrap();
+        let warnings: Vec<String> = ap
+            .take_events()
+            .into_iter()
+            .filter(|e| e.severity == Severity::Warning)
+            .map(|e| e.text)
+            .collect();
+        assert_eq!(warnings.len(), NEAR_START_REPORTED + 1, "{warnings:?}");
+        assert!(
+            warnings[0].starts_with("mission item 0: target 30.0 m AMSL is within the 50 m")
+                && warnings[0].contains("of home (10.0 m AMSL)"),
+            "{}",
+            warnings[0]
+        );
+        assert!(
+            warnings[1].contains("of item 0's target"),
+            "{}",
+            warnings[1]
+        );
+        assert!(
+            warnings[3].starts_with("2 more mission items"),
+            "{}",
+            warnings[3]
+        );
+        // A mission that moves is said nothing of.
+        ap.set_mission(timed()).unwrap();
+        assert!(
+            ap.take_events()
+                .iter()
+                .all(|e| e.severity != Severity::Warning)
+        );
     }
 
     #[test]

@@ -254,11 +254,14 @@ mod mission {
                 let (path, error) = load_text(name, &text);
                 let FileError::Invalid {
                     location: found,
-                    error: MissionError::Item { item, kind },
+                    error: invalid,
                     ..
                 } = &error
                 else {
                     panic!("{name}: expected a validation error, got {error:?}");
+                };
+                let MissionError::Item { item, kind } = &**invalid else {
+                    panic!("{name}: expected an item error, got {invalid:?}");
                 };
                 assert_eq!((*found, *item), (Some(location), 1), "{name}: {error}");
                 assert!(is_expected(kind), "{name}: {kind:?}");
@@ -339,5 +342,156 @@ mod mission {
                 .starts_with("3\t0\t2\t177\t2\t2\t"),
             "{wpl}"
         );
+    }
+
+    // ---- Real files from QGroundControl's, MAVSDK's and ArduPilot's repositories ----
+
+    fn fixtures_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/missions")
+    }
+
+    /// What a file must give on this vehicle (home 10 m AMSL, acceptance 50 m).
+    enum Outcome {
+        /// Reads and validates: item count, the items completing at once (near-start).
+        Valid {
+            items: usize,
+            near_start: &'static [usize],
+        },
+        /// Reads; validation refuses exactly these items (every one reported).
+        Invalid { items: usize, bad: &'static [usize] },
+        /// The reader refuses the file; the message contains this.
+        Unreadable(&'static str),
+    }
+
+    const FIXTURES: &[(&str, Outcome)] = &[
+        // QGC's own SITL square: 20 m above home, so 30 m AMSL here, all within the band.
+        (
+            "qgc_simple_square.plan",
+            Outcome::Valid {
+                items: 5,
+                near_start: &[0, 1, 2, 3, 4],
+            },
+        ),
+        // The older simple-item form (`coordinate` + four params); DO_MOUNT_CONTROL refused.
+        (
+            "qgc_SectionTest.plan",
+            Outcome::Invalid {
+                items: 5,
+                bad: &[3],
+            },
+        ),
+        // DO_CHANGE_SPEED, DO_SET_ROI_LOCATION and two waypoints with a null (terrain) altitude.
+        (
+            "qgc_PX4SITL-PX4-MultiRotor.plan",
+            Outcome::Invalid {
+                items: 11,
+                bad: &[2, 4, 5, 7],
+            },
+        ),
+        // geoFence version 1; DO_CHANGE_SPEED, DO_MOUNT_CONTROL, camera trigger, RTL refused.
+        (
+            "mavsdk_qgroundcontrol_sample.plan",
+            Outcome::Invalid {
+                items: 9,
+                bad: &[0, 2, 3, 7, 8],
+            },
+        ),
+        // MAVSDK's negative tests: refused as QGroundControl refuses them.
+        (
+            "mavsdk_qgroundcontrol_sample_without_mission.plan",
+            Outcome::Unreadable("missing field `mission`"),
+        ),
+        (
+            "mavsdk_qgroundcontrol_sample_wrong_mission_version.plan",
+            Outcome::Unreadable("mission version 7, expected 2"),
+        ),
+        // ArduPilot autotest missions (relative altitudes above this vehicle's 10 m home).
+        (
+            "ardupilot_CMAC-height-changes.txt",
+            Outcome::Valid {
+                items: 9,
+                near_start: &[0, 1, 5, 8],
+            },
+        ),
+        (
+            "ardupilot_CMAC-toff-loop.txt",
+            Outcome::Valid {
+                items: 7,
+                near_start: &[0, 2, 3, 4, 6],
+            },
+        ),
+    ];
+
+    #[test]
+    fn real_files_from_the_tools_repositories() {
+        let acceptance_m = ExecutorConfig::default().acceptance_m;
+        for (name, outcome) in FIXTURES {
+            let path = fixtures_dir().join(name);
+            match (read_file(&path), outcome) {
+                (Ok(file), Outcome::Valid { items, near_start }) => {
+                    assert_eq!(file.items.len(), *items, "{name}");
+                    let plan = load_and_validate(&path, &limits())
+                        .unwrap_or_else(|e| panic!("{name}: {e}"));
+                    let near: Vec<usize> = balloon_flight::mission::near_start_targets(
+                        &plan,
+                        limits().home_altitude_m,
+                        acceptance_m,
+                    )
+                    .iter()
+                    .map(|n| n.item)
+                    .collect();
+                    assert_eq!(near, *near_start, "{name}");
+                }
+                (Ok(file), Outcome::Invalid { items, bad }) => {
+                    assert_eq!(file.items.len(), *items, "{name}");
+                    let err = load_and_validate(&path, &limits()).unwrap_err();
+                    let FileError::Invalid { error, more, .. } = &err else {
+                        panic!("{name}: {err}")
+                    };
+                    let refused: Vec<usize> = std::iter::once(&**error)
+                        .chain(more.iter().map(|(_, e)| e))
+                        .filter_map(MissionError::item)
+                        .collect();
+                    assert_eq!(refused, *bad, "{name}: {err}");
+                    // One line per problem, each naming the item in the file.
+                    assert_eq!(err.to_string().lines().count(), bad.len(), "{err}");
+                    assert_eq!(err.count(), bad.len());
+                }
+                (Err(e), Outcome::Unreadable(text)) => {
+                    assert!(e.to_string().contains(text), "{name}: {e}");
+                }
+                (Ok(_), Outcome::Unreadable(text)) => panic!("{name}: read, expected {text:?}"),
+                (Err(e), _) => panic!("{name}: {e}"),
+            }
+        }
+        // Every file of the folder has an asserted outcome and a source.
+        let sources = std::fs::read_to_string(fixtures_dir().join("SOURCES.md")).unwrap();
+        for entry in std::fs::read_dir(fixtures_dir()).unwrap() {
+            let name = entry.unwrap().file_name().into_string().unwrap();
+            if name == "SOURCES.md" {
+                continue;
+            }
+            assert!(
+                FIXTURES.iter().any(|(n, _)| *n == name),
+                "{name}: no outcome"
+            );
+            assert!(
+                sources.contains(&format!("`{name}`")),
+                "{name}: not in SOURCES.md"
+            );
+        }
+    }
+
+    #[test]
+    fn qgc_older_simple_item_form_takes_the_coordinate_as_params_5_to_7() {
+        let file = read_file(fixtures_dir().join("qgc_SectionTest.plan")).unwrap();
+        let takeoff = &file.items[0];
+        assert_eq!(takeoff.command, cmd::NAV_TAKEOFF);
+        assert_eq!(takeoff.frame, frame::GLOBAL_RELATIVE_ALT);
+        assert_eq!(
+            (takeoff.x, takeoff.y, takeoff.z),
+            (476_331_200, -1_220_907_630, 20.0)
+        );
+        assert!(takeoff.param4.is_nan());
     }
 }

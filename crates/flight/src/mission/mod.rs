@@ -30,10 +30,11 @@ pub mod validate;
 pub use executor::{ConfigError, Executor, ExecutorConfig, ExecutorOutput, SetCurrentError};
 pub use formats::{
     FileError, FileFormat, HomePosition, Location, MissionFile, ParseError, ParseReason,
-    load_and_validate, load_file, parse, parse_plan_json, parse_wpl, read_file, to_plan_json,
-    to_wpl,
+    load_and_validate, load_file, parse, parse_all, parse_plan_json, parse_wpl, read_file,
+    to_plan_json, to_wpl,
 };
 pub use item::MissionItem;
 pub use validate::{
-    Field, ItemError, MissionError, MissionLimits, Plan, Repeat, Step, validate, validate_item,
+    Field, ItemError, MissionError, MissionLimits, NearStart, Plan, Repeat, Step,
+    near_start_targets, validate, validate_all, validate_item,
 };

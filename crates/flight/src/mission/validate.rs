@@ -368,6 +368,101 @@ pub fn validate(items: &[MissionItem], limits: &MissionLimits) -> Result<Plan, M
     Ok(Plan { steps })
 }
 
+/// As [`validate`], but every problem, not only the first: one error per bad item, in item
+/// order (a file checked by `mission check` or loaded at start says all that is wrong with
+/// it at once).
+pub fn validate_all(
+    items: &[MissionItem],
+    limits: &MissionLimits,
+) -> Result<Plan, Vec<MissionError>> {
+    limits.check().map_err(|e| vec![e])?;
+    if items.len() > MAX_ITEMS {
+        return Err(vec![MissionError::TooManyItems { count: items.len() }]);
+    }
+    let mut steps = Vec::with_capacity(items.len());
+    let mut errors = Vec::new();
+    for (index, item) in items.iter().enumerate() {
+        match to_step(index, item, items.len(), limits) {
+            Ok(step) => steps.push(step),
+            Err(kind) => errors.push(MissionError::Item { item: index, kind }),
+        }
+    }
+    if errors.is_empty() {
+        Ok(Plan { steps })
+    } else {
+        Err(errors)
+    }
+}
+
+/// An item whose target the vehicle is already at when the item starts: it completes at once
+/// (QGroundControl's `simple_square.plan`, 20 m above a home of 10 m, is all such items).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NearStart {
+    /// The item (its seq).
+    pub item: usize,
+    /// Its target, m AMSL.
+    pub target_m: f64,
+    /// Where the vehicle will be when it starts, m AMSL: home for the first target, else the
+    /// previous target.
+    pub from_m: f64,
+    /// `None`: from home; `Some(i)`: from item `i`'s target.
+    pub from_item: Option<usize>,
+    /// The acceptance band, m.
+    pub acceptance_m: f64,
+}
+
+impl std::fmt::Display for NearStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let from = match self.from_item {
+            None => "home".to_string(),
+            Some(i) => format!("item {i}'s target"),
+        };
+        write!(
+            f,
+            "mission item {}: target {:.1} m AMSL is within the {:.0} m acceptance band of \
+             {from} ({:.1} m AMSL), where the vehicle will be: it completes at once",
+            self.item, self.target_m, self.acceptance_m, self.from_m
+        )
+    }
+}
+
+/// The items of `plan` whose altitude target lies within `acceptance_m` (MIS_ACCEPT) of where
+/// the vehicle will be when they start, taking the steps in order (jumps not followed: the
+/// first pass, which is what a mission flown from item 0 does first). A warning, not an
+/// error: holding an altitude for a while is a mission too.
+pub fn near_start_targets(plan: &Plan, home_m: f64, acceptance_m: f64) -> Vec<NearStart> {
+    let mut at_m = home_m;
+    let mut at_item = None;
+    let mut out = Vec::new();
+    for (i, step) in plan.steps().iter().enumerate() {
+        let target = match *step {
+            Step::Takeoff { altitude_m }
+            | Step::Waypoint { altitude_m, .. }
+            | Step::ChangeAltitude { altitude_m } => Some(altitude_m),
+            Step::LoiterTime { altitude_m, .. } | Step::LoiterUnlimited { altitude_m } => {
+                altitude_m
+            }
+            Step::Land { ground_altitude_m } => Some(ground_altitude_m),
+            Step::Delay { .. } | Step::ConditionDelay { .. } | Step::Jump { .. } => None,
+        };
+        let Some(target_m) = target else { continue };
+        // A DO_CHANGE_ALTITUDE continues at once by design; only items that wait to arrive
+        // can complete early.
+        if !matches!(step, Step::ChangeAltitude { .. }) && (target_m - at_m).abs() <= acceptance_m {
+            out.push(NearStart {
+                item: i,
+                target_m,
+                from_m: at_m,
+                from_item: at_item,
+                acceptance_m,
+            });
+        }
+        at_m = target_m;
+        at_item = Some(i);
+    }
+    out
+}
+
 /// Check item `index` of a mission of `count` items on its own: everything [`validate`]
 /// checks except what needs the other items (nothing, today: DO_JUMP targets are checked
 /// against `count`). The error names the item.

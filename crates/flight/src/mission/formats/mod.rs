@@ -32,7 +32,10 @@
 //!   the others, as MAVProxy converts them. NaN (JSON `null`) positions become `INT32_MAX`,
 //!   MAVLink's "unset" integer.
 //! - Errors name the file, the line (WPL, and JSON syntax errors) or the item
-//!   (`mission.items[i]`), and the reason.
+//!   (`mission.items[i]`), and the reason; every problem of a file is reported, one line each
+//!   ([`parse_all`], [`FileError`]), not only the first.
+//! - What is read but not taken as written (keys ignored, rows renumbered) is said in
+//!   [`MissionFile::warnings`].
 //!
 //! Each format's own rules are in its module doc.
 //!
@@ -47,13 +50,13 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 use super::item::{MissionItem, cmd};
-use super::validate::{MissionError, MissionLimits, Plan, validate};
+use super::validate::{MissionError, MissionLimits, Plan, validate_all};
 
 pub use qgc_plan::{
-    PLAN_FIRMWARE_TYPE, PLAN_SPEED_MPS, PLAN_VEHICLE_TYPE, parse_plan_json, to_plan_json,
-    to_plan_json_with_fence,
+    IGNORED_KEYS, PLAN_FIRMWARE_TYPE, PLAN_SPEED_MPS, PLAN_VEHICLE_TYPE, parse_plan_json,
+    parse_plan_json_all, to_plan_json, to_plan_json_with_fence,
 };
-pub use wpl::{WPL_HEADER, parse_wpl, to_wpl};
+pub use wpl::{WPL_HEADER, parse_wpl, parse_wpl_all, to_wpl};
 
 /// The launch point a file names: WPL row 0 or `.plan` `plannedHomePosition`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,6 +87,9 @@ pub struct MissionFile {
     /// from 0; [`crate::fence`]): a `.plan`'s `geoFence`; always empty for WPL (MAVProxy
     /// keeps fences in files of their own, loaded with `fence load`).
     pub fence: Vec<MissionItem>,
+    /// What was read but not taken as written, for the operator: keys ignored
+    /// ([`qgc_plan::IGNORED_KEYS`], once per key), WPL rows renumbered. Each names its place.
+    pub warnings: Vec<String>,
 }
 
 /// A place in a mission file.
@@ -126,10 +132,6 @@ pub enum ParseReason {
         text: String,
         expected: &'static str,
     },
-    #[error(
-        "row index {found}, expected {expected}: rows are numbered 0 (home), 1, 2, ... in order"
-    )]
-    RowIndex { expected: usize, found: u16 },
     #[error("DO_JUMP to row 0, which is home, not a mission item")]
     JumpToHome,
     #[error("{field} = {value} does not fit MISSION_ITEM_INT")]
@@ -177,15 +179,69 @@ pub enum FileError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{}: {error}", path.display())]
-    Parse { path: PathBuf, error: ParseError },
-    #[error("{}: {}", path.display(), describe_invalid(location, error))]
+    #[error("{}: {error}{}", path.display(), more_lines(path, more))]
+    Parse {
+        path: PathBuf,
+        error: Box<ParseError>,
+        /// The other problems of the file, in file order (every one is reported).
+        more: Vec<ParseError>,
+    },
+    #[error("{}: {}{}", path.display(), describe_invalid(location, error), more_invalid(path, more))]
     Invalid {
         path: PathBuf,
         /// Where the offending item is in the file, if the error is about one.
         location: Option<Location>,
-        error: MissionError,
+        error: Box<MissionError>,
+        /// The other invalid items, with where they are in the file.
+        more: Vec<(Option<Location>, MissionError)>,
     },
+}
+
+impl FileError {
+    /// How many problems the error reports.
+    pub fn count(&self) -> usize {
+        match self {
+            FileError::Io { .. } => 1,
+            FileError::Parse { more, .. } => 1 + more.len(),
+            FileError::Invalid { more, .. } => 1 + more.len(),
+        }
+    }
+
+    fn parse(path: &Path, mut errors: Vec<ParseError>) -> Self {
+        let error = Box::new(errors.remove(0));
+        FileError::Parse {
+            path: path.to_owned(),
+            error,
+            more: errors,
+        }
+    }
+
+    /// The validation errors of `file` (at least one), each with its place in the file.
+    pub fn invalid(path: &Path, file: &MissionFile, errors: Vec<MissionError>) -> Self {
+        let mut located: Vec<(Option<Location>, MissionError)> = errors
+            .into_iter()
+            .map(|e| (e.item().and_then(|i| file.sources.get(i).copied()), e))
+            .collect();
+        let (location, error) = located.remove(0);
+        FileError::Invalid {
+            path: path.to_owned(),
+            location,
+            error: Box::new(error),
+            more: located,
+        }
+    }
+}
+
+fn more_lines(path: &Path, more: &[ParseError]) -> String {
+    more.iter()
+        .map(|e| format!("\n{}: {e}", path.display()))
+        .collect()
+}
+
+fn more_invalid(path: &Path, more: &[(Option<Location>, MissionError)]) -> String {
+    more.iter()
+        .map(|(l, e)| format!("\n{}: {}", path.display(), describe_invalid(l, e)))
+        .collect()
 }
 
 fn describe_invalid(location: &Option<Location>, error: &MissionError) -> String {
@@ -204,10 +260,7 @@ pub fn read_file(path: impl AsRef<Path>) -> Result<MissionFile, FileError> {
         path: path.to_owned(),
         source,
     })?;
-    parse(&text).map_err(|error| FileError::Parse {
-        path: path.to_owned(),
-        error,
-    })
+    parse_all(&text).map_err(|errors| FileError::parse(path, errors))
 }
 
 /// The mission items of a file, numbered from 0.
@@ -222,21 +275,21 @@ pub fn load_and_validate(
 ) -> Result<Plan, FileError> {
     let path = path.as_ref();
     let file = read_file(path)?;
-    validate(&file.items, limits).map_err(|error| FileError::Invalid {
-        path: path.to_owned(),
-        location: error
-            .item()
-            .and_then(|item| file.sources.get(item).copied()),
-        error,
-    })
+    validate_all(&file.items, limits).map_err(|errors| FileError::invalid(path, &file, errors))
 }
 
-/// Parse either format: JSON if the text starts with `{`, otherwise `QGC WPL`.
+/// Parse either format: JSON if the text starts with `{`, otherwise `QGC WPL`. The first
+/// error only; [`parse_all`] gives every one.
 pub fn parse(text: &str) -> Result<MissionFile, ParseError> {
+    parse_all(text).map_err(|mut errors| errors.swap_remove(0))
+}
+
+/// Parse either format, reporting every problem (at least one on error).
+pub fn parse_all(text: &str) -> Result<MissionFile, Vec<ParseError>> {
     if without_bom(text).trim_start().starts_with('{') {
-        parse_plan_json(text)
+        parse_plan_json_all(text)
     } else {
-        parse_wpl(text)
+        parse_wpl_all(text)
     }
 }
 

@@ -20,7 +20,13 @@
 //!   when they are installed; a malformed section is an error naming `geoFence`.
 //! - Unknown keys are refused (`deny_unknown_fields`), so a misspelt key is an error, not
 //!   a default. QGroundControl's editing aids (`Altitude`, `AltitudeMode`, ...) are read
-//!   and ignored.
+//!   and ignored; the keys other tools write and QGroundControl and MAVSDK ignore
+//!   ([`IGNORED_KEYS`]: `UUID`, `MISSION_ITEM_ID`, `groupTag`, lower-case `altitude`, ...) are
+//!   ignored with one warning per key ([`MissionFile::warnings`]).
+//! - QGroundControl's older forms are read as QGroundControl reads them: a simple item with
+//!   `coordinate` [lat, lon, alt] and four `params` (its `SectionTest.plan`), a `geoFence` of
+//!   version 1 (`polygon`: one inclusion polygon).
+//! - Every bad item is reported, not only the first ([`parse_plan_json_all`]).
 //! - NaN params are written `null` (JSON has no NaN; infinities are written `null` too),
 //!   and `null` params are read as NaN.
 //! - The writer sets `firmwareType` to [`PLAN_FIRMWARE_TYPE`] (generic, so QGroundControl
@@ -248,31 +254,146 @@ struct SimpleItemIn {
     _amsl_alt_above_terrain: Option<IgnoredAny>,
 }
 
+/// Keys that tools write and QGroundControl and MAVSDK do not read (they read only the keys
+/// they know): ignored here too, with one warning per key and file. Anything else unknown is
+/// still an error, so a misspelt key that matters is not silently dropped.
+/// (key, the levels it is ignored at, who writes it)
+pub const IGNORED_KEYS: &[(&str, &[&str], &str)] = &[
+    (
+        "UUID",
+        &["plan", "mission", "item"],
+        "mission planners that tag files and items",
+    ),
+    (
+        "MISSION_ITEM_ID",
+        &["item"],
+        "QGroundControl-style generators",
+    ),
+    ("groupTag", &["item"], "QGroundControl-style generators"),
+    (
+        "altitude",
+        &["item"],
+        "older QGroundControl and hand-written plans, which MAVSDK imports",
+    ),
+    ("altitudeMode", &["item"], "older QGroundControl"),
+];
+
 /// Parse a QGroundControl `.plan` (JSON, `fileType` "Plan", version 1, mission version 2).
+/// The first error only; [`parse_plan_json_all`] gives every one.
 pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
-    let plan: PlanIn = serde_json::from_str(without_bom(text)).map_err(json_error)?;
+    parse_plan_json_all(text).map_err(|mut errors| errors.swap_remove(0))
+}
+
+/// Removes the [`IGNORED_KEYS`] of `level` from `object`, noting each key once in `seen`.
+fn strip_ignored(object: &mut Value, level: &str, seen: &mut Vec<String>) {
+    let Some(map) = object.as_object_mut() else {
+        return;
+    };
+    for (key, levels, who) in IGNORED_KEYS {
+        if levels.contains(&level) && map.remove(*key).is_some() {
+            let text = format!(
+                "key {key:?} ignored (written by {who}; QGroundControl and MAVSDK ignore it too)"
+            );
+            if !seen.contains(&text) {
+                seen.push(text);
+            }
+        }
+    }
+}
+
+/// QGroundControl's older simple-item form (its own `SectionTest.plan`): `coordinate`
+/// [lat, lon, alt] beside four `params`; made the seven-param form QGroundControl reads it as.
+fn upgrade_v1_item(item: &mut Value) {
+    let Some(map) = item.as_object_mut() else {
+        return;
+    };
+    let four = map
+        .get("params")
+        .and_then(Value::as_array)
+        .is_some_and(|p| p.len() == 4);
+    let coordinate = map
+        .get("coordinate")
+        .and_then(Value::as_array)
+        .filter(|c| c.len() == 3)
+        .cloned();
+    if let (true, Some(c)) = (four, coordinate) {
+        map.remove("coordinate");
+        if let Some(Value::Array(p)) = map.get_mut("params") {
+            p.extend(c);
+        }
+    }
+}
+
+/// `geoFence` version 1 (`{"polygon": [[lat, lon], ...], "version": 1}`, as QGroundControl
+/// wrote it before circles): an inclusion polygon, made the version-2 form.
+fn upgrade_v1_geofence(section: &mut Value) {
+    let is_v1 = section.get("version").and_then(Value::as_i64) == Some(1);
+    let Some(map) = section.as_object_mut().filter(|_| is_v1) else {
+        return;
+    };
+    let polygon = map.remove("polygon").unwrap_or(Value::Array(Vec::new()));
+    let polygons = match polygon.as_array() {
+        Some(points) if !points.is_empty() => {
+            json!([{ "inclusion": true, "polygon": polygon, "version": 1 }])
+        }
+        _ => json!([]),
+    };
+    map.insert("polygons".into(), polygons);
+    map.insert("version".into(), json!(2));
+}
+
+/// Parse a `.plan`, reporting every problem: the file-level one that stops the reading, or one
+/// per bad item (all of them). Warnings (ignored keys) are in [`MissionFile::warnings`].
+pub fn parse_plan_json_all(text: &str) -> Result<MissionFile, Vec<ParseError>> {
+    let one = |e: ParseError| vec![e];
+    let mut root: Value =
+        serde_json::from_str(without_bom(text)).map_err(|e| one(json_error(e)))?;
+    let mut warnings = Vec::new();
+    strip_ignored(&mut root, "plan", &mut warnings);
+    if let Some(mission) = root.get_mut("mission") {
+        strip_ignored(mission, "mission", &mut warnings);
+        if let Some(Value::Array(items)) = mission.get_mut("items") {
+            for item in items.iter_mut() {
+                strip_ignored(item, "item", &mut warnings);
+                upgrade_v1_item(item);
+            }
+        }
+    }
+    if let Some(fence) = root.get_mut("geoFence") {
+        upgrade_v1_geofence(fence);
+    }
+    let plan: PlanIn = serde_json::from_value(root).map_err(|e| {
+        one(at(
+            Location::Key("plan"),
+            ParseReason::NotAPlan(e.to_string()),
+        ))
+    })?;
     let not_a_plan = |key, message: String| at(Location::Key(key), ParseReason::NotAPlan(message));
     if plan.file_type != "Plan" {
-        return Err(not_a_plan(
+        return Err(one(not_a_plan(
             "fileType",
             format!("fileType {:?}, expected \"Plan\"", plan.file_type),
-        ));
+        )));
     }
     if plan.version != 1 {
-        return Err(not_a_plan(
+        return Err(one(not_a_plan(
             "version",
             format!("version {}, expected 1", plan.version),
-        ));
+        )));
     }
     if plan.mission.version != 2 {
-        return Err(not_a_plan(
+        return Err(one(not_a_plan(
             "mission.version",
             format!("mission version {}, expected 2", plan.mission.version),
-        ));
+        )));
     }
-    let fence = parse_geofence(plan.geo_fence)?;
+    let mut errors = Vec::new();
+    let fence = parse_geofence(plan.geo_fence).unwrap_or_else(|e| {
+        errors.push(e);
+        Vec::new()
+    });
     if has_entries(&plan.rally_points, &["points"]) {
-        return Err(at(
+        errors.push(at(
             Location::Key("rallyPoints"),
             ParseReason::Horizontal("rally points"),
         ));
@@ -288,67 +409,28 @@ pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
             _ => None,
         },
         Some(_) => {
-            return Err(not_a_plan(
+            errors.push(not_a_plan(
                 "mission.plannedHomePosition",
                 "expected [latitude, longitude, altitude]".to_owned(),
             ));
+            None
         }
     };
 
     let mut items = Vec::with_capacity(plan.mission.items.len());
     let mut jump_ids = Vec::with_capacity(plan.mission.items.len());
+    let mut sources = Vec::with_capacity(plan.mission.items.len());
     for (index, value) in plan.mission.items.into_iter().enumerate() {
-        let location = Location::Item(index);
-        match value.get("type").and_then(Value::as_str) {
-            Some("SimpleItem") => {}
-            Some("ComplexItem") => {
-                let kind = value.get("complexItemType").and_then(Value::as_str);
-                return Err(at(
-                    location,
-                    ParseReason::ComplexItem {
-                        kind: kind.unwrap_or("unknown").to_owned(),
-                    },
-                ));
+        match parse_item(index, value) {
+            Ok((item, jump_id)) => {
+                // Numbered by position among the good items; a file with bad items is refused
+                // anyway, so the numbers only matter when there are none.
+                items.push(item);
+                jump_ids.push(jump_id);
+                sources.push(Location::Item(index));
             }
-            other => {
-                return Err(at(
-                    location,
-                    ParseReason::NotAPlan(format!("item type {other:?}, expected \"SimpleItem\"")),
-                ));
-            }
+            Err(e) => errors.push(e),
         }
-        let simple: SimpleItemIn = serde_json::from_value(value)
-            .map_err(|e| at(location, ParseReason::NotAPlan(e.to_string())))?;
-        let [p1, p2, p3, p4, x, y, z] = simple.params;
-        let has_position = has_location(simple.command);
-        let seq = u16::try_from(index).map_err(|_| {
-            at(
-                location,
-                ParseReason::OutOfRange {
-                    field: "item index",
-                    value: index as f64,
-                },
-            )
-        })?;
-        let int_param = |value: Option<f64>, field| {
-            file_to_int(value.unwrap_or(f64::NAN), has_position, field)
-                .map_err(|reason| at(location, reason))
-        };
-        items.push(MissionItem {
-            seq,
-            frame: simple.frame,
-            command: simple.command,
-            current: false,
-            autocontinue: simple.auto_continue,
-            param1: json_to_f32(p1),
-            param2: json_to_f32(p2),
-            param3: json_to_f32(p3),
-            param4: json_to_f32(p4),
-            x: int_param(x, "params[4]")?,
-            y: int_param(y, "params[5]")?,
-            z: json_to_f32(z),
-        });
-        jump_ids.push(simple.do_jump_id);
     }
     // DO_JUMP param1 names the target's doJumpId; make it the target's item number.
     for (index, item) in items.iter_mut().enumerate() {
@@ -361,17 +443,77 @@ pub fn parse_plan_json(text: &str) -> Result<MissionFile, ParseError> {
             .position(|&jump_id| jump_id.is_some_and(|j| j as f64 == id));
         match target {
             Some(target) => item.param1 = target as f32,
-            None => return Err(at(Location::Item(index), ParseReason::JumpIdMissing(id))),
+            None => errors.push(at(sources[index], ParseReason::JumpIdMissing(id))),
         }
     }
-    let sources = (0..items.len()).map(Location::Item).collect();
+    if !errors.is_empty() {
+        return Err(errors);
+    }
     Ok(MissionFile {
         format: FileFormat::QgcPlan,
         home,
         items,
         sources,
         fence,
+        warnings,
     })
+}
+
+/// One entry of `mission.items`: the item (seq = its index) and its `doJumpId`.
+fn parse_item(index: usize, value: Value) -> Result<(MissionItem, Option<i64>), ParseError> {
+    let location = Location::Item(index);
+    match value.get("type").and_then(Value::as_str) {
+        Some("SimpleItem") => {}
+        Some("ComplexItem") => {
+            let kind = value.get("complexItemType").and_then(Value::as_str);
+            return Err(at(
+                location,
+                ParseReason::ComplexItem {
+                    kind: kind.unwrap_or("unknown").to_owned(),
+                },
+            ));
+        }
+        other => {
+            return Err(at(
+                location,
+                ParseReason::NotAPlan(format!("item type {other:?}, expected \"SimpleItem\"")),
+            ));
+        }
+    }
+    let simple: SimpleItemIn = serde_json::from_value(value)
+        .map_err(|e| at(location, ParseReason::NotAPlan(e.to_string())))?;
+    let [p1, p2, p3, p4, x, y, z] = simple.params;
+    let has_position = has_location(simple.command);
+    let seq = u16::try_from(index).map_err(|_| {
+        at(
+            location,
+            ParseReason::OutOfRange {
+                field: "item index",
+                value: index as f64,
+            },
+        )
+    })?;
+    let int_param = |value: Option<f64>, field| {
+        file_to_int(value.unwrap_or(f64::NAN), has_position, field)
+            .map_err(|reason| at(location, reason))
+    };
+    Ok((
+        MissionItem {
+            seq,
+            frame: simple.frame,
+            command: simple.command,
+            current: false,
+            autocontinue: simple.auto_continue,
+            param1: json_to_f32(p1),
+            param2: json_to_f32(p2),
+            param3: json_to_f32(p3),
+            param4: json_to_f32(p4),
+            x: int_param(x, "params[4]")?,
+            y: int_param(y, "params[5]")?,
+            z: json_to_f32(z),
+        },
+        simple.do_jump_id,
+    ))
 }
 
 /// serde_json's message without its position, which goes into the location instead.
@@ -576,6 +718,71 @@ mod tests {
         let error = parse(&typo).unwrap_err();
         assert_eq!(error.location, Some(Location::Key("geoFence")));
         assert!(error.to_string().contains("centre"), "{error}");
+    }
+
+    #[test]
+    fn plan_ignores_the_keys_tools_write_once_each_and_reports_every_bad_item() {
+        let item = |extra: &str| {
+            format!(
+                r#"{{"type": "SimpleItem", "command": 16, "frame": 0, "params": [0,0,0,0,0,0,100], "autoContinue": true{extra}}}"#
+            )
+        };
+        let text = format!(
+            r#"{{"fileType": "Plan", "version": 1, "UUID": "f00",
+                "mission": {{"version": 2, "UUID": "ba5", "items": [{}, {}, {}]}}}}"#,
+            item(r#", "UUID": "1", "MISSION_ITEM_ID": "1", "groupTag": "a", "altitude": 100"#),
+            item(r#", "UUID": "2", "MISSION_ITEM_ID": "2", "altitudeMode": 1"#),
+            item(""),
+        );
+        let file = parse_plan_json(&text).unwrap();
+        assert_eq!(file.items.len(), 3);
+        // One warning per key, not per item.
+        let keys: Vec<&str> = file
+            .warnings
+            .iter()
+            .map(|w| w.split('"').nth(1).unwrap())
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "UUID",
+                "MISSION_ITEM_ID",
+                "groupTag",
+                "altitude",
+                "altitudeMode"
+            ],
+            "{:?}",
+            file.warnings
+        );
+        // A key not on the list is still an error (a typo must not be dropped silently).
+        let typo = text.replace("\"groupTag\"", "\"groupTgg\"");
+        assert!(parse_plan_json(&typo).is_err());
+        // Every bad item, not only the first.
+        let bad = format!(
+            r#"{{"fileType": "Plan", "version": 1, "mission": {{"version": 2, "items": [{}, {}, {}]}}}}"#,
+            r#"{"type": "ComplexItem", "complexItemType": "survey"}"#,
+            item(""),
+            r#"{"type": "SimpleItem", "comand": 16}"#,
+        );
+        let errors = parse_plan_json_all(&bad).unwrap_err();
+        assert_eq!(
+            errors.iter().map(|e| e.location).collect::<Vec<_>>(),
+            vec![Some(Location::Item(0)), Some(Location::Item(2))]
+        );
+    }
+
+    #[test]
+    fn plan_geofence_version_1_is_one_inclusion_polygon() {
+        let text = r#"{"fileType": "Plan", "version": 1,
+            "geoFence": {"polygon": [[47.0, 8.0], [47.0, 8.1], [47.1, 8.1]], "version": 1},
+            "mission": {"version": 2, "items": []}}"#;
+        let file = parse_plan_json(text).unwrap();
+        assert_eq!(file.fence.len(), 3);
+        assert!(
+            file.fence
+                .iter()
+                .all(|f| f.command == fence_cmd::POLYGON_VERTEX_INCLUSION && f.param1 == 3.0)
+        );
     }
 
     #[test]

@@ -7,8 +7,10 @@
 //! - Rows are tab- or space-separated, 12 columns `index current frame command p1 p2 p3 p4
 //!   x y z autocontinue`; x/y in degrees. Blank lines and lines starting with `#` are
 //!   skipped (mavwp keeps `#` lines as comments).
-//! - Unlike mavwp, which renumbers rows silently, the index column must count 0, 1, 2, ...:
-//!   a row deleted by hand would otherwise shift every DO_JUMP target without a word.
+//! - Rows are numbered in file order, as mavwp does: an index column that does not count 0, 1,
+//!   2, ... (a row deleted by hand, rows pasted together) is renumbered, with a warning naming
+//!   the line, because a DO_JUMP target then means the renumbered row.
+//! - Every bad row is reported ([`parse_wpl_all`]), not only the first.
 //! - A DO_JUMP to row 0 is refused: row 0 is home, not a mission item.
 //! - Errors name the 1-based line.
 
@@ -21,20 +23,28 @@ use crate::mission::item::{MissionItem, cmd, frame, has_location};
 /// First line of the text format.
 pub const WPL_HEADER: &str = "QGC WPL 110";
 
-/// Parse `QGC WPL 110` text. Row 0 is home; the other rows are the mission.
+/// Parse `QGC WPL 110` text. Row 0 is home; the other rows are the mission. The first error
+/// only; [`parse_wpl_all`] gives every one.
 pub fn parse_wpl(text: &str) -> Result<MissionFile, ParseError> {
+    parse_wpl_all(text).map_err(|mut errors| errors.swap_remove(0))
+}
+
+/// Parse `QGC WPL 110` text, reporting every bad row. Rows whose index column does not count
+/// 0, 1, 2, ... are renumbered in file order, as MAVProxy's `wp load` does, with a warning
+/// ([`MissionFile::warnings`]).
+pub fn parse_wpl_all(text: &str) -> Result<MissionFile, Vec<ParseError>> {
     let mut lines = without_bom(text)
         .lines()
         .enumerate()
         .map(|(i, line)| (i + 1, line));
     let header = lines.next().map_or("", |(_, line)| line.trim());
     if header != WPL_HEADER {
-        return Err(at(
+        return Err(vec![at(
             Location::Line(1),
             ParseReason::BadHeader {
                 found: header.to_owned(),
             },
-        ));
+        )]);
     }
     let mut file = MissionFile {
         format: FileFormat::QgcWpl,
@@ -42,7 +52,9 @@ pub fn parse_wpl(text: &str) -> Result<MissionFile, ParseError> {
         items: Vec::new(),
         sources: Vec::new(),
         fence: Vec::new(),
+        warnings: Vec::new(),
     };
+    let mut errors = Vec::new();
     let mut rows = 0usize;
     for (number, line) in lines {
         let line = line.trim();
@@ -50,7 +62,22 @@ pub fn parse_wpl(text: &str) -> Result<MissionFile, ParseError> {
             continue;
         }
         let location = Location::Line(number);
-        let row = parse_row(line, rows).map_err(|reason| at(location, reason))?;
+        let row = match parse_row(line, rows) {
+            Ok(row) => row,
+            Err(reason) => {
+                errors.push(at(location, reason));
+                // A bad row still takes its place: the rows after it keep their numbers.
+                rows += 1;
+                continue;
+            }
+        };
+        if usize::from(row.index) != rows {
+            file.warnings.push(format!(
+                "{location}: row index {}, renumbered {rows} (rows are taken in file order, as \
+                 MAVProxy's wp load does; DO_JUMP targets are row numbers after renumbering)",
+                row.index
+            ));
+        }
         if rows == 0 {
             file.home = Some(HomePosition {
                 latitude_deg: row.x,
@@ -58,23 +85,33 @@ pub fn parse_wpl(text: &str) -> Result<MissionFile, ParseError> {
                 altitude_m: f64::from(row.item.z),
             });
         } else {
-            file.items
-                .push(row.into_item().map_err(|reason| at(location, reason))?);
-            file.sources.push(location);
+            match row.into_item() {
+                Ok(item) => {
+                    file.items.push(item);
+                    file.sources.push(location);
+                }
+                Err(reason) => errors.push(at(location, reason)),
+            }
         }
         rows += 1;
     }
-    Ok(file)
+    if errors.is_empty() {
+        Ok(file)
+    } else {
+        Err(errors)
+    }
 }
 
-/// One WPL row: the item with x/y still in file units.
+/// One WPL row: the item with x/y still in file units, and the index column as written.
 struct Row {
+    index: u16,
     item: MissionItem,
     x: f64,
     y: f64,
 }
 
-fn parse_row(line: &str, expected_index: usize) -> Result<Row, ParseReason> {
+/// One row, to be row number `row` of the file (its index column may say otherwise).
+fn parse_row(line: &str, row: usize) -> Result<Row, ParseReason> {
     let columns: Vec<&str> = line.split_whitespace().collect();
     if columns.len() != 12 {
         return Err(ParseReason::ColumnCount {
@@ -109,18 +146,13 @@ fn parse_row(line: &str, expected_index: usize) -> Result<Row, ParseReason> {
             .map_err(|_| number(column, name, "a number"))
     };
     let index = integer(0, "index")?;
-    if usize::from(index) != expected_index {
-        return Err(ParseReason::RowIndex {
-            expected: expected_index,
-            found: index,
-        });
-    }
     let frame = text(2)
         .parse::<u8>()
         .map_err(|_| number(2, "frame", "an integer 0..=255"))?;
     Ok(Row {
+        index,
         item: MissionItem {
-            seq: index.saturating_sub(1),
+            seq: u16::try_from(row.saturating_sub(1)).unwrap_or(u16::MAX),
             current: flag(1, "current")?,
             frame,
             command: integer(3, "command")?,
@@ -273,14 +305,27 @@ mod tests {
             "{error}"
         );
 
+        // A gap in the row numbers: renumbered, as MAVProxy does, with a warning.
         let skipped = format!("QGC WPL 110\n{home}2\t0\t0\t16\t0\t0\t0\t0\t0\t0\t100\t1\n");
-        let error = parse_wpl(&skipped).unwrap_err();
+        let file = parse_wpl(&skipped).unwrap();
+        assert_eq!(file.items.len(), 1);
+        assert_eq!(file.items[0].seq, 0);
+        assert_eq!(file.warnings.len(), 1, "{:?}", file.warnings);
+        assert!(
+            file.warnings[0].starts_with("line 3: row index 2, renumbered 1"),
+            "{}",
+            file.warnings[0]
+        );
+
+        // Every bad row is reported, not only the first.
+        let two_bad = format!(
+            "QGC WPL 110\n{home}1\t0\t0\t16\t0\t0\t0\t0\t0\t0\t1O0\t1\n\
+             2\t0\t0\t16\t0\t0\t0\n3\t0\t0\t16\t0\t0\t0\t0\t0\t0\t100\t1\n"
+        );
+        let errors = parse_wpl_all(&two_bad).unwrap_err();
         assert_eq!(
-            error.reason,
-            ParseReason::RowIndex {
-                expected: 1,
-                found: 2
-            }
+            errors.iter().map(|e| e.location).collect::<Vec<_>>(),
+            vec![Some(Location::Line(3)), Some(Location::Line(4))]
         );
 
         let jump_home = format!("QGC WPL 110\n{home}1\t0\t0\t177\t0\t1\t0\t0\t0\t0\t0\t1\n");
