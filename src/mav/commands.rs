@@ -23,6 +23,7 @@
 //! | `SET_MESSAGE_INTERVAL` | p1 message id, p2 interval us (-1 off, 0 default) | DENIED for a non-finite interval, UNSUPPORTED for a message the vehicle does not produce |
 //! | `GET_MESSAGE_INTERVAL` | p1 message id | ACCEPTED and `MESSAGE_INTERVAL` from the requester's schedule; DENIED for an id outside 0..65535 |
 //! | `REQUEST_PROTOCOL_VERSION` (deprecated) | | ACCEPTED and `PROTOCOL_VERSION` |
+//! | `CONTROL_HIGH_LATENCY` | p1 1 on / 0 off | ACCEPTED (HIGH_LATENCY2 on the `high-latency` links starts / stops); DENIED for another p1; UNSUPPORTED without such a link |
 //! | anything else, including ids the dialect lacks | | UNSUPPORTED |
 //!
 //! "core" means: the flight core decides; a refusal is `MAV_RESULT_DENIED` and a STATUSTEXT
@@ -70,6 +71,8 @@ pub struct State {
     pub takeoff_altitude_above_home_m: f64,
     /// A sensor set has arrived (some messages have nothing to report before).
     pub have_sensor_data: bool,
+    /// A ground link is marked `high-latency` (MAV_CMD_CONTROL_HIGH_LATENCY has one to act on).
+    pub has_high_latency_link: bool,
 }
 
 /// An effect for the event loop, in order, before the ack.
@@ -85,6 +88,8 @@ pub enum Effect {
     /// Send the requester `MESSAGE_INTERVAL` for this message, from its own schedule
     /// ([`streams::message_interval`]).
     ReportInterval { message_id: u32 },
+    /// Start (`true`) or stop HIGH_LATENCY2 on the high-latency links.
+    SetHighLatency(bool),
     /// Tell the operator (STATUSTEXT to every ground station).
     Notice {
         severity: StatusSeverity,
@@ -350,6 +355,23 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
             ),
             None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
         },
+        // p1 1 on, 0 off (ArduPilot's and PX4's reading); UNSUPPORTED without such a link.
+        MavCmd::MAV_CMD_CONTROL_HIGH_LATENCY => {
+            if !state.has_high_latency_link {
+                return unsupported();
+            }
+            match p[0] {
+                1.0 => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::SetHighLatency(true)],
+                ),
+                0.0 => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::SetHighLatency(false)],
+                ),
+                _ => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+            }
+        }
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
             let (id, us) = (p[0] as u32, p[1]);
             if !us.is_finite() {
@@ -471,6 +493,38 @@ mod tests {
             home_altitude_m: HOME_M,
             takeoff_altitude_above_home_m: 19_000.0,
             have_sensor_data: false,
+            has_high_latency_link: false,
+        }
+    }
+
+    #[test]
+    fn control_high_latency_needs_a_high_latency_link_and_p1_0_or_1() {
+        let c = MavCmd::MAV_CMD_CONTROL_HIGH_LATENCY;
+        assert_eq!(
+            result_of(&decide_long(c, p12(1.0, NAN))),
+            Some(MavResult::MAV_RESULT_UNSUPPORTED)
+        );
+        let s = State {
+            has_high_latency_link: true,
+            ..state()
+        };
+        for (p1, want) in [
+            (1.0, Some(true)),
+            (0.0, Some(false)),
+            (0.5, None),
+            (NAN, None),
+        ] {
+            let d = decide(id(c), p12(p1, NAN), None, &s);
+            match want {
+                Some(on) => assert_eq!(
+                    d,
+                    done(
+                        MavResult::MAV_RESULT_ACCEPTED,
+                        vec![Effect::SetHighLatency(on)]
+                    )
+                ),
+                None => assert_eq!(result_of(&d), Some(MavResult::MAV_RESULT_DENIED), "{p1}"),
+            }
         }
     }
 

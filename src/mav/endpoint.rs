@@ -70,9 +70,16 @@ pub fn gcs_or_default(given: &[String]) -> Vec<String> {
 pub struct LinkOptions {
     /// `signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
     pub signing_setup: bool,
-    /// `high-latency`: a satellite-modem link (see `super::high_latency`).
-    pub high_latency: bool,
+    /// `high-latency[=S]`: a satellite-modem link: only HIGH_LATENCY2, one every S seconds
+    /// (default [`DEFAULT_HIGH_LATENCY_INTERVAL_S`]), see `super::server`.
+    pub high_latency_s: Option<u16>,
 }
+
+/// The HIGH_LATENCY2 interval of a `?high-latency` link without `=S`, s: PX4's and
+/// ArduPilot's rate for the message (0.2 Hz), a few hundred bytes a minute on an Iridium link.
+pub const DEFAULT_HIGH_LATENCY_INTERVAL_S: u16 = 5;
+/// The allowed `high-latency=S` interval, s.
+pub const HIGH_LATENCY_INTERVAL_RANGE_S: std::ops::RangeInclusive<u16> = 1..=3600;
 
 /// A parsed MAVLink endpoint URL.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -201,7 +208,7 @@ pub enum EndpointParseError {
     /// An option after `?` that is unknown, misspelt, or not for this mode.
     #[error(
         "endpoint {url:?}: option {option:?} not understood (any link: signing-setup, \
-         high-latency; udpout also bind=ADDR)"
+         high-latency or high-latency=S with S in 1..=3600; udpout also bind=ADDR)"
     )]
     BadOption {
         /// The URL as given.
@@ -234,7 +241,7 @@ impl FromStr for Endpoint {
         let is_udpout = kind == "udpout";
         let mut bind = None;
         let mut signing_setup = false;
-        let mut high_latency = false;
+        let mut high_latency_s = None;
         for option in options.split('&').filter(|o| !o.is_empty()) {
             let bad = || EndpointParseError::BadOption {
                 url: owned(),
@@ -242,7 +249,17 @@ impl FromStr for Endpoint {
             };
             match option.split_once('=') {
                 None if option == "signing-setup" => signing_setup = true,
-                None if option == "high-latency" => high_latency = true,
+                None if option == "high-latency" => {
+                    high_latency_s = Some(DEFAULT_HIGH_LATENCY_INTERVAL_S);
+                }
+                Some(("high-latency", seconds)) => {
+                    let s = seconds
+                        .parse::<u16>()
+                        .ok()
+                        .filter(|s| HIGH_LATENCY_INTERVAL_RANGE_S.contains(s))
+                        .ok_or_else(bad)?;
+                    high_latency_s = Some(s);
+                }
                 Some(("bind", addr)) if is_udpout => {
                     let addr = addr.trim_start_matches('[').trim_end_matches(']');
                     bind = Some(addr.parse::<IpAddr>().map_err(|_| bad())?);
@@ -252,7 +269,7 @@ impl FromStr for Endpoint {
         }
         let options = LinkOptions {
             signing_setup,
-            high_latency,
+            high_latency_s,
         };
         if kind == "serial" {
             let (device, baud_text) = rest
@@ -354,9 +371,9 @@ impl Endpoint {
         self.options().signing_setup
     }
 
-    /// Whether the operator marked this link `high-latency`.
-    pub fn high_latency(&self) -> bool {
-        self.options().high_latency
+    /// The HIGH_LATENCY2 interval of a link marked `high-latency`, s; `None` for the others.
+    pub fn high_latency_s(&self) -> Option<u16> {
+        self.options().high_latency_s
     }
 
     /// `true` for the links whose clients are tracked one by one (`udpin`, `tcpin`): each gets
@@ -436,8 +453,10 @@ fn write_options(f: &mut fmt::Formatter<'_>, bind: Option<IpAddr>, o: LinkOption
     if o.signing_setup {
         options.push("signing-setup".to_string());
     }
-    if o.high_latency {
-        options.push("high-latency".to_string());
+    match o.high_latency_s {
+        Some(DEFAULT_HIGH_LATENCY_INTERVAL_S) => options.push("high-latency".to_string()),
+        Some(s) => options.push(format!("high-latency={s}")),
+        None => {}
     }
     if !options.is_empty() {
         write!(f, "?{}", options.join("&"))?;
@@ -844,7 +863,7 @@ mod tests {
                 device: "/dev/ttyUSB0".into(),
                 baud: 57600,
                 options: LinkOptions {
-                    high_latency: true,
+                    high_latency_s: Some(DEFAULT_HIGH_LATENCY_INTERVAL_S),
                     ..plain
                 },
             }
@@ -859,6 +878,7 @@ mod tests {
             "tcpout:10.0.0.1:5760?signing-setup",
             "serial:/dev/ttyUSB0:57600",
             "serial:/dev/pts/3:115200?signing-setup&high-latency",
+            "udpout:10.0.0.1:14550?high-latency=60",
         ] {
             assert_eq!(parse(s).unwrap().to_string(), s);
         }
@@ -905,6 +925,10 @@ mod tests {
             parse("tcpin:0.0.0.0:5760?bind=127.0.0.1"),
             Err(EndpointParseError::BadOption { .. })
         ));
+        for bad in ["high-latency=0", "high-latency=3601", "high-latency=x"] {
+            let err = parse(&format!("udpin:0.0.0.0:5?{bad}")).unwrap_err();
+            assert!(err.to_string().contains("1..=3600"), "{err}");
+        }
     }
 
     #[test]

@@ -175,6 +175,10 @@ pub struct Vehicle {
     last_sensor_report: Option<Instant>,
     /// The rate limiter of the refused-frame reports.
     refused_frames: RefusalReports,
+    /// HIGH_LATENCY2 on the `high-latency` links (MAV_CMD_CONTROL_HIGH_LATENCY); on at start.
+    high_latency_on: bool,
+    /// Per link: when its last HIGH_LATENCY2 left (high-latency links only).
+    high_latency_sent: Vec<Option<Instant>>,
 }
 
 impl Vehicle {
@@ -257,6 +261,8 @@ impl Vehicle {
             pending_notices,
             last_sensor_report: None,
             refused_frames: RefusalReports::new(Instant::now(), refusals::REPORT_PERIOD),
+            high_latency_on: true,
+            high_latency_sent: vec![None; links.len()],
             cfg,
             ap,
             params,
@@ -506,10 +512,41 @@ impl Vehicle {
         }
     }
 
+    /// `msg` to every ground link but the high-latency ones (they carry HIGH_LATENCY2 and
+    /// command acks only).
     async fn broadcast(&self, msg: &MavMessage) {
         for (i, l) in self.links.iter().enumerate() {
-            if Some(i) != self.sim_link {
+            if Some(i) != self.sim_link && !self.is_high_latency(i) {
                 let _ = l.broadcast(msg).await;
+            }
+        }
+    }
+
+    /// Whether ground link `link` is marked `high-latency`.
+    fn is_high_latency(&self, link: usize) -> bool {
+        Some(link) != self.sim_link && self.links[link].endpoint().high_latency_s().is_some()
+    }
+
+    /// HIGH_LATENCY2 on each high-latency link whose interval is over (while switched on).
+    async fn send_high_latency(&mut self, now: Instant) {
+        if !self.high_latency_on {
+            return;
+        }
+        for i in 0..self.links.len() {
+            let Some(interval_s) = self.links[i].endpoint().high_latency_s() else {
+                continue;
+            };
+            if Some(i) == self.sim_link {
+                continue;
+            }
+            let due = self.high_latency_sent[i].is_none_or(|t| {
+                now.saturating_duration_since(t).as_secs_f64()
+                    >= f64::from(interval_s) - streams::EARLY_S
+            });
+            if due {
+                self.high_latency_sent[i] = Some(now);
+                let msg = self.view().high_latency2();
+                let _ = self.links[i].broadcast(&msg).await;
             }
         }
     }
@@ -680,6 +717,8 @@ impl Vehicle {
                 self.handle_gcs(link, peer, &header, received.authenticated, m)
                     .await
             }
+            // No mission traffic on a high-latency link.
+            Inbound::MissionItem(_) if self.is_high_latency(link) => {}
             Inbound::MissionItem(raw) => {
                 let (to, request) = mission_protocol::Request::from_raw_item(&raw);
                 self.mission_request(link, peer, &header, to, request).await;
@@ -718,6 +757,14 @@ impl Vehicle {
         authenticated: bool,
         m: MavMessage,
     ) {
+        // A high-latency link carries commands (and their acks) and heartbeats, nothing else:
+        // no parameter, mission or other traffic there (the MAVLink high-latency protocol).
+        if self.is_high_latency(link)
+            && commands::fields(&m).is_none()
+            && !matches!(m, MavMessage::HEARTBEAT(_))
+        {
+            return;
+        }
         if let Some((command, p, frame)) = commands::fields(&m) {
             if !commands::for_us(&m, self.identity) {
                 return; // for another system or component: no effect, no ack
@@ -899,6 +946,7 @@ impl Vehicle {
             home_altitude_m: self.ap.params().home_altitude_m,
             takeoff_altitude_above_home_m: params::takeoff_altitude_above_home_m(&self.params),
             have_sensor_data: self.hil.last_readings.is_some(),
+            has_high_latency_link: (0..self.links.len()).any(|i| self.is_high_latency(i)),
         }
     }
 
@@ -959,6 +1007,20 @@ impl Vehicle {
                 } => self.schedules[link]
                     .for_peer(peer)
                     .set_interval(message_id, interval_s),
+                Effect::SetHighLatency(on) => {
+                    if self.high_latency_on != on {
+                        self.high_latency_on = on;
+                        // Due at once when switched on.
+                        self.high_latency_sent.iter_mut().for_each(|t| *t = None);
+                        let text = if on {
+                            "High-latency link on: HIGH_LATENCY2 sent"
+                        } else {
+                            "High-latency link off: nothing sent on it"
+                        };
+                        tracing::info!("{text}");
+                        self.statustext(StatusSeverity::Info, text).await;
+                    }
+                }
                 Effect::ReportInterval { message_id } => {
                     let msg =
                         streams::message_interval(message_id, self.schedules[link].for_peer(peer));
@@ -977,7 +1039,10 @@ impl Vehicle {
         }
         // Each client at its own rates; a message due for several is built once.
         let mut due: Vec<(usize, SocketAddr, Vec<u32>)> = Vec::new();
-        for link in (0..self.links.len()).filter(|link| Some(*link) != self.sim_link) {
+        let normal: Vec<usize> = (0..self.links.len())
+            .filter(|link| Some(*link) != self.sim_link && !self.is_high_latency(*link))
+            .collect();
+        for link in normal {
             let targets = self.links[link].broadcast_targets();
             for (peer, ids) in self.schedules[link].due(now, &targets) {
                 due.push((link, peer, ids));
@@ -995,6 +1060,7 @@ impl Vehicle {
                 }
             }
         }
+        self.send_high_latency(now).await;
         // MISSION_ITEM_REACHED again once a second of wall time (MAVSDK's progress needs it).
         if let Some((seq, left @ 1..)) = self.reached_repeat
             && self

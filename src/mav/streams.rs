@@ -187,9 +187,10 @@ pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
         SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID if !have_sensor_data => {
             Availability::NotYet
         }
-        HEARTBEAT_DATA::ID | AUTOPILOT_VERSION_DATA::ID | PROTOCOL_VERSION_DATA::ID => {
-            Availability::Now
-        }
+        HEARTBEAT_DATA::ID
+        | AUTOPILOT_VERSION_DATA::ID
+        | PROTOCOL_VERSION_DATA::ID
+        | HIGH_LATENCY2_DATA::ID => Availability::Now,
         id if default_interval_s(id).is_some() => Availability::Now,
         _ => Availability::Never,
     }
@@ -436,6 +437,7 @@ impl Telemetry<'_> {
                 ..Default::default()
             }),
             AUTOPILOT_VERSION_DATA::ID => self.autopilot_version(),
+            HIGH_LATENCY2_DATA::ID => self.high_latency2(),
             PROTOCOL_VERSION_DATA::ID => protocol_version(),
             LOCAL_POSITION_NED_DATA::ID => {
                 // North/east of home from the GNSS fix (there is no horizontal estimate), down
@@ -530,6 +532,101 @@ impl Telemetry<'_> {
             && !ap.in_failsafe()
             && !ap.is_terminated()
             && ap.breach().is_none()
+    }
+
+    /// HIGH_LATENCY2, the one message of a high-latency link (and requestable on any link):
+    /// the vehicle's state in 42 bytes. Units as the message defines them: altitudes m AMSL,
+    /// climb dm/s, groundspeed m/s * 5, eph/epv dm (unknown: 255 here, GNSS accuracies are not
+    /// reported), battery -1 (none). `custom_mode` is the PX4 custom mode shifted down 16 bits
+    /// (main mode in the low byte, sub mode in the high byte: the field is 16 bits wide).
+    /// `failure_flags` say each present sensor that is not healthy in SYS_STATUS (GPS,
+    /// absolute / differential pressure, the blower as ENGINE), a geofence breach, and no
+    /// estimate (ESTIMATOR) with a sensor link.
+    pub fn high_latency2(&self) -> MavMessage {
+        let ap = self.ap;
+        let est = ap.estimate();
+        let home = ap.params().home_altitude_m;
+        let alt = est.map_or(home, |e| e.altitude_m);
+        let x = self.hil.extras();
+        let (lat, lon) = if x.lat_e7 != 0 || x.lon_e7 != 0 {
+            (x.lat_e7, x.lon_e7)
+        } else {
+            (
+                (self.home_lat_deg * 1e7) as i32,
+                (self.home_lon_deg * 1e7) as i32,
+            )
+        };
+        let MavMessage::SYS_STATUS(status) = self.sys_status() else {
+            unreachable!("sys_status builds SYS_STATUS")
+        };
+        let sick = status.onboard_control_sensors_present & !status.onboard_control_sensors_health;
+        let mut failure = HlFailureFlag::empty();
+        for (bit, flag) in [
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS,
+                HlFailureFlag::HL_FAILURE_FLAG_GPS,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+                HlFailureFlag::HL_FAILURE_FLAG_ABSOLUTE_PRESSURE,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE,
+                HlFailureFlag::HL_FAILURE_FLAG_DIFFERENTIAL_PRESSURE,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,
+                HlFailureFlag::HL_FAILURE_FLAG_ENGINE,
+            ),
+        ] {
+            if sick.contains(bit) {
+                failure |= flag;
+            }
+        }
+        if ap.breach().is_some() {
+            failure |= HlFailureFlag::HL_FAILURE_FLAG_GEOFENCE;
+        }
+        if self.hil_enabled && est.is_none() {
+            failure |= HlFailureFlag::HL_FAILURE_FLAG_ESTIMATOR;
+        }
+        let clamp_i16 = |v: f64| v.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+        let groundspeed_mps = f64::from(f32::from(x.vn_cms).hypot(f32::from(x.ve_cms))) / 100.0;
+        let temperature_c = self
+            .hil
+            .last_readings
+            .map_or(0.0, |r| r.ambient_temperature_k - 273.15);
+        MavMessage::HIGH_LATENCY2(HIGH_LATENCY2_DATA {
+            timestamp: self.time_boot_ms(),
+            latitude: lat,
+            longitude: lon,
+            custom_mode: (modes::custom_mode(ap.mode()) >> 16) as u16,
+            altitude: clamp_i16(alt),
+            target_altitude: clamp_i16(ap.target_altitude_m().unwrap_or(alt)),
+            target_distance: 0,
+            wp_num: ap.mission_current(),
+            failure_flags: failure,
+            mavtype: MavType::MAV_TYPE_FREE_BALLOON,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+            heading: 0,
+            target_heading: 0,
+            throttle: (ap.command().blower_cmd_kgs.abs() / ap.params().blower_max_flow_kgs * 100.0)
+                .clamp(0.0, 100.0) as u8,
+            airspeed: 0,
+            airspeed_sp: 0,
+            groundspeed: (groundspeed_mps * 5.0).clamp(0.0, 255.0) as u8,
+            windspeed: (groundspeed_mps * 5.0).clamp(0.0, 255.0) as u8,
+            wind_heading: 0,
+            eph: u8::MAX,
+            epv: u8::MAX,
+            temperature_air: temperature_c.round().clamp(-128.0, 127.0) as i8,
+            climb_rate: (est.map_or(0.0, |e| e.vertical_speed_mps) * 10.0)
+                .round()
+                .clamp(-128.0, 127.0) as i8,
+            battery: -1,
+            custom0: 0,
+            custom1: 0,
+            custom2: 0,
+        })
     }
 
     /// SYS_STATUS: the sensors as they are (see the module docs).
@@ -970,6 +1067,33 @@ mod tests {
         let (ap, hil) = (autopilot(), Hil::default());
         let d = sys_status(&view(&ap, &hil, false, false));
         assert!(!d.onboard_control_sensors_present.contains(bit));
+    }
+
+    #[test]
+    fn high_latency2_says_the_state_and_the_sick_sensors() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        // No data yet with a sensor link: every present sensor failed, no estimate.
+        let MavMessage::HIGH_LATENCY2(h) = view(&ap, &hil, true, false).high_latency2() else {
+            panic!()
+        };
+        assert!(h.failure_flags.contains(
+            HlFailureFlag::HL_FAILURE_FLAG_GPS
+                | HlFailureFlag::HL_FAILURE_FLAG_ABSOLUTE_PRESSURE
+                | HlFailureFlag::HL_FAILURE_FLAG_ESTIMATOR
+        ));
+        fly_one_sample(&mut ap, &mut hil);
+        let MavMessage::HIGH_LATENCY2(h) = view(&ap, &hil, true, true).high_latency2() else {
+            panic!()
+        };
+        assert_eq!(h.failure_flags, HlFailureFlag::empty());
+        assert_eq!(h.mavtype, MavType::MAV_TYPE_FREE_BALLOON);
+        assert_eq!(
+            i32::from(h.altitude),
+            ap.estimate().unwrap().altitude_m.round() as i32
+        );
+        // ALTHOLD is PX4 AUTO (4) / LOITER (3): low byte main, high byte sub.
+        assert_eq!(h.custom_mode, 4 | (3 << 8));
+        assert_eq!(h.battery, -1);
     }
 
     #[test]
