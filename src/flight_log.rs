@@ -1,35 +1,117 @@
-//! The `--flight-log` CSV the autopilot process writes: `time_s` then the flight core's
-//! [`AUTOPILOT_COLUMNS`], one row per second of flight time (the sensor clock, not the wall
-//! clock: in lockstep it is one row per simulated second at any speed), in the record format
-//! of `balloon-record` (the same as the simulator-side time series, so `balloon-sitl` can
-//! join the two after a two-process run).
+//! The onboard flight log: the `--flight-log` CSV the autopilot process writes, `time_s` then
+//! the flight core's [`AUTOPILOT_COLUMNS`], one row per second of flight time (the sensor clock,
+//! not the wall clock: in lockstep it is one row per simulated second at any speed), in the
+//! record format of `balloon-record` (the same as the simulator-side time series, so
+//! `balloon-sitl` can join the two after a two-process run); and the same rows, with the
+//! vehicle's events, as a PX4 ULog file (`--ulog`, [`crate::ulog`]) that log viewers open.
 
+use std::io::BufWriter;
 use std::path::Path;
 
 use balloon_flight::autopilot::Autopilot;
 use balloon_flight::flight_record::{AUTOPILOT_COLUMNS, autopilot_values};
 use balloon_record::{CsvStream, ReportError};
 
+use crate::ulog::ULogWriter;
+
+/// The ULog of a flight log, on its file.
+type ULogFile = ULogWriter<BufWriter<std::fs::File>>;
+
 /// The `--flight-log` CSV: `time_s` then [`AUTOPILOT_COLUMNS`], one row at the first sample
 /// of each new second of flight time (a resent sample of the same instant writes nothing).
 #[derive(Debug)]
 pub struct FlightLog {
-    out: CsvStream,
+    out: Option<CsvStream>,
+    /// The ULog, created at the first sample (its header holds the start time).
+    ulog: Option<ULogState>,
     /// The whole second of the last row, or None before the first.
     last_second: Option<u64>,
     row: Vec<f64>,
 }
 
+/// The ULog side of a flight log: its path until the first sample opens it.
+#[derive(Debug)]
+enum ULogState {
+    Pending {
+        path: std::path::PathBuf,
+        params: Vec<(String, f32)>,
+    },
+    Open(ULogFile),
+}
+
 impl FlightLog {
     /// Creates (truncates) `path` and writes the header.
     pub fn create(path: &Path) -> Result<Self, ReportError> {
+        Self::create_with(Some(path), None, Vec::new())
+    }
+
+    /// A flight log to the CSV `csv` and / or the ULog `ulog` (either may be absent), with the
+    /// parameters at start for the ULog's `P` messages. The CSV is created now; the ULog file
+    /// is created now too (so a bad path is an error at start) and written from the first
+    /// sample on (its header carries the start time).
+    pub fn create_with(
+        csv: Option<&Path>,
+        ulog: Option<&Path>,
+        params: Vec<(String, f32)>,
+    ) -> Result<Self, ReportError> {
         let mut columns = vec![("time", "s")];
         columns.extend_from_slice(AUTOPILOT_COLUMNS);
+        let out = csv.map(|p| CsvStream::create(p, &columns)).transpose()?;
+        let ulog = match ulog {
+            Some(path) => {
+                std::fs::File::create(path).map_err(|source| ReportError::Io {
+                    path: path.to_owned(),
+                    source,
+                })?;
+                Some(ULogState::Pending {
+                    path: path.to_owned(),
+                    params,
+                })
+            }
+            None => None,
+        };
         Ok(Self {
-            out: CsvStream::create(path, &columns)?,
+            out,
+            ulog,
             last_second: None,
             row: Vec::with_capacity(columns.len()),
         })
+    }
+
+    /// The ULog field names: the CSV columns after `time_s`.
+    fn ulog_fields() -> Vec<String> {
+        AUTOPILOT_COLUMNS
+            .iter()
+            .map(|(name, unit)| format!("{name}_{unit}"))
+            .collect()
+    }
+
+    /// The ULog, opened at `time_us` if this is the first sample.
+    fn ulog_at(&mut self, time_us: u64) -> Result<Option<&mut ULogFile>, ReportError> {
+        if let Some(ULogState::Pending { path, params }) = &self.ulog {
+            let path = path.clone();
+            let io = |source| ReportError::Io {
+                path: path.clone(),
+                source,
+            };
+            let file = std::fs::File::create(&path).map_err(io)?;
+            let w = ULogWriter::new(BufWriter::new(file), time_us, &Self::ulog_fields(), params)
+                .map_err(io)?;
+            self.ulog = Some(ULogState::Open(w));
+        }
+        Ok(match &mut self.ulog {
+            Some(ULogState::Open(w)) => Some(w),
+            _ => None,
+        })
+    }
+
+    /// One of the vehicle's events into the ULog (`L`, at its flight time), if there is one.
+    pub fn event(&mut self, severity: u8, time_s: f64, text: &str) -> Result<(), ReportError> {
+        let time_us = (time_s.max(0.0) * 1e6) as u64;
+        if let Some(w) = self.ulog_at(time_us)? {
+            w.log(severity, time_us, text).map_err(ulog_error)?;
+        }
+        Ok(())
     }
 
     /// Records the autopilot after the sample of `time_us` (µs of flight time) if it is the
@@ -49,7 +131,17 @@ impl FlightLog {
         self.row.push(time_us as f64 * 1e-6);
         self.row
             .extend_from_slice(&autopilot_values(ap, dp_measured_pa));
-        self.out.write_row(&self.row)?;
+        if let Some(out) = &mut self.out {
+            out.write_row(&self.row)?;
+        }
+        let row = std::mem::take(&mut self.row);
+        let written = match self.ulog_at(time_us) {
+            Ok(Some(w)) => w.sample(time_us, &row[1..]).map_err(ulog_error),
+            Ok(None) => Ok(()),
+            Err(e) => Err(e),
+        };
+        self.row = row;
+        written?;
         Ok(true)
     }
 
@@ -59,9 +151,22 @@ impl FlightLog {
         self.last_second = None;
     }
 
-    /// Flushes the rows written so far to the file.
+    /// Flushes the rows written so far to the files.
     pub fn flush(&mut self) -> Result<(), ReportError> {
-        self.out.flush()
+        if let Some(out) = &mut self.out {
+            out.flush()?;
+        }
+        if let Some(ULogState::Open(w)) = &mut self.ulog {
+            w.flush().map_err(ulog_error)?;
+        }
+        Ok(())
+    }
+}
+
+fn ulog_error(source: std::io::Error) -> ReportError {
+    ReportError::Io {
+        path: "ULog".into(),
+        source,
     }
 }
 

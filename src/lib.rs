@@ -20,4 +20,5 @@
 pub mod flight_log;
 pub mod mav;
 pub mod storage;
+pub mod ulog;
 pub mod vehicle_file;

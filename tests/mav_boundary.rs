@@ -276,6 +276,8 @@ async fn the_mission_store_holds_the_new_mission_when_the_accepted_ack_arrives()
         home_lat_deg: cfg.launch.latitude_deg,
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: Some(path.clone()),
         signing: None,
     };

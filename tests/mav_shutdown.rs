@@ -28,6 +28,8 @@ async fn vehicle(tlog: Option<PathBuf>) -> (Vehicle, SocketAddr) {
         home_lat_deg: 40.0,
         home_lon_deg: 116.0,
         flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: None,
         signing: None,
     };

@@ -46,6 +46,8 @@ async fn signing_vehicle(key_file: &Path, gcs_url: &str) -> (Vehicle, SocketAddr
         home_lat_deg: cfg.launch.latitude_deg,
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: None,
         signing: Some(SigningFiles {
             key_file: key_file.to_owned(),

@@ -32,6 +32,8 @@ async fn tcp_vehicle() -> (SocketAddr, SocketAddr) {
         home_lat_deg: cfg.launch.latitude_deg,
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: None,
         signing: None,
     };

@@ -70,6 +70,11 @@ struct Cli {
     /// Telemetry log (.tlog) of the first ground-station link.
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// The tlog's clock: `wall` (default: when each frame was sent or received) or `flight`
+    /// (the opening time plus the flight time of the sensor clock: a lockstep run at 1000x
+    /// gives a tlog as long as the flight). See docs/mavlink.md.
+    #[arg(long, value_enum, default_value_t = TlogClockArg::Wall)]
+    tlog_clock: TlogClockArg,
     /// Mission file (.plan or .waypoints) to preload; takes precedence over the store.
     #[arg(long)]
     mission: Option<PathBuf>,
@@ -77,6 +82,10 @@ struct Cli {
     /// flight time (the simulator's clock in lockstep).
     #[arg(long)]
     flight_log: Option<PathBuf>,
+    /// Flight log as PX4 ULog (pyulog, PlotJuggler, Flight Review): the same rows stamped
+    /// with flight time, and the vehicle's events.
+    #[arg(long)]
+    ulog: Option<PathBuf>,
     /// Mission store: the mission and its current item, restored at start and rewritten
     /// atomically whenever an upload, a clear or the current item changes them.
     #[arg(long)]
@@ -110,6 +119,13 @@ enum MissionCommand {
         #[arg(long)]
         params: Option<PathBuf>,
     },
+}
+
+/// `--tlog-clock`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TlogClockArg {
+    Wall,
+    Flight,
 }
 
 fn offset(e: &str, n: u16) -> Result<Endpoint> {
@@ -272,10 +288,12 @@ async fn run(cli: Cli) -> Result<()> {
         sim: Some(sim),
         param_file: cli.params.clone(),
         tlog: cli.tlog.clone(),
+        tlog_flight_time: cli.tlog_clock == TlogClockArg::Flight,
         sim_timeout: Duration::from_secs(2),
         home_lat_deg: vehicle.launch.latitude_deg,
         home_lon_deg: vehicle.launch.longitude_deg,
         flight_log: cli.flight_log.clone(),
+        ulog: cli.ulog.clone(),
         mission_store: cli.mission_store.clone(),
         signing,
     };

@@ -83,7 +83,18 @@ pub struct LinkConfig {
     pub signing: Option<SharedSigning>,
     /// The link id in the signature of the frames this link sends.
     pub signing_link_id: u8,
+    /// Stamp the tlog with this flight clock (µs of flight time, [`FLIGHT_CLOCK_UNSET`]
+    /// before the first sample) added to the wall time the link opened, instead of the wall
+    /// clock (see [`TlogClock`]).
+    pub tlog_flight_clock: Option<TlogClock>,
 }
+
+/// The flight clock a tlog can be stamped with: µs of flight time, shared by the vehicle
+/// loop (which sets it at every adopted sensor sample) and the link (which reads it).
+pub type TlogClock = Arc<std::sync::atomic::AtomicU64>;
+
+/// [`TlogClock`] before the first sensor sample: the tlog stamps the link's opening time.
+pub const FLIGHT_CLOCK_UNSET: u64 = u64::MAX;
 
 impl Default for LinkConfig {
     fn default() -> Self {
@@ -93,6 +104,7 @@ impl Default for LinkConfig {
             tlog: None,
             signing: None,
             signing_link_id: 0,
+            tlog_flight_clock: None,
         }
     }
 }
@@ -301,6 +313,9 @@ pub struct MavLink {
     signing_link_id: u8,
     /// For the operator, from binding (a `udpout` socket on every interface).
     warning: Option<String>,
+    /// The tlog's flight clock, if it is stamped with flight time, and the wall time it
+    /// counts from.
+    tlog_flight_clock: Option<(TlogClock, SystemTime)>,
     state: Mutex<State>,
 }
 
@@ -356,6 +371,7 @@ impl MavLink {
             signing: config.signing,
             signing_link_id: config.signing_link_id,
             warning,
+            tlog_flight_clock: config.tlog_flight_clock.map(|c| (c, SystemTime::now())),
             state: Mutex::new(State {
                 peers: PeerTable::new(config.peer_timeout, MAX_PEERS),
                 pending: VecDeque::new(),
@@ -369,6 +385,18 @@ impl MavLink {
                 notices: Vec::new(),
             }),
         })
+    }
+
+    /// The time a tlog record is stamped with: the wall clock, or (flight clock) the link's
+    /// opening time plus the flight time.
+    fn tlog_time(&self) -> SystemTime {
+        match &self.tlog_flight_clock {
+            None => SystemTime::now(),
+            Some((clock, opened)) => match clock.load(std::sync::atomic::Ordering::Relaxed) {
+                FLIGHT_CLOCK_UNSET => *opened,
+                us => *opened + Duration::from_micros(us),
+            },
+        }
     }
 
     /// Connections of a stream link that came or went since the last call (empty for UDP).
@@ -528,7 +556,7 @@ impl MavLink {
         udp: bool,
     ) {
         let now = Instant::now();
-        let wall = SystemTime::now();
+        let wall = self.tlog_time();
         let mut state = self.lock();
         let state = &mut *state;
         let mut signing = self
@@ -687,7 +715,7 @@ impl MavLink {
             bytes = signing.sign(bytes, self.signing_link_id, signing_now());
         }
         if let Some(tlog) = state.tlog.as_mut() {
-            tlog.write_frame(SystemTime::now(), &bytes)?;
+            tlog.write_frame(self.tlog_time(), &bytes)?;
         }
         Self::maybe_flush_tlog(state, Instant::now());
         Ok(bytes)

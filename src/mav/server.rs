@@ -88,12 +88,16 @@ pub struct ServerConfig {
     pub sim: Option<Endpoint>,
     pub param_file: Option<PathBuf>,
     pub tlog: Option<PathBuf>,
+    /// Stamp the tlog with flight time (the sensor clock) instead of the wall clock.
+    pub tlog_flight_time: bool,
     /// Sensor silence after which the failsafe engages.
     pub sim_timeout: Duration,
     pub home_lat_deg: f64,
     pub home_lon_deg: f64,
     /// The flight log CSV ([`crate::flight_log`]), one row per second of flight time.
     pub flight_log: Option<PathBuf>,
+    /// The same flight log, and the events, as a PX4 ULog file ([`crate::ulog`]).
+    pub ulog: Option<PathBuf>,
     /// Where the mission and its current item are kept across restarts (rewritten
     /// atomically whenever either changes); `None`: not kept.
     pub mission_store: Option<PathBuf>,
@@ -175,6 +179,8 @@ pub struct Vehicle {
     last_sensor_report: Option<Instant>,
     /// The rate limiter of the refused-frame reports.
     refused_frames: RefusalReports,
+    /// The flight clock a `--tlog-clock flight` tlog is stamped with (µs, set per sample).
+    flight_clock: super::link::TlogClock,
     /// HIGH_LATENCY2 on the `high-latency` links (MAV_CMD_CONTROL_HIGH_LATENCY); on at start.
     high_latency_on: bool,
     /// Per link: when its last HIGH_LATENCY2 left (high-latency links only).
@@ -196,11 +202,15 @@ impl Vehicle {
                 super::link::signing_now(),
             )))
         });
+        let flight_clock: super::link::TlogClock = Arc::new(std::sync::atomic::AtomicU64::new(
+            super::link::FLIGHT_CLOCK_UNSET,
+        ));
         let mut links = Vec::new();
         for (i, e) in cfg.gcs.iter().enumerate() {
             let lc = LinkConfig {
                 identity,
                 tlog: if i == 0 { cfg.tlog.clone() } else { None },
+                tlog_flight_clock: (i == 0 && cfg.tlog_flight_time).then(|| flight_clock.clone()),
                 signing: signing.clone(),
                 // The link id in our signatures: the link's index (as ArduPilot uses its
                 // channel number).
@@ -229,9 +239,17 @@ impl Vehicle {
             None => None,
         };
         let ap_mode = ap.mode();
-        let flight_log = match &cfg.flight_log {
-            Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
-            None => None,
+        let flight_log = if cfg.flight_log.is_some() || cfg.ulog.is_some() {
+            let values: Vec<(String, f32)> = (0..params.len())
+                .filter_map(|i| params.get(i))
+                .map(|(def, v)| (def.name.to_string(), v as f32))
+                .collect();
+            Some(
+                FlightLog::create_with(cfg.flight_log.as_deref(), cfg.ulog.as_deref(), values)
+                    .context("creating the flight log")?,
+            )
+        } else {
+            None
         };
         let schedules = links
             .iter()
@@ -262,6 +280,7 @@ impl Vehicle {
             last_sensor_report: None,
             refused_frames: RefusalReports::new(Instant::now(), refusals::REPORT_PERIOD),
             high_latency_on: true,
+            flight_clock,
             high_latency_sent: vec![None; links.len()],
             cfg,
             ap,
@@ -564,8 +583,17 @@ impl Vehicle {
 
     async fn flush_events(&mut self) {
         for e in self.ap.take_events() {
-            // The flight's event log, in flight time (stderr; balloon-sitl keeps it).
+            // The flight's event log, in flight time (stderr; balloon-sitl keeps it; the ULog).
             eprintln!("{EVENT_PREFIX}{:.1} s: {}", e.time_s, e.text);
+            if let Some(log) = &mut self.flight_log
+                && let Err(err) = log.event(
+                    super::statustext::mav_severity(e.severity) as u8,
+                    e.time_s,
+                    &e.text,
+                )
+            {
+                tracing::error!("flight log: {err}");
+            }
             self.statustext(e.severity, &e.text).await;
         }
         for seq in self.ap.take_reached() {
@@ -736,6 +764,13 @@ impl Vehicle {
         self.reply(link, peer, &step.reply).await;
         // Only samples the core adopted are logged: a refused one (a time far in the future,
         // say) must not move the log's clock; a new sensor session restarts it.
+        if matches!(
+            self.ap.last_sample(),
+            Some(Verdict::NewSession { .. } | Verdict::Adopted)
+        ) {
+            self.flight_clock
+                .store(step.time_usec, std::sync::atomic::Ordering::Relaxed);
+        }
         match self.ap.last_sample() {
             Some(Verdict::NewSession { .. }) => {
                 if let Some(log) = &mut self.flight_log {

@@ -36,6 +36,8 @@ pub async fn open_vehicle(
         home_lat_deg: cfg.launch.latitude_deg,
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: None,
         signing: None,
     };

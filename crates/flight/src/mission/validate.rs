@@ -426,8 +426,9 @@ impl std::fmt::Display for NearStart {
     }
 }
 
-/// The items of `plan` whose altitude target lies within `acceptance_m` (MIS_ACCEPT) of where
-/// the vehicle will be when they start, taking the steps in order (jumps not followed: the
+/// The items of `plan` that are done on arrival (takeoff, land, a waypoint without a hold
+/// time) and whose altitude target lies within `acceptance_m` (MIS_ACCEPT) of where the vehicle
+/// will be when they start, taking the steps in order (jumps not followed: the
 /// first pass, which is what a mission flown from item 0 does first). A warning, not an
 /// error: holding an altitude for a while is a mission too.
 pub fn near_start_targets(plan: &Plan, home_m: f64, acceptance_m: f64) -> Vec<NearStart> {
@@ -446,9 +447,13 @@ pub fn near_start_targets(plan: &Plan, home_m: f64, acceptance_m: f64) -> Vec<Ne
             Step::Delay { .. } | Step::ConditionDelay { .. } | Step::Jump { .. } => None,
         };
         let Some(target_m) = target else { continue };
-        // A DO_CHANGE_ALTITUDE continues at once by design; only items that wait to arrive
-        // can complete early.
-        if !matches!(step, Step::ChangeAltitude { .. }) && (target_m - at_m).abs() <= acceptance_m {
+        // Only items that are done on arrival complete early: a DO_CHANGE_ALTITUDE continues
+        // at once by design, a loiter or a waypoint with a hold time still holds.
+        let done_on_arrival = matches!(
+            step,
+            Step::Takeoff { .. } | Step::Land { .. } | Step::Waypoint { hold_s: 0.0, .. }
+        );
+        if done_on_arrival && (target_m - at_m).abs() <= acceptance_m {
             out.push(NearStart {
                 item: i,
                 target_m,
