@@ -10,7 +10,9 @@
 //! - [`storage`]: files that must survive a crash: the one atomic write (temporary file,
 //!   fsync, rename, directory fsync), the mission store and the parameter file.
 //! - [`flight_log`]: the `--flight-log` CSV (the flight core's record columns, one row per
-//!   second of flight time).
+//!   second of flight time), and the same rows in the `--ulog` file.
+//! - [`ulog`]: the PX4 ULog writer (header, definitions, samples, logged strings). Pure over
+//!   a `Write`.
 //! - [`vehicle_file`]: the vehicle sections of a TOML configuration (`--config`), read with
 //!   the schema of `balloon-physics`.
 //!
