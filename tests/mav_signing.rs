@@ -53,6 +53,8 @@ async fn signing_vehicle_with(
         home_lat_deg: cfg.launch.latitude_deg,
         home_lon_deg: cfg.launch.longitude_deg,
         flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
         mission_store: None,
         signing: Some(SigningFiles {
             key_file: key_file.to_owned(),

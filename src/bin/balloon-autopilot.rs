@@ -31,7 +31,7 @@ use balloon_autopilot::{storage, vehicle_file};
 use balloon_cli::{exit_with, usage, usage_of};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::mission::formats::{FileError, FileFormat, read_file};
-use balloon_flight::mission::validate;
+use balloon_flight::mission::{near_start_targets, validate_all};
 use balloon_flight::params::ParamStore;
 use balloon_flight::vehicle::VehicleParams;
 use balloon_physics::vehicle::VehicleDescription;
@@ -48,7 +48,9 @@ struct Cli {
     /// Without a subcommand the autopilot runs.
     #[command(subcommand)]
     command: Option<Command>,
-    /// Ground-station / API endpoint (repeatable): udpout:HOST:PORT or udpin:ADDR:PORT.
+    /// Ground-station / API endpoint (repeatable): udpout:HOST:PORT, udpin:ADDR:PORT,
+    /// tcpin:ADDR:PORT, tcpout:HOST:PORT or serial:DEVICE:BAUD (options after `?`:
+    /// signing-setup, high-latency; udpout also bind=ADDR).
     /// Default: udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540.
     #[arg(long = "gcs")]
     gcs: Vec<String>,
@@ -68,6 +70,11 @@ struct Cli {
     /// Telemetry log (.tlog) of the first ground-station link.
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// The tlog's clock: `wall` (default: when each frame was sent or received) or `flight`
+    /// (the opening time plus the flight time of the sensor clock: a lockstep run at 1000x
+    /// gives a tlog as long as the flight). See docs/mavlink.md.
+    #[arg(long, value_enum, default_value_t = TlogClockArg::Wall)]
+    tlog_clock: TlogClockArg,
     /// Mission file (.plan or .waypoints) to preload; takes precedence over the store.
     #[arg(long)]
     mission: Option<PathBuf>,
@@ -75,6 +82,10 @@ struct Cli {
     /// flight time (the simulator's clock in lockstep).
     #[arg(long)]
     flight_log: Option<PathBuf>,
+    /// Flight log as PX4 ULog (pyulog, PlotJuggler, Flight Review): the same rows stamped
+    /// with flight time, and the vehicle's events.
+    #[arg(long)]
+    ulog: Option<PathBuf>,
     /// Mission store: the mission and its current item, restored at start and rewritten
     /// atomically whenever an upload, a clear or the current item changes them.
     #[arg(long)]
@@ -110,10 +121,19 @@ enum MissionCommand {
     },
 }
 
+/// `--tlog-clock`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TlogClockArg {
+    Wall,
+    Flight,
+}
+
 fn offset(e: &str, n: u16) -> Result<Endpoint> {
     let mut ep: Endpoint = e.parse().map_err(|err| usage(format!("{e}: {err}")))?;
-    let port = ep.port_mut();
-    if *port != 0 {
+    // A serial device has no port: it is the same device whatever the instance.
+    if let Some(port) = ep.port_mut()
+        && *port != 0
+    {
         *port = port
             .checked_add(n)
             .ok_or_else(|| usage(format!("{e}: port + instance > 65535")))?;
@@ -163,6 +183,12 @@ async fn run(cli: Cli) -> Result<()> {
     let mut warnings = Vec::new();
     if let Some(m) = &cli.mission {
         let file = balloon_flight::mission::read_file(m).map_err(|e| usage_of(&e))?;
+        for w in &file.warnings {
+            warnings.push(format!("{}: {w}", m.display()));
+        }
+        // Every invalid item at once, with its place in the file.
+        validate_all(&file.items, &ap.limits())
+            .map_err(|errors| usage(FileError::invalid(m, &file, errors).to_string()))?;
         ap.set_mission(file.items)
             .map_err(|e| usage(format!("{}: {e}", m.display())))?;
         // A `.plan`'s geoFence; a WPL file has none (and then the stored fence, if any, stays).
@@ -262,10 +288,12 @@ async fn run(cli: Cli) -> Result<()> {
         sim: Some(sim),
         param_file: cli.params.clone(),
         tlog: cli.tlog.clone(),
+        tlog_flight_time: cli.tlog_clock == TlogClockArg::Flight,
         sim_timeout: Duration::from_secs(2),
         home_lat_deg: vehicle.launch.latitude_deg,
         home_lon_deg: vehicle.launch.longitude_deg,
         flight_log: cli.flight_log.clone(),
+        ulog: cli.ulog.clone(),
         mission_store: cli.mission_store.clone(),
         signing,
     };
@@ -308,20 +336,13 @@ fn check(
 ) -> Result<()> {
     let (_, _, ap) = autopilot(config, params)?;
     let file = read_file(path).map_err(|e| usage(with_sources(&e)))?;
+    for w in &file.warnings {
+        println!("warning: {w}");
+    }
     let limits = ap.limits();
-    let plan = validate(&file.items, &limits).map_err(|error| {
-        let location = error
-            .item()
-            .and_then(|item| file.sources.get(item).copied());
-        usage(
-            FileError::Invalid {
-                path: path.to_owned(),
-                location,
-                error,
-            }
-            .to_string(),
-        )
-    })?;
+    // Every invalid item, one line each.
+    let plan = validate_all(&file.items, &limits)
+        .map_err(|errors| usage(FileError::invalid(path, &file, errors).to_string()))?;
     let format = match file.format {
         FileFormat::QgcPlan => "QGroundControl .plan",
         FileFormat::QgcWpl => "QGC WPL 110",
@@ -358,6 +379,15 @@ fn check(
     }
     for (seq, (step, source)) in plan.steps().iter().zip(&file.sources).enumerate() {
         println!("{seq:>4}  {:<18} {}", source.to_string(), step.describe());
+    }
+    // Targets the vehicle is already at when the item starts (the same check the vehicle
+    // makes on upload, where it is a STATUSTEXT).
+    for near in near_start_targets(&plan, limits.home_altitude_m, exec.acceptance_m) {
+        let at = file
+            .sources
+            .get(near.item)
+            .map_or(String::new(), |s| format!("{s}: "));
+        println!("warning: {at}{near}");
     }
     if plan.is_empty() {
         println!("(empty: uploading it clears the vehicle's mission)");
