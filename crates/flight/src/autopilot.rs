@@ -2017,7 +2017,7 @@ mod tests {
     }
 
     /// 10 Hz samples at 15 km, holding 15 km, whose flow meter reads `flow(cmd)` of the
-    /// command held; the envelope reads 490 Pa (at its limit, so the protection deflates at
+    /// command held; the envelope reads 500 Pa (at its limit, so the protection deflates at
     /// full flow) from sample 100 on. Returns the commands.
     fn fly_blower(
         ap: &mut Autopilot,
@@ -2028,7 +2028,7 @@ mod tests {
         (from..to)
             .map(|k| {
                 let mut m = readings(f64::from(k) * DT_S, 15_000.0);
-                m.dp_pa = if k >= 100 { 490.0 } else { 100.0 };
+                m.dp_pa = if k >= 100 { 500.0 } else { 100.0 };
                 m.blower_flow_kgs = flow(ap.command().blower_cmd_kgs);
                 ap.on_measurements(&m).blower_cmd_kgs
             })
