@@ -88,7 +88,8 @@ def test_the_profile_flies_through_two_processes_like_in_process(
     assert header(two / "timeseries.csv") == header(one / "timeseries.csv")
     with open(two / "timeseries.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) > 20000
+    # One row a second of flight: as many as the in-process run's (the flight is the same).
+    assert abs(len(rows) - r["sim_time_s"]) <= 25, (len(rows), r["sim_time_s"])
     late = rows[len(rows) // 2]
     assert late["est_altitude_m"] != "" and late["target_altitude_m"] != ""
     assert abs(float(late["est_altitude_m"]) - float(late["altitude_m"])) < 50.0
