@@ -25,7 +25,7 @@ def test_ulog_reads_back_with_flight_time_stamps(balloon_bin, spawn, free_udp_po
     )
     start = time.time()
     sm = spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "max", "--duration", "300", "--out", tmp_path / "truth.csv"],
+        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "200", "--duration", "300", "--out", tmp_path / "truth.csv"],
         name="sim",
     )
     deadline = time.time() + 240
@@ -68,7 +68,9 @@ def test_ulog_reads_back_with_flight_time_stamps(balloon_bin, spawn, free_udp_po
 @pytest.mark.parametrize("clock", ["wall", "flight"])
 def test_tlog_clock_wall_or_flight(balloon_bin, spawn, free_udp_port, tmp_path, clock):
     """`--tlog-clock flight`: a 300 s lockstep flight is 300 s of tlog (pymavlink reads it);
-    the default wall clock gives the few seconds of wall time it took."""
+    the default wall clock gives the few seconds of wall time it took. Paced at 200x: at full
+    speed an idle machine flies 300 s in a fraction of one 100 ms telemetry tick, and the tlog
+    then holds a single instant whatever its clock."""
     from pymavlink import mavutil
 
     gcs, sim = free_udp_port(), free_udp_port()
@@ -81,7 +83,7 @@ def test_tlog_clock_wall_or_flight(balloon_bin, spawn, free_udp_port, tmp_path, 
     sink = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}")  # the ground station it sends to
     start = time.time()
     sm = spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "max", "--duration", "300", "--out", tmp_path / "truth.csv"],
+        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "200", "--duration", "300", "--out", tmp_path / "truth.csv"],
         name="sim",
     )
     deadline = time.time() + 240
