@@ -249,19 +249,16 @@ async fn connect_loop(
             Ok((socket, peer)) => {
                 let _ = socket.set_nodelay(true);
                 last_peer = peer;
-                let (tx, rx) = mpsc::channel(WRITE_QUEUE);
-                lock(&writers).insert(peer, tx);
-                let text = format!("tcpout:{host}:{port}: connected to {peer}");
-                if events.send(StreamEvent::Up { peer, text }).await.is_err() {
+                let up = format!("tcpout:{host}:{port}: connected to {peer}");
+                let lost = |why: String| {
+                    format!(
+                        "tcpout:{host}:{port}: connection lost ({why}); reconnecting every {} s",
+                        RETRY_PERIOD.as_secs()
+                    )
+                };
+                if !serve_connection(socket, peer, up, lost, &events, &writers).await {
                     return;
                 }
-                let why = serve(socket, peer, rx, &events).await;
-                lock(&writers).remove(&peer);
-                let text = format!(
-                    "tcpout:{host}:{port}: connection lost ({why}); reconnecting every {} s",
-                    RETRY_PERIOD.as_secs()
-                );
-                let _ = events.send(StreamEvent::Down { peer, text }).await;
                 down_said = true;
             }
             Err(e) if !down_said => {
@@ -302,19 +299,16 @@ async fn serial_loop(
             .open_native_async();
         match opened {
             Ok(port) => {
-                let (tx, rx) = mpsc::channel(WRITE_QUEUE);
-                lock(&writers).insert(peer, tx);
-                let text = format!("serial {device} open at {baud} baud");
-                if events.send(StreamEvent::Up { peer, text }).await.is_err() {
+                let up = format!("serial {device} open at {baud} baud");
+                let lost = |why: String| {
+                    format!(
+                        "serial {device}: device lost ({why}); reopening every {} s",
+                        RETRY_PERIOD.as_secs()
+                    )
+                };
+                if !serve_connection(port, peer, up, lost, &events, &writers).await {
                     return;
                 }
-                let why = serve(port, peer, rx, &events).await;
-                lock(&writers).remove(&peer);
-                let text = format!(
-                    "serial {device}: device lost ({why}); reopening every {} s",
-                    RETRY_PERIOD.as_secs()
-                );
-                let _ = events.send(StreamEvent::Down { peer, text }).await;
                 down_said = true;
             }
             Err(e) if !down_said => {
@@ -337,6 +331,38 @@ async fn serial_loop(
 }
 
 /// Moves bytes both ways on one connection until it ends; the reason it ended.
+/// One connection of an outgoing link (tcpout, serial) from up to down: its writer
+/// registered while it lasts, `up` said when it opens and `lost(why)` when it ends. Returns
+/// `false` when nobody listens to the events any more (the link is shutting down).
+async fn serve_connection<S: AsyncRead + AsyncWrite + Unpin>(
+    stream: S,
+    peer: SocketAddr,
+    up: String,
+    lost: impl FnOnce(String) -> String,
+    events: &mpsc::Sender<StreamEvent>,
+    writers: &Writers,
+) -> bool {
+    let (tx, rx) = mpsc::channel(WRITE_QUEUE);
+    lock(writers).insert(peer, tx);
+    if events
+        .send(StreamEvent::Up { peer, text: up })
+        .await
+        .is_err()
+    {
+        lock(writers).remove(&peer);
+        return false;
+    }
+    let why = serve(stream, peer, rx, events).await;
+    lock(writers).remove(&peer);
+    let _ = events
+        .send(StreamEvent::Down {
+            peer,
+            text: lost(why),
+        })
+        .await;
+    true
+}
+
 async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
     mut stream: S,
     peer: SocketAddr,
