@@ -267,19 +267,9 @@ async fn the_mission_store_holds_the_new_mission_when_the_accepted_ack_arrives()
     let params = VehicleParams::from_description(&cfg);
     let settings = Settings::default();
     let server = ServerConfig {
-        system_id: 1,
-        gcs: vec!["udpin:127.0.0.1:0".parse().unwrap()],
-        sim: None,
-        param_file: None,
-        tlog: None,
         sim_timeout: Duration::from_secs(30),
-        home_lat_deg: cfg.launch.latitude_deg,
-        home_lon_deg: cfg.launch.longitude_deg,
-        flight_log: None,
-        ulog: None,
-        tlog_flight_time: false,
         mission_store: Some(path.clone()),
-        signing: None,
+        ..common::server_config(&["udpin:127.0.0.1:0"], None)
     };
     let store_params = ParamStore::from_settings(&params, &settings);
     let v = Vehicle::open(server, Autopilot::new(params, settings), store_params)

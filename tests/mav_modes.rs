@@ -11,7 +11,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
-use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
+use balloon_autopilot::mav::server::Vehicle;
 use balloon_autopilot::mav::{Inbound, MavLink};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::params::ParamStore;
@@ -27,23 +27,8 @@ async fn vehicle_with_links(n: usize) -> Vec<SocketAddr> {
     let params = VehicleParams::from_description(&cfg);
     let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
-    let server = ServerConfig {
-        system_id: 1,
-        gcs: (0..n)
-            .map(|_| "udpin:127.0.0.1:0".parse().unwrap())
-            .collect(),
-        sim: None,
-        param_file: None,
-        tlog: None,
-        sim_timeout: Duration::from_secs(2),
-        home_lat_deg: cfg.launch.latitude_deg,
-        home_lon_deg: cfg.launch.longitude_deg,
-        flight_log: None,
-        ulog: None,
-        tlog_flight_time: false,
-        mission_store: None,
-        signing: None,
-    };
+    let gcs = vec!["udpin:127.0.0.1:0"; n];
+    let server = common::server_config(&gcs, None);
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
         .unwrap();

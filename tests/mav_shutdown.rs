@@ -19,19 +19,8 @@ async fn vehicle(tlog: Option<PathBuf>) -> (Vehicle, SocketAddr) {
     let params = VehicleParams::default();
     let settings = Settings::default();
     let cfg = ServerConfig {
-        system_id: 1,
-        gcs: vec!["udpin:127.0.0.1:0".parse().unwrap()],
-        sim: None,
-        param_file: None,
         tlog,
-        sim_timeout: Duration::from_secs(2),
-        home_lat_deg: 40.0,
-        home_lon_deg: 116.0,
-        flight_log: None,
-        ulog: None,
-        tlog_flight_time: false,
-        mission_store: None,
-        signing: None,
+        ..common::server_config(&["udpin:127.0.0.1:0"], None)
     };
     let store = ParamStore::from_settings(&params, &settings);
     let v = Vehicle::open(cfg, Autopilot::new(params, settings), store)

@@ -44,23 +44,12 @@ async fn signing_vehicle_with(
     let store = ParamStore::from_settings(&params, &settings);
     let loaded = key_store::load(key_file).unwrap();
     let server = ServerConfig {
-        system_id: 1,
-        gcs: vec![gcs_url.parse().unwrap()],
-        sim: None,
-        param_file: None,
-        tlog: None,
-        sim_timeout: Duration::from_secs(2),
-        home_lat_deg: cfg.launch.latitude_deg,
-        home_lon_deg: cfg.launch.longitude_deg,
-        flight_log: None,
-        ulog: None,
-        tlog_flight_time: false,
-        mission_store: None,
         signing: Some(SigningFiles {
             key_file: key_file.to_owned(),
             key: loaded.key,
             persisted_timestamp: loaded.timestamp,
         }),
+        ..common::server_config(&[gcs_url], None)
     };
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await

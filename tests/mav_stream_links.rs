@@ -8,7 +8,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
-use balloon_autopilot::mav::server::{ServerConfig, Vehicle};
+use balloon_autopilot::mav::server::Vehicle;
 use balloon_autopilot::mav::{Endpoint, Identity, Inbound, LinkConfig, MavLink, codec};
 use balloon_flight::autopilot::{Autopilot, Settings};
 use balloon_flight::params::ParamStore;
@@ -22,21 +22,7 @@ async fn tcp_vehicle() -> (SocketAddr, SocketAddr) {
     let params = VehicleParams::from_description(&cfg);
     let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
-    let server = ServerConfig {
-        system_id: 1,
-        gcs: vec!["tcpin:127.0.0.1:0".parse().unwrap()],
-        sim: Some("tcpin:127.0.0.1:0".parse().unwrap()),
-        param_file: None,
-        tlog: None,
-        sim_timeout: Duration::from_secs(2),
-        home_lat_deg: cfg.launch.latitude_deg,
-        home_lon_deg: cfg.launch.longitude_deg,
-        flight_log: None,
-        ulog: None,
-        tlog_flight_time: false,
-        mission_store: None,
-        signing: None,
-    };
+    let server = common::server_config(&["tcpin:127.0.0.1:0"], Some("tcpin:127.0.0.1:0"));
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
         .unwrap();

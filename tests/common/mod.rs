@@ -27,19 +27,9 @@ pub async fn open_vehicle(
     let settings = Settings::default();
     let store = ParamStore::from_settings(&params, &settings);
     let server = ServerConfig {
-        system_id: 1,
-        gcs: vec!["udpin:127.0.0.1:0".parse().unwrap()],
-        sim: Some("udpin:127.0.0.1:0".parse().unwrap()),
-        param_file: None,
-        tlog: None,
         sim_timeout,
-        home_lat_deg: cfg.launch.latitude_deg,
-        home_lon_deg: cfg.launch.longitude_deg,
         flight_log,
-        ulog: None,
-        tlog_flight_time: false,
-        mission_store: None,
-        signing: None,
+        ..server_config(&["udpin:127.0.0.1:0"], Some("udpin:127.0.0.1:0"))
     };
     let v = Vehicle::open(server, Autopilot::new(params, settings), store)
         .await
@@ -172,4 +162,26 @@ pub async fn sim_step(sim: &MavLink, time_usec: u64) {
     })
     .await;
     assert_eq!(echoed, time_usec);
+}
+
+/// The vehicle's server configuration for a test: system 1, these ground links and
+/// simulator link, a 2 s sensor timeout, home at the default launch site, no files.
+/// Tests change what they need with struct update syntax.
+pub fn server_config(gcs: &[&str], sim: Option<&str>) -> ServerConfig {
+    let cfg = balloon_physics::vehicle::VehicleDescription::default();
+    ServerConfig {
+        system_id: 1,
+        gcs: gcs.iter().map(|g| g.parse().unwrap()).collect(),
+        sim: sim.map(|s| s.parse().unwrap()),
+        param_file: None,
+        tlog: None,
+        sim_timeout: Duration::from_secs(2),
+        home_lat_deg: cfg.launch.latitude_deg,
+        home_lon_deg: cfg.launch.longitude_deg,
+        flight_log: None,
+        ulog: None,
+        tlog_flight_time: false,
+        mission_store: None,
+        signing: None,
+    }
 }
