@@ -67,6 +67,7 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
         gps_altitude_m: r.gps_altitude_m,
         gps_velocity_ned_mps: r.gps_velocity_ned_mps,
         gnss_fix: r.gnss_fix,
+        imu: None,
     };
     let [roll, pitch, yaw] = out.attitude_rpy_rad;
     let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);

@@ -9,7 +9,7 @@
 use crate::dialect::{HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MavMessage};
 use crate::wire::euler_rpy_rad;
 use crate::{
-    ActuatorCommand, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE, CUT_THRESHOLD,
+    ACCEL_FIELDS, ActuatorCommand, CONTROL_BLOWER, GYRO_FIELDS, MAG_FIELDS, CONTROL_CUT, CONTROL_RELEASE, CUT_THRESHOLD,
     NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE,
     NAME_POD_PHI, NAME_POD_THETA, RELEASE_THRESHOLD,
 };
@@ -129,6 +129,32 @@ impl TruthReading {
     }
 }
 
+/// The IMU groups of one `HIL_SENSOR`, as received: each `Some` only when all three of its
+/// bits are set in `fields_updated` (a group the sender does not flag is not a reading).
+/// Body frame FRD; values as on the wire (f32 widened).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ImuFields {
+    /// `xacc`/`yacc`/`zacc`: specific force, m/s^2.
+    pub accel_frd_mps2: Option<[f64; 3]>,
+    /// `xgyro`/`ygyro`/`zgyro`: body rates, rad/s.
+    pub gyro_frd_rps: Option<[f64; 3]>,
+    /// `xmag`/`ymag`/`zmag`: magnetic field, gauss.
+    pub mag_frd_gauss: Option<[f64; 3]>,
+}
+
+impl ImuFields {
+    /// The flagged IMU groups of `d`.
+    pub fn from_wire(d: &HIL_SENSOR_DATA) -> Self {
+        let bits = d.fields_updated.bits();
+        let group = |mask: u32, v: [f32; 3]| (bits & mask == mask).then(|| v.map(f64::from));
+        Self {
+            accel_frd_mps2: group(ACCEL_FIELDS, [d.xacc, d.yacc, d.zacc]),
+            gyro_frd_rps: group(GYRO_FIELDS, [d.xgyro, d.ygyro, d.zgyro]),
+            mag_frd_gauss: group(MAG_FIELDS, [d.xmag, d.ymag, d.zmag]),
+        }
+    }
+}
+
 /// The latest value of every message of a set that is not `HIL_SENSOR`, `None` until the
 /// first one arrives. Values are kept until a newer one replaces them (never cleared).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -189,6 +215,8 @@ pub struct ReceivedSet {
     pub gnss_fix_age_s: f64,
     /// The latest `HIL_STATE_QUATERNION` (optional: display only).
     pub truth: Option<TruthReading>,
+    /// The IMU groups of this `HIL_SENSOR` (optional: reported, not flown on).
+    pub imu: ImuFields,
 }
 
 /// The vehicle's receiver of sets: feed it every message from the simulator link in
@@ -273,6 +301,7 @@ impl SetAssembler {
                 d.time_usec.saturating_sub(gps.time_usec) as f64 / 1e6
             },
             truth: x.truth,
+            imu: ImuFields::from_wire(d),
         })
     }
 
@@ -600,5 +629,39 @@ mod tests {
         let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
         let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
         assert_eq!(t.attitude_rpy_rad, [roll as f32, pitch as f32, yaw as f32]);
+    }
+
+    #[test]
+    fn imu_groups_round_trip_and_are_absent_when_not_flagged() {
+        let (mut r, truth) = fixture::instant();
+        // Without an IMU: no group, and the sensor fields are 0.
+        let set = sensor_messages(&r, &truth);
+        let got = feed(&mut SetAssembler::new(), &set)[0];
+        assert_eq!(got.imu, ImuFields::default());
+
+        let imu = crate::ImuReading {
+            accel_frd_mps2: [0.12, -0.05, -9.79],
+            gyro_frd_rps: [0.001, -0.002, 0.0],
+            mag_frd_gauss: [0.23, -0.01, 0.39],
+        };
+        r.imu = Some(imu);
+        let set = sensor_messages(&r, &truth);
+        let MavMessage::HIL_SENSOR(h) = &set[8] else {
+            panic!()
+        };
+        assert_eq!(h.fields_updated.bits(), 0x1E00 | crate::IMU_FIELDS);
+        let got = feed(&mut SetAssembler::new(), &set)[0];
+        let wide = |v: [f64; 3]| Some(v.map(|x| f64::from(x as f32)));
+        assert_eq!(got.imu.accel_frd_mps2, wide(imu.accel_frd_mps2));
+        assert_eq!(got.imu.gyro_frd_rps, wide(imu.gyro_frd_rps));
+        assert_eq!(got.imu.mag_frd_gauss, wide(imu.mag_frd_gauss));
+
+        // A group with one of its bits missing is not a reading; the others still are.
+        let mut partial = h.clone();
+        partial.fields_updated =
+            crate::dialect::HilSensorUpdatedFlags::from_bits_truncate(0x1E00 | 0x1FF & !0x2);
+        let f = ImuFields::from_wire(&partial);
+        assert_eq!(f.accel_frd_mps2, None);
+        assert!(f.gyro_frd_rps.is_some() && f.mag_frd_gauss.is_some());
     }
 }

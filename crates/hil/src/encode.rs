@@ -12,7 +12,7 @@ use crate::dialect::{
 };
 use crate::wire::{cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms};
 use crate::{
-    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE,
+    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE, IMU_FIELDS,
     NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE,
     NAME_POD_PHI, NAME_POD_THETA, SENSOR_FIELDS, SYSTEM_ID, SensorSet, TruthState,
 };
@@ -93,23 +93,35 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
         zacc: 0,
     };
 
+    let imu = r.imu.map_or(
+        ([0.0f32; 3], [0.0f32; 3], [0.0f32; 3], 0),
+        |i| {
+            (
+                i.accel_frd_mps2.map(|v| v as f32),
+                i.gyro_frd_rps.map(|v| v as f32),
+                i.mag_frd_gauss.map(|v| v as f32),
+                IMU_FIELDS,
+            )
+        },
+    );
+    let ([xacc, yacc, zacc], [xgyro, ygyro, zgyro], [xmag, ymag, zmag], imu_fields) = imu;
     let sensor = HIL_SENSOR_DATA {
         time_usec: t_us,
-        xacc: 0.0,
-        yacc: 0.0,
-        zacc: 0.0,
-        xgyro: 0.0,
-        ygyro: 0.0,
-        zgyro: 0.0,
-        xmag: 0.0,
-        ymag: 0.0,
-        zmag: 0.0,
+        xacc,
+        yacc,
+        zacc,
+        xgyro,
+        ygyro,
+        zgyro,
+        xmag,
+        ymag,
+        zmag,
         abs_pressure: (r.static_pressure_pa / 100.0) as f32,
         diff_pressure: (r.dp_pa / 100.0) as f32,
         pressure_alt: Atmosphere::standard().altitude_for_pressure_m(r.static_pressure_pa) as f32,
         temperature: (r.ambient_temperature_k - 273.15) as f32,
         // Not `Default`: the generated bitflags default to their first flag (XACC).
-        fields_updated: HilSensorUpdatedFlags::from_bits_truncate(SENSOR_FIELDS),
+        fields_updated: HilSensorUpdatedFlags::from_bits_truncate(SENSOR_FIELDS | imu_fields),
         id: 0,
     };
 

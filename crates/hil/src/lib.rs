@@ -60,8 +60,12 @@
 //!    `temperature` = ambient temperature degC, `pressure_alt` = US Standard Atmosphere
 //!    1976 altitude of the measured static pressure, m; `fields_updated` = ABS_PRESSURE |
 //!    DIFF_PRESSURE | PRESSURE_ALT | TEMPERATURE = 0x200 | 0x400 | 0x800 | 0x1000 = 0x1E00
-//!    ([`SENSOR_FIELDS`]); the accelerometer, gyro and magnetometer fields are 0 and not
-//!    flagged; `id` 0.
+//!    ([`SENSOR_FIELDS`]); `id` 0. With the pod's IMU reporting ([`SensorSet::imu`]) also
+//!    `xacc`/`yacc`/`zacc` = specific force, m/s^2, `xgyro`/`ygyro`/`zgyro` = body rates,
+//!    rad/s, `xmag`/`ymag`/`zmag` = magnetic field, gauss, all in the body frame FRD, and
+//!    `fields_updated` | XACC..ZMAG = 0x1FF ([`IMU_FIELDS`]); without it (an IMU-less or
+//!    failed IMU) those fields are 0 and not flagged. A receiver takes a group (accelerometer
+//!    0x7, gyro 0x38, magnetometer 0x1C0) only when all three of its bits are set.
 //!
 //! Integers are rounded to nearest and clamped to their wire type ([`wire`]); a NaN reads
 //! as 0 in an integer field. Floats go on the wire as f32.
@@ -88,8 +92,9 @@
 //! `HIL_SENSOR` counts once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` with a 3-D fix
 //! have arrived
 //! (at any time before it; the latest value of each is kept); the load cell, the
-//! inclinometer and `HIL_STATE_QUATERNION` are optional (display only). A `HIL_SENSOR`
-//! before that is not answered.
+//! inclinometer, the IMU fields and `HIL_STATE_QUATERNION` are optional (the IMU is
+//! reported to ground stations, not used by the flight core). A `HIL_SENSOR` before that
+//! is not answered.
 //!
 //! ## Known limitations
 //! - Values cross as f32 (about 7 significant digits: 0.006 Pa at sea-level pressure in
@@ -107,7 +112,7 @@ pub mod encode;
 pub mod wire;
 
 pub use decode::{
-    GpsReading, LatestReadings, ReceivedSet, SetAssembler, TruthReading, decode_datagram,
+    GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading, decode_datagram,
     parse_actuators,
 };
 pub use encode::{actuator_message, encode_frame, encode_set, sensor_messages};
@@ -131,6 +136,15 @@ pub const RELEASE_THRESHOLD: f32 = 0.5;
 /// `HIL_SENSOR.fields_updated`: abs_pressure | diff_pressure | pressure_alt | temperature
 /// (the only fields the simulator fills).
 pub const SENSOR_FIELDS: u32 = 0x200 | 0x400 | 0x800 | 0x1000;
+/// `HIL_SENSOR.fields_updated` of the IMU: XACC..ZMAG (bits 0 to 8), set only while the
+/// pod's IMU reports.
+pub const IMU_FIELDS: u32 = 0x1FF;
+/// The accelerometer's bits of `fields_updated` (XACC | YACC | ZACC).
+pub const ACCEL_FIELDS: u32 = 0x7;
+/// The gyro's bits of `fields_updated` (XGYRO | YGYRO | ZGYRO).
+pub const GYRO_FIELDS: u32 = 0x38;
+/// The magnetometer's bits of `fields_updated` (XMAG | YMAG | ZMAG).
+pub const MAG_FIELDS: u32 = 0x1C0;
 /// `HIL_ACTUATOR_CONTROLS.controls` index of the blower command, kg/s.
 pub const CONTROL_BLOWER: usize = 0;
 /// `HIL_ACTUATOR_CONTROLS.controls` index of the launch release (>= [`RELEASE_THRESHOLD`]).
@@ -199,6 +213,20 @@ pub struct SensorSet {
     /// The GNSS receiver has a 3-D fix. Without one, `HIL_GPS` says `fix_type` 1 (NO_FIX)
     /// and the vehicle ignores its position and velocity.
     pub gnss_fix: bool,
+    /// The pod's IMU, `None` when it does not report (no IMU, or a failed one).
+    pub imu: Option<ImuReading>,
+}
+
+/// One sample of the pod's inertial and magnetic sensors, body frame FRD.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuReading {
+    /// Accelerometer: specific force (acceleration minus gravity), m/s^2, FRD; about
+    /// (0, 0, -9.8) at rest.
+    pub accel_frd_mps2: [f64; 3],
+    /// Gyro: body rates (roll, pitch, yaw), rad/s.
+    pub gyro_frd_rps: [f64; 3],
+    /// Magnetometer: the magnetic field, gauss, FRD.
+    pub mag_frd_gauss: [f64; 3],
 }
 
 /// The true state at the instant of a [`SensorSet`], for display (`HIL_STATE_QUATERNION`).
@@ -259,6 +287,7 @@ pub(crate) mod fixture {
                 -1.654_616_777_701_553_7,
             ],
             gnss_fix: true,
+            imu: None,
         };
         let truth = TruthState {
             attitude_quaternion_wxyz: [

@@ -70,6 +70,7 @@ fn sensor_set() -> impl Strategy<Value = SensorSet> {
                 gps_altitude_m: alt,
                 gps_velocity_ned_mps: v,
                 gnss_fix: true,
+                imu: None,
             },
         )
 }
