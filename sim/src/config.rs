@@ -152,6 +152,12 @@ pub struct SensorConfig {
     pub load_cell_noise_n: f64,
     /// Pod inclinometer (the cable angles theta and phi), deg.
     pub pod_angle_noise_deg: f64,
+    /// Pod IMU accelerometer, white noise per axis, m/s^2.
+    pub accel_noise_mps2: f64,
+    /// Pod IMU gyro, white noise per axis, rad/s.
+    pub gyro_noise_rps: f64,
+    /// Pod IMU magnetometer, white noise per axis, gauss.
+    pub mag_noise_gauss: f64,
 }
 
 impl Default for SensorConfig {
@@ -169,6 +175,11 @@ impl Default for SensorConfig {
             flow_noise_kgs: 0.003,
             load_cell_noise_n: 1.0,
             pod_angle_noise_deg: 0.1,
+            // A consumer MEMS IMU at 10 Hz (MPU-9250 class): about 0.02 m/s^2, 0.001 rad/s
+            // and 0.003 gauss per sample.
+            accel_noise_mps2: 0.02,
+            gyro_noise_rps: 0.001,
+            mag_noise_gauss: 0.003,
         }
     }
 }
@@ -332,6 +343,9 @@ impl Config {
             ("sensors.flow_noise_kgs", s.flow_noise_kgs, 10.0),
             ("sensors.load_cell_noise_n", s.load_cell_noise_n, 1.0e3),
             ("sensors.pod_angle_noise_deg", s.pod_angle_noise_deg, 90.0),
+            ("sensors.accel_noise_mps2", s.accel_noise_mps2, 10.0),
+            ("sensors.gyro_noise_rps", s.gyro_noise_rps, 1.0),
+            ("sensors.mag_noise_gauss", s.mag_noise_gauss, 0.5),
         ] {
             check(name, v, 0.0, hi)?;
         }

@@ -10,6 +10,7 @@
 //! | `blower-stuck` | the blower runs at `flow_kgs` (positive inflates) whatever it is commanded | `flow_kgs`, required |
 //! | `blower-off` | the blower delivers nothing (stuck off) | none |
 //! | `blower-reversed` | the blower runs against its command | none |
+//! | `imu-loss` | the pod's IMU (accelerometer, gyro, magnetometer) sends nothing: `HIL_SENSOR` carries no IMU fields | none |
 //!
 //! A fault is active from `start_s` (inclusive) to `end_s` (exclusive; absent: to the end of
 //! the run), in sim time. Blower faults act on what the blower is made to do (the model's
@@ -33,14 +34,16 @@ pub enum FaultKind {
     BlowerStuck,
     BlowerOff,
     BlowerReversed,
+    ImuLoss,
 }
 
 impl FaultKind {
-    pub const ALL: [Self; 4] = [
+    pub const ALL: [Self; 5] = [
         Self::GnssLoss,
         Self::BlowerStuck,
         Self::BlowerOff,
         Self::BlowerReversed,
+        Self::ImuLoss,
     ];
 
     pub fn name(self) -> &'static str {
@@ -49,6 +52,7 @@ impl FaultKind {
             Self::BlowerStuck => "blower-stuck",
             Self::BlowerOff => "blower-off",
             Self::BlowerReversed => "blower-reversed",
+            Self::ImuLoss => "imu-loss",
         }
     }
 
@@ -187,6 +191,13 @@ pub fn gnss_lost(faults: &[Fault], t_s: f64) -> bool {
         .any(|f| f.kind == FaultKind::GnssLoss && f.active(t_s))
 }
 
+/// The pod's IMU sends nothing at `t_s`.
+pub fn imu_lost(faults: &[Fault], t_s: f64) -> bool {
+    faults
+        .iter()
+        .any(|f| f.kind == FaultKind::ImuLoss && f.active(t_s))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -254,5 +265,8 @@ mod tests {
         assert!(!gnss_lost(&faults, 99.9));
         assert!(gnss_lost(&faults, 100.0));
         assert!(!gnss_lost(&faults, 200.0));
+        let imu = [Fault::parse("imu-loss@0..50").unwrap()];
+        assert!(imu_lost(&imu, 0.0) && imu_lost(&imu, 49.9));
+        assert!(!imu_lost(&imu, 50.0) && !imu_lost(&faults, 0.0));
     }
 }

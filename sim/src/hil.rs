@@ -22,7 +22,7 @@
 //! With a speed factor X (1 = real time), sim time never runs ahead of X times the wall
 //! time since the first set; without one the link runs as fast as the autopilot answers.
 //!
-//! GPS, pressures, temperatures, flow, load cell and inclinometer in a set come from
+//! GPS, pressures, temperatures, flow, load cell, inclinometer and IMU in a set come from
 //! [`SensorModel::measure`] (noise and bias as configured), never the truth; only
 //! `HIL_STATE_QUATERNION` carries the truth ([`contract_set`]).
 //!
@@ -67,7 +67,11 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
         gps_altitude_m: r.gps_altitude_m,
         gps_velocity_ned_mps: r.gps_velocity_ned_mps,
         gnss_fix: r.gnss_fix,
-        imu: None,
+        imu: r.imu.map(|i| balloon_hil::ImuReading {
+            accel_frd_mps2: i.accel_frd_mps2,
+            gyro_frd_rps: i.gyro_frd_rps,
+            mag_frd_gauss: i.mag_frd_gauss,
+        }),
     };
     let [roll, pitch, yaw] = out.attitude_rpy_rad;
     let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
@@ -414,6 +418,12 @@ mod tests {
             (r.latitude_deg, r.longitude_deg, r.gps_altitude_m)
         );
         assert_eq!(s.gps_velocity_ned_mps, r.gps_velocity_ned_mps);
+        let imu = r.imu.expect("the pod's IMU reports");
+        let sent = s.imu.expect("and the set carries it");
+        assert_eq!(
+            (sent.accel_frd_mps2, sent.gyro_frd_rps, sent.mag_frd_gauss),
+            (imu.accel_frd_mps2, imu.gyro_frd_rps, imu.mag_frd_gauss)
+        );
         assert!(r.blower_flow_kgs > 0.15, "{}", r.blower_flow_kgs);
         // A load cell reads roughly the pod's weight (30 kg) with noise, not the truth.
         assert!(

@@ -210,6 +210,9 @@ pub struct Outputs {
     pub pod_body_m: [f64; 3],
     /// Pod position in the world frame, m.
     pub pod_ned_m: [f64; 3],
+    /// Specific force on the pod (cable pull plus drag, per pod mass), body axes FRD,
+    /// m/s^2: what an accelerometer in the pod reads (about (0, 0, -g) hanging still).
+    pub pod_specific_force_frd_mps2: [f64; 3],
 }
 
 /// Rates and algebraic quantities from one evaluation of the equations.
@@ -228,6 +231,7 @@ struct Evaluation {
     drag_up_n: f64,
     tension_n: f64,
     pod_body: Vector3<f64>,
+    pod_specific_force_body: Vector3<f64>,
 }
 
 /// The thermodynamic part of one evaluation ([`Model::thermodynamics`]): the state of the
@@ -319,6 +323,9 @@ struct Motion {
     tension_n: f64,
     /// Pod position relative to the centre of volume, body axes, m.
     pod_body_m: Vector3<f64>,
+    /// Specific force on the pod (non-gravitational force per pod mass: cable pull plus
+    /// aerodynamic drag), body axes FRD, m/s^2: what an accelerometer in the pod reads.
+    pod_specific_force_body_mps2: Vector3<f64>,
 }
 
 impl Motion {
@@ -448,6 +455,7 @@ impl Model {
             drag_up_n: motion.drag_up_n,
             tension_n: motion.tension_n,
             pod_body: motion.pod_body_m,
+            pod_specific_force_body: motion.pod_specific_force_body_mps2,
         }
     }
 
@@ -754,6 +762,14 @@ impl Model {
             pod_accel = Vector2::new(z[0], z[1]);
             quat_dot = Vector4::zeros();
         }
+        // The pod's non-gravitational forces per its mass, body axes: the cable pulls it
+        // towards the suspension point (-T e), the air drags it (held or landed: no drag,
+        // the cable carries the weight).
+        let pod_specific_force = if moving {
+            (rot_t * f_drag_p - tension * e_body) / m_pod
+        } else {
+            -tension * e_body / m_pod
+        };
         let (position_rate, pod_angle_rate) = if moving {
             (vel, Vector2::new(thd, phd))
         } else {
@@ -773,6 +789,7 @@ impl Model {
             drag_up_n: -(f_drag_b.z + f_drag_p.z),
             tension_n: tension,
             pod_body_m: p_body,
+            pod_specific_force_body_mps2: pod_specific_force,
         }
     }
 
@@ -886,6 +903,7 @@ impl Model {
             pod_phi_rad: state.x[ix::POD_ANG + 1],
             pod_body_m: ev.pod_body.into(),
             pod_ned_m: pod_ned.into(),
+            pod_specific_force_frd_mps2: ev.pod_specific_force_body.into(),
         }
     }
 

@@ -1,9 +1,28 @@
 //! What the hardware measures: ambient static pressure, envelope pressure difference, gas
-//! and ambient temperatures, GNSS position and velocity, attitude, and the blower's
-//! flow meter; each with seeded white noise and, where a sensor drifts, a bias.
+//! and ambient temperatures, GNSS position and velocity, attitude, the blower's
+//! flow meter and the pod's IMU; each with seeded white noise and, where a sensor drifts, a
+//! bias.
 //!
 //! The autopilot's estimator sees only these readings, never the model's truth state.
+//!
+//! # The pod's IMU
+//! An accelerometer, a gyro and a magnetometer in the pod, axes aligned with the balloon's
+//! body frame FRD (the model's pod is a point mass on its cable: it has no attitude of its
+//! own, so the pod's axes are taken as the balloon's):
+//! - accelerometer: the pod's specific force (cable pull plus drag per pod mass,
+//!   [`Outputs::pod_specific_force_frd_mps2`]), about (0, 0, -g) hanging still;
+//! - gyro: the balloon's body rates;
+//! - magnetometer: the Earth's field as a centred axial dipole ([`dipole_field_ned_gauss`]:
+//!   no declination, no crustal or external fields, scaled by (R / (R + h))^3 with
+//!   altitude), rotated into the body frame.
+//!
+//! Each with white noise per axis (`sensors.accel_noise_mps2`, `gyro_noise_rps`,
+//! `mag_noise_gauss`), drawn from its own seeded stream so that adding the IMU left the
+//! other readings' noise (and every seeded flight) unchanged. A staged `imu-loss` fault
+//! ([`crate::faults`]) makes it send nothing (its noise is still drawn, so that the
+//! readings after the fault are those of a run without it).
 
+use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -36,6 +55,33 @@ pub fn lat_lon_deg(
     (lat, lon)
 }
 
+/// Equatorial surface field of the centred axial dipole, gauss: the first Gauss coefficient
+/// g(1,0) of IGRF-13 (epoch 2020: -29 405 nT), rounded.
+pub const DIPOLE_EQUATORIAL_FIELD_GAUSS: f64 = 0.294;
+
+/// The Earth's magnetic field at `latitude_deg`, `altitude_m` AMSL, gauss NED, as a centred
+/// axial dipole: north `B0 cos(lat)`, east 0, down `2 B0 sin(lat)`, times `(R / (R + h))^3`
+/// (about 0.23 north and 0.38 down at 40 deg N, at sea level; the real field there differs
+/// by some 0.05 gauss and some degrees of declination: good enough for a magnetometer that
+/// must read a plausible Earth field, not for navigation).
+pub fn dipole_field_ned_gauss(latitude_deg: f64, altitude_m: f64) -> [f64; 3] {
+    let lat = latitude_deg.to_radians();
+    let scale = (EARTH_MEAN_RADIUS_M / (EARTH_MEAN_RADIUS_M + altitude_m.max(0.0))).powi(3);
+    let b0 = DIPOLE_EQUATORIAL_FIELD_GAUSS * scale;
+    [b0 * lat.cos(), 0.0, 2.0 * b0 * lat.sin()]
+}
+
+/// One sample of the pod's IMU, body frame FRD (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ImuSample {
+    /// Specific force, m/s^2.
+    pub accel_frd_mps2: [f64; 3],
+    /// Body rates, rad/s.
+    pub gyro_frd_rps: [f64; 3],
+    /// Magnetic field, gauss.
+    pub mag_frd_gauss: [f64; 3],
+}
+
 /// One set of sensor readings, in SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SensorReadings {
@@ -63,6 +109,8 @@ pub struct SensorReadings {
     /// Pod inclinometer: the cable angles theta and phi (see the model), rad.
     pub pod_theta_rad: f64,
     pub pod_phi_rad: f64,
+    /// The pod's IMU; `None` while it sends nothing (a staged `imu-loss`).
+    pub imu: Option<ImuSample>,
 }
 
 /// Turns truth outputs into readings.
@@ -75,6 +123,8 @@ pub struct SensorModel {
     /// The pod sensors' own stream, so that adding them left the other readings' noise
     /// sequence (and every seeded flight) unchanged.
     pod_rng: ChaCha8Rng,
+    /// The IMU's own stream, for the same reason.
+    imu_rng: ChaCha8Rng,
     /// Staged GNSS losses ([`crate::faults`]).
     faults: Vec<Fault>,
     /// The last fix: latitude, longitude, GNSS altitude, GNSS velocity NED.
@@ -100,6 +150,7 @@ impl SensorModel {
             origin_lon_deg: launch.longitude_deg,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             pod_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15),
+            imu_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xD1B5_4A32_D192_ED03),
             faults: Vec::new(),
             last_fix: None,
         }
@@ -119,6 +170,27 @@ impl SensorModel {
 
     fn pod_noise(&mut self, sigma: f64) -> f64 {
         gauss(self.cfg.enabled, &mut self.pod_rng, sigma)
+    }
+
+    fn imu_noise(&mut self, sigma: f64) -> [f64; 3] {
+        [(); 3].map(|_| gauss(self.cfg.enabled, &mut self.imu_rng, sigma))
+    }
+
+    /// The IMU's sample of `out` (noise drawn whether or not it is sent).
+    fn imu(&mut self, out: &Outputs, latitude_deg: f64) -> Option<ImuSample> {
+        let c = &self.cfg;
+        let (sa, sg, sm) = (c.accel_noise_mps2, c.gyro_noise_rps, c.mag_noise_gauss);
+        let [roll, pitch, yaw] = out.attitude_rpy_rad;
+        let body_to_ned = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let field_ned = Vector3::from(dipole_field_ned_gauss(latitude_deg, out.altitude_m));
+        let field_body: [f64; 3] = body_to_ned.inverse_transform_vector(&field_ned).into();
+        let add = |a: [f64; 3], n: [f64; 3]| [a[0] + n[0], a[1] + n[1], a[2] + n[2]];
+        let sample = ImuSample {
+            accel_frd_mps2: add(out.pod_specific_force_frd_mps2, self.imu_noise(sa)),
+            gyro_frd_rps: add(out.body_rates_rps, self.imu_noise(sg)),
+            mag_frd_gauss: add(field_body, self.imu_noise(sm)),
+        };
+        (!faults::imu_lost(&self.faults, out.time_s)).then_some(sample)
     }
 
     fn bias(&self, b: f64) -> f64 {
@@ -155,7 +227,9 @@ impl SensorModel {
             pod_theta_rad: out.pod_theta_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
             pod_phi_rad: out.pod_phi_rad + self.pod_noise(c.pod_angle_noise_deg).to_radians(),
             gnss_fix: true,
+            imu: None,
         };
+        r.imu = self.imu(out, lat);
         // A GNSS loss changes no noise draw: the receiver's readings are made and replaced
         // by the held fix.
         match self.last_fix {
@@ -219,6 +293,66 @@ mod tests {
         assert_eq!(r.static_pressure_pa, out.ambient.pressure_pa);
         assert_eq!(r.gps_altitude_m, out.altitude_m);
         assert_eq!(r.latitude_deg, cfg.launch.latitude_deg);
+    }
+
+    #[test]
+    fn the_imu_reads_gravity_hanging_still_and_a_dipole_field() {
+        let mut cfg = Config::default();
+        cfg.sensors.enabled = false;
+        let out = Simulator::new(&cfg).outputs();
+        let imu = SensorModel::new(&cfg.sensors, &cfg.launch)
+            .measure(&out)
+            .imu
+            .expect("an IMU");
+        let g = out.ambient.gravity_mps2;
+        let [ax, ay, az] = imu.accel_frd_mps2;
+        assert!(ax.abs() < 1e-9 && ay.abs() < 1e-9, "{ax} {ay}");
+        assert!(
+            (az + g).abs() < 1e-9,
+            "held: the cable carries the weight: {az}"
+        );
+        assert_eq!(imu.gyro_frd_rps, out.body_rates_rps);
+        // Level, north: the NED field itself; 40 deg N: inclination atan(2 tan(lat)) = 59 deg.
+        let [bn, be, bd] = imu.mag_frd_gauss;
+        assert!(be.abs() < 1e-9, "{be}");
+        let inclination = bd.atan2(bn).to_degrees();
+        assert!((inclination - 59.2).abs() < 0.2, "{inclination}");
+        let total = (bn * bn + bd * bd).sqrt();
+        assert!((0.40..0.50).contains(&total), "{total}");
+        // Above the atmosphere it weakens with the cube of the distance.
+        let [n0, _, _] = dipole_field_ned_gauss(40.0, 0.0);
+        let [n30, _, _] = dipole_field_ned_gauss(40.0, 30_000.0);
+        let r = EARTH_MEAN_RADIUS_M;
+        assert!((n30 / n0 - (r / (r + 30_000.0)).powi(3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_imu_stream_leaves_the_other_readings_unchanged_and_imu_loss_silences_it() {
+        let cfg = Config::default();
+        let out = Simulator::new(&cfg).outputs();
+        let mut quiet = cfg.sensors.clone();
+        (
+            quiet.accel_noise_mps2,
+            quiet.gyro_noise_rps,
+            quiet.mag_noise_gauss,
+        ) = (0.0, 0.0, 0.0);
+        let mut a = SensorModel::new(&cfg.sensors, &cfg.launch);
+        let mut b = SensorModel::new(&quiet, &cfg.launch);
+        for _ in 0..3 {
+            let (ra, rb) = (a.measure(&out), b.measure(&out));
+            assert_eq!(
+                SensorReadings { imu: None, ..ra },
+                SensorReadings { imu: None, ..rb }
+            );
+            assert_ne!(ra.imu, rb.imu, "the IMU has noise of its own");
+        }
+        let mut lost = cfg.clone();
+        lost.faults = vec![crate::faults::Fault::parse("imu-loss@0..10").unwrap()];
+        let mut m = SensorModel::for_config(&lost);
+        assert_eq!(m.measure(&out).imu, None);
+        let mut later = out;
+        later.time_s = 10.0;
+        assert!(m.measure(&later).imu.is_some(), "back after the fault");
     }
 
     #[test]

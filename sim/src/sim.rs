@@ -248,6 +248,9 @@ impl Simulator {
         o.pod_phi_rad = 0.0;
         o.pod_body_m = [0.0; 3];
         o.pod_ned_m = p.position_ned_m.into();
+        // Level under its parachute (attitude 0: body = NED): acceleration minus gravity.
+        let g = amb.gravity_mps2;
+        o.pod_specific_force_frd_mps2 = [acc.x, acc.y, acc.z - g];
         o
     }
 }

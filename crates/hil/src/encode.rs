@@ -93,17 +93,16 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
         zacc: 0,
     };
 
-    let imu = r.imu.map_or(
-        ([0.0f32; 3], [0.0f32; 3], [0.0f32; 3], 0),
-        |i| {
+    let imu = r
+        .imu
+        .map_or(([0.0f32; 3], [0.0f32; 3], [0.0f32; 3], 0), |i| {
             (
                 i.accel_frd_mps2.map(|v| v as f32),
                 i.gyro_frd_rps.map(|v| v as f32),
                 i.mag_frd_gauss.map(|v| v as f32),
                 IMU_FIELDS,
             )
-        },
-    );
+        });
     let ([xacc, yacc, zacc], [xgyro, ygyro, zgyro], [xmag, ymag, zmag], imu_fields) = imu;
     let sensor = HIL_SENSOR_DATA {
         time_usec: t_us,

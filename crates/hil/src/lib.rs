@@ -112,8 +112,8 @@ pub mod encode;
 pub mod wire;
 
 pub use decode::{
-    GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading, decode_datagram,
-    parse_actuators,
+    GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading,
+    decode_datagram, parse_actuators,
 };
 pub use encode::{actuator_message, encode_frame, encode_set, sensor_messages};
 pub use wire::{euler_rpy_rad, time_usec};

@@ -64,7 +64,7 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         sample_hz: f64,
         /// Stage a hardware fault, `KIND@START_S[..END_S][:FLOW_KGS]` (repeatable; kinds
-        /// gnss-loss, blower-stuck, blower-off, blower-reversed; added to the config's
+        /// gnss-loss, blower-stuck, blower-off, blower-reversed, imu-loss; added to the config's
         /// `[[faults]]`).
         #[arg(long = "fault")]
         faults: Vec<String>,
@@ -94,7 +94,7 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Stage a hardware fault, `KIND@START_S[..END_S][:FLOW_KGS]` (repeatable; kinds
-        /// gnss-loss, blower-stuck, blower-off, blower-reversed; added to the config's
+        /// gnss-loss, blower-stuck, blower-off, blower-reversed, imu-loss; added to the config's
         /// `[[faults]]`).
         #[arg(long = "fault")]
         faults: Vec<String>,

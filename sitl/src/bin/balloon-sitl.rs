@@ -92,7 +92,7 @@ struct Cli {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Stage a hardware fault in the simulator, `KIND@START_S[..END_S][:FLOW_KGS]`
-    /// (repeatable; gnss-loss, blower-stuck, blower-off, blower-reversed): for testing the
+    /// (repeatable; gnss-loss, blower-stuck, blower-off, blower-reversed, imu-loss): for testing the
     /// failsafes, in-process and two-process alike.
     #[arg(long = "fault")]
     faults: Vec<String>,
