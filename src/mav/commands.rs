@@ -71,6 +71,8 @@ pub struct State {
     pub takeoff_altitude_above_home_m: f64,
     /// A sensor set has arrived (some messages have nothing to report before).
     pub have_sensor_data: bool,
+    /// An IMU sample has arrived (SCALED_IMU has nothing to report before).
+    pub have_imu_data: bool,
     /// A ground link is marked `high-latency` (MAV_CMD_CONTROL_HIGH_LATENCY has one to act on).
     pub has_high_latency_link: bool,
 }
@@ -311,7 +313,7 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
             let id = p[0] as u32;
-            match streams::availability(id, state.have_sensor_data) {
+            match streams::availability(id, state.have_sensor_data, state.have_imu_data) {
                 Availability::Now => done(
                     MavResult::MAV_RESULT_ACCEPTED,
                     vec![Effect::Reply(Requested::Message(id))],
@@ -493,6 +495,7 @@ mod tests {
             home_altitude_m: HOME_M,
             takeoff_altitude_above_home_m: 19_000.0,
             have_sensor_data: false,
+            have_imu_data: false,
             has_high_latency_link: false,
         }
     }

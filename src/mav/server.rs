@@ -515,6 +515,7 @@ impl Vehicle {
             home_lon_deg: self.cfg.home_lon_deg,
             hil_enabled: self.sim_link.is_some(),
             sensors_fresh: self.hil.fresh(self.cfg.sim_timeout, Instant::now()),
+            imu: self.hil.imu_status(self.cfg.sim_timeout, Instant::now()),
         }
     }
 
@@ -981,6 +982,7 @@ impl Vehicle {
             home_altitude_m: self.ap.params().home_altitude_m,
             takeoff_altitude_above_home_m: params::takeoff_altitude_above_home_m(&self.params),
             have_sensor_data: self.hil.last_readings.is_some(),
+            have_imu_data: self.hil.imu.iter().any(Option::is_some),
             has_high_latency_link: (0..self.links.len()).any(|i| self.is_high_latency(i)),
         }
     }

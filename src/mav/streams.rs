@@ -18,7 +18,11 @@
 //!   no battery (`voltage_battery` 65535, current and remaining -1). PREARM_CHECK is present with
 //!   a sensor link and healthy while the vehicle can really be released
 //!   ([`Telemetry::ready_to_release`]; MAVSDK's `is_armable`). The geofence health bit is "not
-//!   breached", set with or without a fence, as ArduPilot sends it.
+//!   breached", set with or without a fence, as ArduPilot sends it. The pod's IMU: 3D_ACCEL,
+//!   3D_GYRO and 3D_MAG present and enabled once that sensor has reported over the simulator
+//!   link, healthy while its latest sample is fresh and plausible ([`super::hil::ImuStatus`];
+//!   MAVSDK's accelerometer / gyrometer / magnetometer "calibration ok" are these bits).
+//! - `SCALED_IMU`: the latest IMU samples in mG, mrad/s, mgauss (none before the first).
 //! - `LOCAL_POSITION_NED`: north/east of home from the GNSS fix, down from the estimate.
 //! - On request: `PROTOCOL_VERSION` ([`protocol_version`]), `MESSAGE_INTERVAL` of one client's
 //!   schedule ([`message_interval`]); `TIMESYNC` answers ([`timesync_reply`]).
@@ -47,7 +51,7 @@ use mavlink::MessageData;
 
 use super::codec::Identity;
 use super::dialect::*;
-use super::hil::Hil;
+use super::hil::{Hil, ImuStatus};
 use super::mission_protocol;
 use super::modes;
 use balloon_flight::autopilot::{Autopilot, MissionState as CoreMissionState};
@@ -70,6 +74,7 @@ pub const STREAMS: &[Stream] = &[
     stream(VFR_HUD_DATA::ID, 2.0),
     stream(ATTITUDE_DATA::ID, 2.0),
     stream(SCALED_PRESSURE_DATA::ID, 2.0),
+    stream(SCALED_IMU_DATA::ID, 2.0),
     stream(EXTENDED_SYS_STATE_DATA::ID, 1.0),
     stream(MISSION_CURRENT_DATA::ID, 1.0),
     stream(NAMED_VALUE_FLOAT_DATA::ID, 1.0),
@@ -91,6 +96,9 @@ const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
 /// 100 ms with some jitter, and without the allowance a 2 Hz stream that comes due just
 /// after a tick would wait for the next one and slip towards 1.7 Hz.
 pub const EARLY_S: f64 = 0.05;
+
+/// Standard gravity, m/s^2: SCALED_IMU's milli-g.
+const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
 
 /// `HEARTBEAT.mavlink_version`: the dialect's minor MAVLink version (the field's fixed value).
 const HEARTBEAT_MAVLINK_VERSION: u8 = MINOR_MAVLINK_VERSION;
@@ -180,10 +188,12 @@ pub enum Availability {
     Never,
 }
 
-/// Whether message `message_id` is available, given whether sensor data has arrived.
+/// Whether message `message_id` is available, given whether sensor data and IMU data have
+/// arrived.
 #[allow(deprecated)] // PROTOCOL_VERSION, see `protocol_version`
-pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
+pub fn availability(message_id: u32, have_sensor_data: bool, have_imu_data: bool) -> Availability {
     match message_id {
+        SCALED_IMU_DATA::ID if !have_imu_data => Availability::NotYet,
         SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID if !have_sensor_data => {
             Availability::NotYet
         }
@@ -199,7 +209,7 @@ pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
 /// Whether the vehicle builds message `message_id` at all (on request or by interval), with
 /// or without something to report yet.
 pub fn produces(message_id: u32) -> bool {
-    availability(message_id, true) != Availability::Never
+    availability(message_id, true, true) != Availability::Never
 }
 
 /// One link's message intervals and when each message was last sent.
@@ -312,6 +322,8 @@ pub struct Telemetry<'a> {
     pub hil_enabled: bool,
     /// The simulator link delivered a sensor set recently (within the failsafe timeout).
     pub sensors_fresh: bool,
+    /// The pod's IMU sensors: present once reported, healthy while fresh and plausible.
+    pub imu: ImuStatus,
 }
 
 impl Telemetry<'_> {
@@ -400,6 +412,38 @@ impl Telemetry<'_> {
                     press_diff: (r.dp_pa / 100.0) as f32,
                     temperature: ((r.ambient_temperature_k - 273.15) * 100.0) as i16,
                     temperature_press_diff: 0,
+                })
+            }
+            SCALED_IMU_DATA::ID => {
+                let [a, g, m] = self.hil.imu.map(|c| c.map(|c| c.value));
+                if a.is_none() && g.is_none() && m.is_none() {
+                    return None;
+                }
+                // SI to the message's units, saturating at the i16 range.
+                let scaled = |v: Option<[f64; 3]>, per_unit: f64| {
+                    v.unwrap_or([0.0; 3]).map(|x| {
+                        (x * per_unit)
+                            .round()
+                            .clamp(f64::from(i16::MIN), f64::from(i16::MAX))
+                            as i16
+                    })
+                };
+                let [xacc, yacc, zacc] = scaled(a, 1000.0 / STANDARD_GRAVITY_MPS2);
+                let [xgyro, ygyro, zgyro] = scaled(g, 1000.0);
+                let [xmag, ymag, zmag] = scaled(m, 1000.0);
+                MavMessage::SCALED_IMU(SCALED_IMU_DATA {
+                    time_boot_ms: self.time_boot_ms(),
+                    xacc,
+                    yacc,
+                    zacc,
+                    xgyro,
+                    ygyro,
+                    zgyro,
+                    xmag,
+                    ymag,
+                    zmag,
+                    // 0: the IMU reports no temperature (the message's convention).
+                    temperature: 0,
                 })
             }
             EXTENDED_SYS_STATE_DATA::ID => {
@@ -578,6 +622,18 @@ impl Telemetry<'_> {
                 MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,
                 HlFailureFlag::HL_FAILURE_FLAG_ENGINE,
             ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                HlFailureFlag::HL_FAILURE_FLAG_3D_ACCEL,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO,
+                HlFailureFlag::HL_FAILURE_FLAG_3D_GYRO,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG,
+                HlFailureFlag::HL_FAILURE_FLAG_3D_MAG,
+            ),
         ] {
             if sick.contains(bit) {
                 failure |= flag;
@@ -674,6 +730,29 @@ impl Telemetry<'_> {
             }
             if fs.blower_fault().is_none() {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+            }
+        }
+        // The pod's IMU: each sensor present (and enabled) once it has reported, healthy while
+        // its latest sample is fresh and plausible. Not flown on, so not part of `link_ok`.
+        for (bit, status) in [
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                self.imu.accel,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO,
+                self.imu.gyro,
+            ),
+            (
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG,
+                self.imu.mag,
+            ),
+        ] {
+            if let Some(healthy) = status {
+                sensors |= bit;
+                if healthy {
+                    health |= bit;
+                }
             }
         }
         // Pre-arm check: present with a sensor link, healthy while the vehicle can really be
@@ -797,6 +876,7 @@ mod tests {
             home_lon_deg: 8.0,
             hil_enabled,
             sensors_fresh: fresh,
+            imu: ImuStatus::default(),
         }
     }
 
@@ -910,6 +990,78 @@ mod tests {
     }
 
     #[test]
+    fn imu_sensors_are_in_sys_status_only_once_reported_and_healthy_only_while_ok() {
+        use super::super::hil::ImuChannel;
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        const IMU: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO)
+            .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG);
+        // No IMU data: not present, no SCALED_IMU.
+        let t = view(&ap, &hil, true, true);
+        let d = sys_status(&t);
+        assert!(!d.onboard_control_sensors_present.intersects(IMU), "{d:?}");
+        assert!(t.message(SCALED_IMU_DATA::ID).is_none());
+
+        let at = Instant::now();
+        hil.imu = [
+            Some(ImuChannel {
+                at,
+                value: [0.0, 0.0, -9.806_65],
+                plausible: true,
+            }),
+            Some(ImuChannel {
+                at,
+                value: [0.001, 0.0, -0.002],
+                plausible: true,
+            }),
+            Some(ImuChannel {
+                at,
+                value: [0.23, 0.0, 0.39],
+                plausible: true,
+            }),
+        ];
+        let mut t = view(&ap, &hil, true, true);
+        t.imu = ImuStatus {
+            accel: Some(true),
+            gyro: Some(true),
+            mag: Some(true),
+        };
+        let d = sys_status(&t);
+        assert!(d.onboard_control_sensors_present.contains(IMU));
+        assert!(d.onboard_control_sensors_enabled.contains(IMU));
+        assert!(d.onboard_control_sensors_health.contains(IMU));
+        let Some(MavMessage::SCALED_IMU(i)) = t.message(SCALED_IMU_DATA::ID) else {
+            panic!()
+        };
+        assert_eq!((i.xacc, i.zacc), (0, -1000), "milli-g");
+        assert_eq!((i.xgyro, i.zgyro), (1, -2), "mrad/s");
+        assert_eq!((i.xmag, i.zmag), (230, 390), "mgauss");
+
+        // The magnetometer unhealthy (stale or implausible): present, not healthy, and a
+        // HIGH_LATENCY2 failure.
+        t.imu.mag = Some(false);
+        let d = sys_status(&t);
+        assert!(d.onboard_control_sensors_present.contains(IMU));
+        assert!(
+            !d.onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG)
+        );
+        assert!(
+            d.onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL)
+        );
+        let MavMessage::HIGH_LATENCY2(h) = t.high_latency2() else {
+            panic!()
+        };
+        assert_eq!(
+            h.failure_flags
+                & (HlFailureFlag::HL_FAILURE_FLAG_3D_MAG | HlFailureFlag::HL_FAILURE_FLAG_3D_ACCEL),
+            HlFailureFlag::HL_FAILURE_FLAG_3D_MAG
+        );
+    }
+
+    #[test]
     fn sys_status_sensors_are_healthy_only_while_fresh_data_arrives() {
         let (mut ap, mut hil) = (autopilot(), Hil::default());
         // Before any data: present and enabled, not healthy (the fence bit: not breached).
@@ -1010,7 +1162,7 @@ mod tests {
         };
         assert_eq!((p.version, p.min_version, p.max_version), (200, 100, 200));
         assert_eq!(
-            availability(PROTOCOL_VERSION_DATA::ID, false),
+            availability(PROTOCOL_VERSION_DATA::ID, false, false),
             Availability::Now
         );
     }
@@ -1111,10 +1263,13 @@ mod tests {
     #[test]
     fn streams_are_keyed_by_the_dialect_ids() {
         let ids: Vec<u32> = STREAMS.iter().map(|s| s.message_id).collect();
-        // The numbers the table had before it was keyed by the dialect: nothing moved.
+        // The numbers the table had before it was keyed by the dialect (nothing moved), and
+        // SCALED_IMU (26) since the pod's IMU.
         assert_eq!(
             ids,
-            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32]
+            [
+                1, 33, 141, 74, 30, 29, 26, 245, 42, 251, 242, 436, 24, 230, 32
+            ]
         );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);
@@ -1131,7 +1286,7 @@ mod tests {
             for id in 0..=u32::from(u16::MAX) {
                 let built = !t.messages(id).is_empty();
                 let group = id == NAMED_VALUE_FLOAT_DATA::ID;
-                match availability(id, hil.last_readings.is_some()) {
+                match availability(id, hil.last_readings.is_some(), false) {
                     // The group is empty before the first estimate and still answered.
                     Availability::Now => assert!(built || (group && !with_data), "{id}"),
                     Availability::NotYet => {
@@ -1142,14 +1297,17 @@ mod tests {
             }
         }
         assert_eq!(
-            availability(SCALED_PRESSURE_DATA::ID, false),
+            availability(SCALED_PRESSURE_DATA::ID, false, false),
             Availability::NotYet
         );
         assert_eq!(
-            availability(AUTOPILOT_VERSION_DATA::ID, false),
+            availability(AUTOPILOT_VERSION_DATA::ID, false, false),
             Availability::Now
         );
-        assert_eq!(availability(STATUSTEXT_DATA::ID, true), Availability::Never);
+        assert_eq!(
+            availability(STATUSTEXT_DATA::ID, true, true),
+            Availability::Never
+        );
     }
 
     #[test]
