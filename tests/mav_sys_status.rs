@@ -11,7 +11,7 @@ mod common;
 use std::time::Duration;
 
 use balloon_autopilot::mav::dialect::*;
-use common::{link_to, sim_step, sys_status};
+use common::{link_to, sim_step, sim_step_with, sys_status};
 
 /// Sensor silence after which the vehicle's failsafe engages (short, for the test).
 const SIM_TIMEOUT: Duration = Duration::from_millis(400);
@@ -71,4 +71,63 @@ async fn sys_status_reports_the_real_sensors_healthy_only_while_fresh() {
         sys_status(&gcs).await.onboard_control_sensors_health,
         PRESENT | FENCE_OK
     );
+}
+
+/// The pod's IMU bits.
+const IMU: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG);
+
+/// A sensor set whose `HIL_SENSOR` carries the IMU (hanging still, a 40 deg N field).
+fn with_imu(time_usec: u64, mag_gauss: [f32; 3]) -> HIL_SENSOR_DATA {
+    HIL_SENSOR_DATA {
+        time_usec,
+        abs_pressure: 1012.0,
+        diff_pressure: 0.5,
+        temperature: 15.0,
+        zacc: -9.81,
+        xmag: mag_gauss[0],
+        ymag: mag_gauss[1],
+        zmag: mag_gauss[2],
+        fields_updated: HilSensorUpdatedFlags::from_bits_truncate(
+            balloon_hil::SENSOR_FIELDS | balloon_hil::IMU_FIELDS,
+        ),
+        ..Default::default()
+    }
+}
+
+#[tokio::test]
+async fn imu_bits_appear_with_imu_data_and_turn_unhealthy_when_it_stops_or_is_implausible() {
+    let (gcs_addr, sim_addr) = common::vehicle(SIM_TIMEOUT).await;
+    let gcs = link_to(gcs_addr, 255, 190).await;
+    let sim = link_to(sim_addr, 1, 51).await;
+
+    // Sets without IMU fields: no IMU claimed.
+    sim_step(&sim, 1_000_000).await;
+    let d = sys_status(&gcs).await;
+    assert!(!d.onboard_control_sensors_present.intersects(IMU), "{d:?}");
+
+    // IMU data: present, enabled, healthy.
+    sim_step_with(&sim, with_imu(1_100_000, [0.23, 0.0, 0.39])).await;
+    let d = sys_status(&gcs).await;
+    assert!(d.onboard_control_sensors_present.contains(IMU), "{d:?}");
+    assert!(d.onboard_control_sensors_enabled.contains(IMU), "{d:?}");
+    assert!(d.onboard_control_sensors_health.contains(IMU), "{d:?}");
+
+    // Sets go on without the IMU: it turns unhealthy after the timeout, still present,
+    // while the other sensors stay healthy.
+    tokio::time::sleep(SIM_TIMEOUT / 2).await;
+    sim_step(&sim, 1_200_000).await;
+    tokio::time::sleep(SIM_TIMEOUT / 2 + Duration::from_millis(100)).await;
+    sim_step(&sim, 1_300_000).await;
+    let d = sys_status(&gcs).await;
+    assert!(d.onboard_control_sensors_present.contains(IMU), "{d:?}");
+    assert!(!d.onboard_control_sensors_health.intersects(IMU), "{d:?}");
+    assert_eq!(d.onboard_control_sensors_health & PRESENT, PRESENT, "{d:?}");
+
+    // IMU back, with a dead magnetometer (reads 0): accel and gyro healthy, mag not.
+    sim_step_with(&sim, with_imu(1_400_000, [0.0; 3])).await;
+    let d = sys_status(&gcs).await;
+    let mag = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG;
+    assert_eq!(d.onboard_control_sensors_health & IMU, IMU - mag, "{d:?}");
 }

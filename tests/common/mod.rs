@@ -134,6 +134,22 @@ pub fn named(name: &str, value: f32) -> MavMessage {
 
 /// One simulator step at the launch site; waits for the vehicle's answer.
 pub async fn sim_step(sim: &MavLink, time_usec: u64) {
+    sim_step_with(
+        sim,
+        HIL_SENSOR_DATA {
+            time_usec,
+            abs_pressure: 1012.0,
+            diff_pressure: 0.5,
+            temperature: 15.0,
+            ..Default::default()
+        },
+    )
+    .await
+}
+
+/// One sensor set as [`sim_step`] sends it, with this `HIL_SENSOR` (its IMU fields, say).
+pub async fn sim_step_with(sim: &MavLink, sensor: HIL_SENSOR_DATA) {
+    let time_usec = sensor.time_usec;
     for m in [
         named("SIM_THE", 288.0),
         named("SIM_TAIR", 288.0),
@@ -146,13 +162,7 @@ pub async fn sim_step(sim: &MavLink, time_usec: u64) {
             fix_type: 3,
             ..Default::default()
         }),
-        MavMessage::HIL_SENSOR(HIL_SENSOR_DATA {
-            time_usec,
-            abs_pressure: 1012.0,
-            diff_pressure: 0.5,
-            temperature: 15.0,
-            ..Default::default()
-        }),
+        MavMessage::HIL_SENSOR(sensor),
     ] {
         sim.broadcast(&m).await.unwrap();
     }
