@@ -218,11 +218,11 @@ def start_autopilot(spawn, balloon_bin, gcs_port: int, sim_port: int, tmp_path, 
     )
 
 
-def start_sim(spawn, balloon_bin, sim_port: int, tmp_path, name="sim", speed="max"):
+def start_sim(spawn, balloon_bin, sim_port: int, tmp_path, *extra, name="sim", speed="max"):
     """balloon-sim link in lockstep, at most `speed` times real time ("max": as fast as the
-    autopilot answers)."""
+    autopilot answers); `extra` arguments are passed on (`--fault imu-loss@0`, say)."""
     return spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim_port}", "--speed", str(speed), "--out", tmp_path / f"{name}-truth.csv"],
+        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim_port}", "--speed", str(speed), "--out", tmp_path / f"{name}-truth.csv", *extra],
         name=name,
     )
 
