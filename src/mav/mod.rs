@@ -95,7 +95,6 @@
 pub mod client;
 pub mod codec;
 pub mod commands;
-pub mod endpoint;
 pub mod hil;
 pub mod link;
 pub mod mission_protocol;
@@ -105,7 +104,6 @@ pub mod refusals;
 pub mod server;
 pub mod signing;
 pub mod statustext;
-pub mod stream;
 pub mod streams;
 pub mod tlog;
 
@@ -115,6 +113,9 @@ pub use mavlink::dialects::ardupilotmega as dialect;
 pub use mavlink::{MavHeader, MavlinkVersion};
 
 pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
+/// The endpoint grammar and the byte-stream transports live in `balloon-link` (shared with the
+/// simulator); re-exported here under their old paths.
+pub use balloon_link::{endpoint, stream};
 pub use endpoint::Endpoint;
 pub use link::{LinkConfig, LinkError, LinkNotice, LinkStats, MavLink, Received, SharedSigning};
 pub use statustext::StatusSeverity;

@@ -25,7 +25,7 @@
 //!
 //! URL options, after `?`, `&`-separated: `bind=ADDR` (udpout only: the local IP address to
 //! send from) and `signing-setup` (either mode: this link may set the first signing key with
-//! an unsigned SETUP_SIGNING; see `super::signing`). Unknown options are refused by name.
+//! an unsigned SETUP_SIGNING; see the autopilot's `mav::signing`). Unknown options are refused by name.
 //! Binding to a named interface (SO_BINDTODEVICE) is not offered: it needs privileges; bind
 //! to the interface's address instead.
 
@@ -71,7 +71,7 @@ pub struct LinkOptions {
     /// `signing-setup`: an unsigned SETUP_SIGNING may set the first key on this link.
     pub signing_setup: bool,
     /// `high-latency[=S]`: a satellite-modem link: only HIGH_LATENCY2, one every S seconds
-    /// (default [`DEFAULT_HIGH_LATENCY_INTERVAL_S`]), see `super::server`.
+    /// (default [`DEFAULT_HIGH_LATENCY_INTERVAL_S`]), see the autopilot's `mav::server`.
     pub high_latency_s: Option<u16>,
 }
 
@@ -101,9 +101,8 @@ pub enum Endpoint {
     UdpIn {
         /// Local address to bind, host name or IP (IPv6 without brackets).
         host: String,
-        /// Local UDP port; 0 lets the OS pick one (see [`MavLink::local_addr`]).
-        ///
-        /// [`MavLink::local_addr`]: crate::mav::link::MavLink::local_addr
+        /// Local UDP port; 0 lets the OS pick one (the autopilot's `MavLink::local_addr`
+        /// says which).
         port: u16,
         /// The options after `?`.
         options: LinkOptions,
@@ -492,7 +491,7 @@ pub fn udpout_local(remote: SocketAddr, bind: Option<IpAddr>) -> (IpAddr, bool) 
 
 impl Endpoint {
     /// Resolves the host and binds a UDP socket (an error for the stream endpoints, which
-    /// `super::stream` opens).
+    /// `crate::stream` opens).
     ///
     /// `udpout` binds [`udpout_local`] on an ephemeral port; `udpin` binds the given address
     /// and port (port 0 picks a free one).
@@ -535,7 +534,7 @@ impl Endpoint {
     }
 }
 
-pub(crate) async fn resolve(host: &str, port: u16) -> std::io::Result<SocketAddr> {
+pub async fn resolve(host: &str, port: u16) -> std::io::Result<SocketAddr> {
     if let Ok(ip) = host.parse::<IpAddr>() {
         return Ok(SocketAddr::new(ip, port));
     }

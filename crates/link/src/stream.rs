@@ -1,6 +1,7 @@
 //! The byte-stream transports of a link: a TCP server (`tcpin`), a TCP client (`tcpout`) and a
 //! serial device (`serial`). Owns their connections and nothing else: bytes in and out, each
-//! connection's open and close. Framing is the link's ([`super::codec::StreamDecoder`]).
+//! connection's open and close. Framing is the user's (the autopilot's `mav::codec::StreamDecoder`, the simulator's
+//! `balloon_hil::FrameBuffer`).
 //!
 //! Every connection is a peer, keyed by its remote address (a serial device by
 //! [`SERIAL_PEER`]). Each has a reader and a writer in one task; what it reads goes into one
@@ -18,7 +19,7 @@
 //! links use); MAVLink's own framing and CRC find the frames in the byte stream.
 //!
 //! Known limitations: no hardware flow control (RTS/CTS) option; a `tcpin` server accepts at
-//! most [`super::endpoint::MAX_PEERS`] clients (more are closed at once, and reported).
+//! most [`crate::endpoint::MAX_PEERS`] clients (more are closed at once, and reported).
 
 use std::collections::BTreeMap;
 use std::io;
@@ -31,7 +32,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
-use super::endpoint::{MAX_PEERS, resolve};
+use crate::endpoint::{MAX_PEERS, resolve};
 
 /// The peer address of a serial device (it has no network address; one device is one peer).
 pub const SERIAL_PEER: SocketAddr = SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0));
