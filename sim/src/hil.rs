@@ -1,5 +1,7 @@
 //! The hardware-in-the-loop link, the simulator's end: the simulator stands in for the
-//! vehicle's sensors and blower, the autopilot flies it over MAVLink 2 on UDP, in lockstep.
+//! vehicle's sensors and blower, the autopilot flies it over MAVLink 2 in lockstep, on UDP
+//! ([`UdpTransport`], one datagram per set) or a byte stream (`tcpin`, `tcpout`, `serial`:
+//! [`StreamTransport`], the autopilot's own transports from `balloon-link`).
 //!
 //! The wire contract (messages, order, names, units, identities, clamping) is the
 //! `balloon-hil` crate's (`crates/hil/src/lib.rs`, written for both ends). This module
@@ -27,7 +29,7 @@
 //! `HIL_STATE_QUATERNION` carries the truth ([`contract_set`]).
 //!
 //! The conversion [`contract_set`] is pure and separate from the socket loop
-//! [`run_link`], which takes its socket from the caller.
+//! [`run_link`] (UDP, its socket from the caller) / [`run_link_over`] (any [`Transport`]).
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -86,11 +88,10 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
     (sensors, truth)
 }
 
-/// The answer to the set of `time_us` in one datagram, as the model's actuators, the
-/// release flag and the cut-down flag; `None` if the datagram holds no such answer.
-fn answer_in(datagram: &[u8], time_us: u64) -> Option<(Actuators, bool, bool)> {
-    balloon_hil::decode_datagram(datagram)
-        .iter()
+/// The answer to the set of `time_us` among `msgs`, as the model's actuators, the release
+/// flag and the cut-down flag; `None` if they hold no such answer.
+fn answer_in(msgs: &[MavMessage], time_us: u64) -> Option<(Actuators, bool, bool)> {
+    msgs.iter()
         .filter_map(balloon_hil::parse_actuators)
         .find(|c| c.time_us == time_us)
         .map(|c| {
@@ -163,34 +164,13 @@ pub struct LinkSummary {
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
     #[error("sending to the autopilot at {peer}: {source}")]
-    Send { peer: SocketAddr, source: io::Error },
+    Send { peer: String, source: io::Error },
+    #[error("opening the link {endpoint}: {source}")]
+    Open { endpoint: String, source: io::Error },
     #[error("receiving from the autopilot: {0}")]
     Receive(io::Error),
     #[error("{0}")]
     Callback(io::Error),
-}
-
-struct Sender<'a> {
-    socket: &'a UdpSocket,
-    peer: SocketAddr,
-    sequence: u8,
-}
-
-impl Sender<'_> {
-    /// Sends the set's frames back to back in one datagram (one system call each way).
-    fn send_set(&mut self, set: &[MavMessage]) -> Result<(), LinkError> {
-        let datagram = balloon_hil::encode_set(set, &mut self.sequence);
-        match self.socket.send_to(&datagram, self.peer) {
-            Ok(_) => Ok(()),
-            // An ICMP "port unreachable" from an earlier datagram (the autopilot is not up
-            // yet) may surface here: not fatal, the set is resent.
-            Err(e) if is_transient(&e) => Ok(()),
-            Err(source) => Err(LinkError::Send {
-                peer: self.peer,
-                source,
-            }),
-        }
-    }
 }
 
 /// How long a wait for the answer polls before it blocks. An answer usually comes within
@@ -238,6 +218,180 @@ fn is_transient(e: &io::Error) -> bool {
     )
 }
 
+/// What the lockstep loop sends on and receives from: UDP ([`UdpTransport`]) or a byte
+/// stream (`tcpin`, `tcpout`, `serial`: [`StreamTransport`]).
+pub trait Transport {
+    /// Sends one set's frames (one datagram on UDP). A peer that is not there yet is not an
+    /// error: the set is resent.
+    fn send(&mut self, bytes: &[u8]) -> Result<(), LinkError>;
+    /// Waits until `until` at most for something from the autopilot: `None` if nothing came,
+    /// else the messages it completed (possibly none: garbage, a frame cut in two).
+    fn recv(&mut self, until: Instant) -> Result<Option<Vec<MavMessage>>, LinkError>;
+    /// The autopilot's address, for the operator.
+    fn peer(&self) -> String;
+}
+
+/// The UDP transport: one datagram per set to `peer`, answers from anywhere on `socket`
+/// (non-blocking while the link runs, polled for [`SPIN_BEFORE_BLOCKING`] before blocking).
+pub struct UdpTransport<'a> {
+    socket: &'a UdpSocket,
+    peer: SocketAddr,
+    buf: [u8; 2048],
+}
+
+impl<'a> UdpTransport<'a> {
+    /// `socket` in non-blocking mode with a read timeout of a fifth of `resend_after` (one
+    /// system call for the run, not one per step); the caller puts it back in blocking mode
+    /// ([`run_link`] does).
+    pub fn new(
+        socket: &'a UdpSocket,
+        peer: SocketAddr,
+        resend_after: Duration,
+    ) -> io::Result<Self> {
+        socket.set_read_timeout(Some((resend_after / 5).max(Duration::from_millis(1))))?;
+        socket.set_nonblocking(true)?;
+        Ok(Self {
+            socket,
+            peer,
+            buf: [0; 2048],
+        })
+    }
+}
+
+impl Transport for UdpTransport<'_> {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
+        match self.socket.send_to(bytes, self.peer) {
+            Ok(_) => Ok(()),
+            // An ICMP "port unreachable" from an earlier datagram (the autopilot is not up
+            // yet) may surface here: not fatal, the set is resent.
+            Err(e) if is_transient(&e) => Ok(()),
+            Err(source) => Err(LinkError::Send {
+                peer: self.peer.to_string(),
+                source,
+            }),
+        }
+    }
+
+    fn recv(&mut self, _until: Instant) -> Result<Option<Vec<MavMessage>>, LinkError> {
+        // The read timeout bounds the wait (the caller checks its deadline after it).
+        match recv_spinning(self.socket, &mut self.buf, SPIN_BEFORE_BLOCKING) {
+            Ok(n) => Ok(Some(balloon_hil::decode_datagram(&self.buf[..n]))),
+            Err(e) if is_transient(&e) => Ok(None),
+            Err(e) => Err(LinkError::Receive(e)),
+        }
+    }
+
+    fn peer(&self) -> String {
+        self.peer.to_string()
+    }
+}
+
+/// A byte-stream transport (`tcpin:ADDR:PORT`, `tcpout:HOST:PORT`, `serial:DEVICE:BAUD`):
+/// the autopilot's own transports ([`balloon_link::stream::StreamIo`]: reconnects, a vanished
+/// peer or device reported on stderr, not fatal) on a one-thread tokio runtime, frames found
+/// in the stream by [`balloon_hil::FrameBuffer`]. A set goes to every connected peer (one
+/// autopilot, normally); with none connected it is dropped and resent as on UDP.
+pub struct StreamTransport {
+    io: balloon_link::stream::StreamIo,
+    frames: balloon_hil::FrameBuffer,
+    what: String,
+    // Last: dropped after `io`, whose tasks it runs.
+    rt: tokio::runtime::Runtime,
+}
+
+impl StreamTransport {
+    /// Opens `endpoint` (a `tcpin` listener binds now: its error is the only one; `tcpout`
+    /// and `serial` connect in the background). UDP endpoints are [`UdpTransport`]'s.
+    pub fn open(endpoint: &balloon_link::Endpoint) -> Result<Self, LinkError> {
+        use balloon_link::Endpoint as E;
+        use balloon_link::stream::StreamIo;
+        let what = endpoint.to_string();
+        let open_error = |source| LinkError::Open {
+            endpoint: what.clone(),
+            source,
+        };
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .map_err(open_error)?;
+        let io = match endpoint {
+            E::TcpIn { host, port, .. } => rt
+                .block_on(StreamIo::tcp_in(host, *port))
+                .map_err(open_error)?,
+            E::TcpOut { host, port, .. } => {
+                let _in_runtime = rt.enter();
+                StreamIo::tcp_out(host, *port)
+            }
+            E::Serial { device, baud, .. } => {
+                let _in_runtime = rt.enter();
+                StreamIo::serial(device, *baud)
+            }
+            E::UdpIn { .. } | E::UdpOut { .. } => {
+                return Err(open_error(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    "not a byte stream: UDP is UdpTransport's",
+                )));
+            }
+        };
+        let what = match endpoint {
+            E::TcpIn { .. } => format!("tcpin:{}", io.local_addr()),
+            _ => what,
+        };
+        Ok(Self {
+            io,
+            frames: balloon_hil::FrameBuffer::new(),
+            what,
+            rt,
+        })
+    }
+
+    /// The listening address of a `tcpin` transport (the real port when 0 was asked).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.io.local_addr()
+    }
+}
+
+impl Transport for StreamTransport {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
+        for peer in self.io.connected() {
+            // A full queue or a peer that just went: the set is resent.
+            let _ = self.io.send(peer, bytes.to_vec());
+        }
+        Ok(())
+    }
+
+    fn recv(&mut self, until: Instant) -> Result<Option<Vec<MavMessage>>, LinkError> {
+        use balloon_link::stream::StreamEvent;
+        let deadline = tokio::time::Instant::from_std(until);
+        let event = self
+            .rt
+            .block_on(async { tokio::time::timeout_at(deadline, self.io.next()).await });
+        match event {
+            Err(_elapsed) => Ok(None),
+            Ok(None) => Err(LinkError::Receive(io::Error::other(format!(
+                "{}: the transport stopped",
+                self.what
+            )))),
+            Ok(Some(StreamEvent::Data { bytes, .. })) => Ok(Some(self.frames.push(&bytes))),
+            Ok(Some(
+                StreamEvent::Up { text, .. }
+                | StreamEvent::Closed { text, .. }
+                | StreamEvent::Down { text, .. },
+            )) => {
+                eprintln!("balloon-sim: {text}");
+                // A new connection starts a new byte stream.
+                self.frames = balloon_hil::FrameBuffer::new();
+                Ok(None)
+            }
+        }
+    }
+
+    fn peer(&self) -> String {
+        self.what.clone()
+    }
+}
+
 /// Runs the simulator against the autopilot at `opts.peer` over `socket` (bound by the
 /// caller; non-blocking while the link runs, blocking again when it returns), in lockstep,
 /// until the duration or a burst.
@@ -251,16 +405,28 @@ pub fn run_link(
     sensors: &mut SensorModel,
     socket: &UdpSocket,
     opts: &LinkOptions,
+    on_instant: impl FnMut(&Simulator) -> io::Result<()>,
+) -> Result<LinkSummary, LinkError> {
+    // Blocking again afterwards, however the link ends.
+    let _restore = BlockingOnDrop(socket);
+    let mut udp =
+        UdpTransport::new(socket, opts.peer, opts.resend_after).map_err(LinkError::Receive)?;
+    run_link_over(sim, sensors, &mut udp, opts, on_instant)
+}
+
+/// [`run_link`] over any [`Transport`] (`opts.peer` is not used: the transport knows its
+/// peer).
+pub fn run_link_over(
+    sim: &mut Simulator,
+    sensors: &mut SensorModel,
+    transport: &mut impl Transport,
+    opts: &LinkOptions,
     mut on_instant: impl FnMut(&Simulator) -> io::Result<()>,
 ) -> Result<LinkSummary, LinkError> {
     let steps = opts
         .duration_s
         .map(|d| (d / sim.step_s()).round().max(0.0) as u64);
-    let mut sender = Sender {
-        socket,
-        peer: opts.peer,
-        sequence: 0,
-    };
+    let mut sequence = 0u8;
     let mut summary = LinkSummary {
         end: LinkEnd::Duration,
         sets: 0,
@@ -274,15 +440,6 @@ pub fn run_link(
     if sim.state.phase != Phase::Held {
         summary.released_at_s = Some(sim.time_s());
     }
-    let mut buf = [0u8; 2048];
-    // One read timeout for the whole run (a system call per step otherwise): a wait
-    // notices its resend deadline within this much.
-    socket
-        .set_read_timeout(Some((opts.resend_after / 5).max(Duration::from_millis(1))))
-        .map_err(LinkError::Receive)?;
-    // Non-blocking while the link runs (see recv_spinning); blocking again afterwards.
-    socket.set_nonblocking(true).map_err(LinkError::Receive)?;
-    let _restore = BlockingOnDrop(socket);
     let mut start: Option<Instant> = None;
     let mut waiting = false;
     loop {
@@ -301,7 +458,11 @@ pub fn run_link(
         let (sensor_set, truth) = contract_set(&out, &readings);
         let set = balloon_hil::sensor_messages(&sensor_set, &truth);
         let t_us = sensor_set.time_us;
-        sender.send_set(&set)?;
+        // Fresh sequence numbers on every send, resends included.
+        let send = |transport: &mut dyn Transport, sequence: &mut u8| {
+            transport.send(&balloon_hil::encode_set(&set, sequence))
+        };
+        send(transport, &mut sequence)?;
         let mut deadline = Instant::now() + opts.resend_after;
 
         let answer = loop {
@@ -311,23 +472,21 @@ pub fn run_link(
                     eprintln!(
                         "balloon-sim: waiting for the autopilot at {} (HIL_ACTUATOR_CONTROLS \
                          for t = {:.3} s); resending every {:.1} s",
-                        opts.peer,
+                        transport.peer(),
                         out.time_s,
                         opts.resend_after.as_secs_f64()
                     );
                     waiting = true;
                 }
-                sender.send_set(&set)?;
+                send(transport, &mut sequence)?;
                 summary.resends += 1;
                 deadline = Instant::now() + opts.resend_after;
                 continue;
             }
-            let n = match recv_spinning(socket, &mut buf, SPIN_BEFORE_BLOCKING) {
-                Ok(n) => n,
-                Err(e) if is_transient(&e) => continue,
-                Err(e) => return Err(LinkError::Receive(e)),
+            let Some(msgs) = transport.recv(deadline)? else {
+                continue;
             };
-            match answer_in(&buf[..n], t_us) {
+            match answer_in(&msgs, t_us) {
                 Some(a) => break a,
                 None => summary.ignored += 1,
             }
@@ -487,14 +646,15 @@ mod tests {
             ],
             &mut sequence,
         );
-        let (a, release, cut) = answer_in(&datagram, 200).unwrap();
+        let msgs = balloon_hil::decode_datagram(&datagram);
+        let (a, release, cut) = answer_in(&msgs, 200).unwrap();
         assert_eq!(
             (a.blower_cmd_kgs, release, cut),
             (f64::from(-0.1f32), true, false)
         );
-        assert_eq!(answer_in(&datagram, 100).map(|(_, r, _)| r), Some(false));
-        assert_eq!(answer_in(&datagram, 300).map(|(_, _, c)| c), Some(true));
-        assert!(answer_in(&datagram, 400).is_none());
-        assert!(answer_in(b"garbage", 200).is_none());
+        assert_eq!(answer_in(&msgs, 100).map(|(_, r, _)| r), Some(false));
+        assert_eq!(answer_in(&msgs, 300).map(|(_, _, c)| c), Some(true));
+        assert!(answer_in(&msgs, 400).is_none());
+        assert!(answer_in(&balloon_hil::decode_datagram(b"garbage"), 200).is_none());
     }
 }

@@ -9,16 +9,18 @@
 //! - [`config`]: the TOML configuration, strict and validated.
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
 //! - [`wind`]: wind profile and seeded turbulence.
-//! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
-//! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed) for
+//! - [`sensors`]: what the hardware would measure (the pod's IMU included), with
+//!   configurable noise and bias.
+//! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed, IMU loss) for
 //!   testing the autopilot's failsafes; off unless configured.
 //! - [`descent`]: after a cut-down (flight termination): the pod under its parachute and
 //!   the freed balloon as point masses, and the landing point.
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
-//! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
-//!   lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`); the wire contract itself is the
-//!   `balloon-hil` crate's.
+//! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP, TCP or
+//!   serial, lockstep on `HIL_SENSOR` / `HIL_ACTUATOR_CONTROLS`); the wire contract itself is
+//!   the `balloon-hil` crate's, the endpoints and stream transports [`link`]'s
+//!   (`balloon-link`, shared with the autopilot).
 //! - [`table1`]: the paper's Table 1 recomputed from first principles.
 //!
 //! The model is pure: no I/O, no clocks. The binary `balloon-sim` adds the command line.
@@ -33,4 +35,5 @@ pub mod sim;
 pub mod table1;
 pub mod wind;
 
+pub use balloon_link as link;
 pub use balloon_physics::{atmosphere, statics};

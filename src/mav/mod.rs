@@ -112,10 +112,10 @@ pub mod tlog;
 pub use mavlink::dialects::ardupilotmega as dialect;
 pub use mavlink::{MavHeader, MavlinkVersion};
 
-pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 /// The endpoint grammar and the byte-stream transports live in `balloon-link` (shared with the
 /// simulator); re-exported here under their old paths.
 pub use balloon_link::{endpoint, stream};
+pub use codec::{Identity, Inbound, RawCommand, RawCommandAck, RawMissionItem, Severity};
 pub use endpoint::Endpoint;
 pub use link::{LinkConfig, LinkError, LinkNotice, LinkStats, MavLink, Received, SharedSigning};
 pub use statustext::StatusSeverity;

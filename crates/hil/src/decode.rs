@@ -30,6 +30,64 @@ pub fn decode_datagram(bytes: &[u8]) -> Vec<MavMessage> {
     msgs
 }
 
+/// Frames out of a byte stream (the contract over `tcpin` / `tcpout` / `serial`): bytes go
+/// in as they arrive, in chunks of any size ([`push`](Self::push)); every complete frame
+/// comes out as its message, MAVLink 1 or 2 (signed or not). A frame cut across chunks waits
+/// for the rest; bytes that start no valid frame (garbage, a bad CRC) are skipped one at a
+/// time, as MAVLink's own framing allows. Never panics; holds at most one frame's worth of an
+/// unfinished frame (the buffer is cut when it holds only garbage).
+#[derive(Debug, Clone, Default)]
+pub struct FrameBuffer {
+    pending: Vec<u8>,
+}
+
+/// MAVLink 1 and 2 start bytes.
+const MAGIC_V1: u8 = 0xFE;
+const MAGIC_V2: u8 = 0xFD;
+/// A MAVLink 2 frame's signature (13 bytes) follows when bit 0 of `incompat_flags` is set.
+const SIGNED: u8 = 0x01;
+
+impl FrameBuffer {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Takes `bytes` and returns the messages of the frames they complete, in order.
+    pub fn push(&mut self, bytes: &[u8]) -> Vec<MavMessage> {
+        self.pending.extend_from_slice(bytes);
+        let mut out = Vec::new();
+        let mut start = 0;
+        while start < self.pending.len() {
+            let rest = &self.pending[start..];
+            let len = match rest[0] {
+                MAGIC_V2 if rest.len() >= 3 => {
+                    let signed = rest[2] & SIGNED != 0;
+                    10 + usize::from(rest[1]) + 2 + if signed { 13 } else { 0 }
+                }
+                MAGIC_V1 if rest.len() >= 2 => 6 + usize::from(rest[1]) + 2,
+                MAGIC_V1 | MAGIC_V2 => break, // the length is not here yet
+                _ => {
+                    start += 1;
+                    continue;
+                }
+            };
+            if rest.len() < len {
+                break; // the rest of the frame is not here yet
+            }
+            match decode_datagram(&rest[..len]).into_iter().next() {
+                Some(m) => {
+                    out.push(m);
+                    start += len;
+                }
+                // Not a frame after all (garbage that looked like a start, a bad CRC).
+                None => start += 1,
+            }
+        }
+        self.pending.drain(..start);
+        out
+    }
+}
+
 /// The command in an autopilot answer, or `None` if `msg` is not `HIL_ACTUATOR_CONTROLS`.
 /// `controls[0]` is the blower command in kg/s (a non-finite value reads as 0);
 /// `release` is `controls[1] >= RELEASE_THRESHOLD` (a NaN does not release).
@@ -663,5 +721,39 @@ mod tests {
         let f = ImuFields::from_wire(&partial);
         assert_eq!(f.accel_frd_mps2, None);
         assert!(f.gyro_frd_rps.is_some() && f.mag_frd_gauss.is_some());
+    }
+
+    #[test]
+    fn a_byte_stream_yields_every_frame_whatever_the_chunking() {
+        let (r, truth) = fixture::instant();
+        let set = sensor_messages(&r, &truth);
+        let mut sequence = 0;
+        let mut bytes = b"noise".to_vec();
+        bytes.extend(crate::encode_set(&set, &mut sequence));
+        bytes.extend([0xFD, 0x03, 0x00]); // a start byte and a bad frame
+        bytes.extend(crate::encode_set(&set[..2], &mut sequence));
+        for chunk in [1, 2, 7, 64, bytes.len()] {
+            let mut f = FrameBuffer::new();
+            let got: Vec<MavMessage> = bytes.chunks(chunk).flat_map(|c| f.push(c)).collect();
+            assert_eq!(got.len(), set.len() + 2, "chunks of {chunk}");
+            assert_eq!(got[..set.len()], set[..]);
+            assert_eq!(got[set.len()..], set[..2]);
+        }
+        // MAVLink 1 too.
+        let v1 = {
+            let mut b = Vec::new();
+            let h = MavHeader {
+                system_id: 1,
+                component_id: 1,
+                sequence: 0,
+            };
+            mavlink::write_versioned_msg(&mut b, MavlinkVersion::V1, h, &controls(5, 0.1, 0.0))
+                .unwrap();
+            b
+        };
+        let mut f = FrameBuffer::new();
+        let (a, b) = v1.split_at(4);
+        assert!(f.push(a).is_empty());
+        assert_eq!(f.push(b).len(), 1);
     }
 }

@@ -15,7 +15,8 @@
 //!   [`ActuatorCommand`] (the answer).
 //! - [`encode`]: domain types to messages ([`sensor_messages`], [`actuator_message`]) and
 //!   messages to MAVLink 2 frames ([`encode_frame`], [`encode_set`]).
-//! - [`decode`]: datagrams to messages ([`decode_datagram`]), an answer to a command
+//! - [`decode`]: datagrams to messages ([`decode_datagram`]), a byte stream to messages
+//!   ([`FrameBuffer`]: the contract over TCP or serial), an answer to a command
 //!   ([`parse_actuators`]), and the vehicle's receiver [`SetAssembler`], which yields a
 //!   [`ReceivedSet`] on every complete set.
 //! - [`wire`]: SI values to the integer wire types (rounding, clamping, the unknown
@@ -112,7 +113,7 @@ pub mod encode;
 pub mod wire;
 
 pub use decode::{
-    GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading,
+    FrameBuffer, GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading,
     decode_datagram, parse_actuators,
 };
 pub use encode::{actuator_message, encode_frame, encode_set, sensor_messages};

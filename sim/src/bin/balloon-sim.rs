@@ -5,9 +5,11 @@
 //! - `--fault KIND@START_S[..END_S][:FLOW_KGS]` (repeatable, on `run` and `link`): stage a
 //!   hardware fault (`balloon_sim::faults`).
 //! - `table1`: the paper's Table 1 recomputed (markdown).
-//! - `link [--connect HOST:PORT] [--speed X|max] [--duration T] [--out FILE.csv]`: the
+//! - `link [--connect HOST:PORT|URL] [--speed X|max] [--duration T] [--out FILE.csv]`: the
 //!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
-//!   `balloon_hil` for the wire contract, `balloon_sim::hil` for the lockstep).
+//!   `balloon_hil` for the wire contract, `balloon_sim::hil` for the lockstep). `--connect`
+//!   takes a UDP `HOST:PORT` (or `udpout:HOST:PORT`) or the autopilot's stream endpoint
+//!   forms, `tcpin:ADDR:PORT`, `tcpout:HOST:PORT`, `serial:DEVICE:BAUD` (`balloon_link`).
 //!
 //! Exit codes: 0 success, 2 invalid configuration or arguments, 1 other failures.
 
@@ -80,7 +82,9 @@ enum Command {
     Link {
         #[arg(long)]
         config: Option<PathBuf>,
-        /// The autopilot's HIL address.
+        /// The autopilot's HIL address: UDP `HOST:PORT` or `udpout:HOST:PORT`, or
+        /// `tcpout:HOST:PORT` (connect to an autopilot's `tcpin`), `tcpin:ADDR:PORT` (listen for
+        /// an autopilot's `tcpout`), `serial:DEVICE:BAUD`.
         #[arg(long, default_value = "127.0.0.1:4560")]
         connect: String,
         /// Pacing: X > 0 keeps sim time at most X times wall time (1 = real time);
@@ -375,6 +379,49 @@ impl CsvOut {
     }
 }
 
+/// Where `--connect` points.
+enum LinkTarget {
+    /// UDP to this address.
+    Udp(SocketAddr),
+    /// A byte stream: `tcpin`, `tcpout` or `serial`.
+    Stream(balloon_sim::link::Endpoint),
+}
+
+/// `--connect`: a UDP `HOST:PORT` as ever, or an endpoint URL of the autopilot's forms
+/// (`udpout:`, `tcpin:`, `tcpout:`, `serial:`); `udpin:` is refused (the simulator sends
+/// first: it needs the autopilot's address).
+fn link_target(connect: &str) -> Result<LinkTarget> {
+    use balloon_sim::link::Endpoint;
+    let schemes = ["udpin:", "udpout:", "tcpin:", "tcpout:", "serial:"];
+    let udp = |host_port: &str| -> Result<LinkTarget> {
+        let peer = host_port
+            .to_socket_addrs()
+            .ok()
+            .and_then(|mut a| a.next())
+            .ok_or_else(|| {
+                usage(format!(
+                    "--connect `{connect}` is not a HOST:PORT address or an endpoint URL \
+                     (udpout:HOST:PORT, tcpout:HOST:PORT, tcpin:ADDR:PORT, serial:DEVICE:BAUD)"
+                ))
+            })?;
+        Ok(LinkTarget::Udp(peer))
+    };
+    if !schemes.iter().any(|s| connect.starts_with(s)) {
+        return udp(connect);
+    }
+    let endpoint: Endpoint = connect
+        .parse()
+        .map_err(|e| usage(format!("--connect: {e}")))?;
+    match endpoint {
+        Endpoint::UdpOut { host, port, .. } => udp(&format!("{host}:{port}")),
+        Endpoint::UdpIn { .. } => Err(usage(format!(
+            "--connect `{connect}`: udpin is not a simulator link (the simulator sends the \
+             first set and needs the autopilot's address): use udpout:HOST:PORT"
+        ))),
+        stream => Ok(LinkTarget::Stream(stream)),
+    }
+}
+
 fn link(
     config: Option<&Path>,
     faults: &[String],
@@ -391,35 +438,24 @@ fn link(
             "--duration {d} is out of range: allowed [0, 1e7] s"
         )));
     }
-    let peer: SocketAddr = connect
-        .to_socket_addrs()
-        .ok()
-        .and_then(|mut a| a.next())
-        .ok_or_else(|| usage(format!("--connect `{connect}` is not a HOST:PORT address")))?;
-    let local: SocketAddr = if peer.is_ipv4() {
-        "0.0.0.0:0"
-    } else {
-        "[::]:0"
-    }
-    .parse()?;
-    let socket = UdpSocket::bind(local).context("cannot bind a UDP socket")?;
+    let target = link_target(connect)?;
     // 1 Hz of sim time; flushed on every row so that an interrupted link loses nothing.
     let sample_every = cfg.integration.rate_hz.round().max(1.0) as u64;
     let mut csv = out.map(|p| CsvOut::create(p, 1)).transpose()?;
 
     let mut sim = Simulator::new(&cfg);
     let mut sensors = SensorModel::for_config(&cfg);
+    let unspecified = SocketAddr::from(([0, 0, 0, 0], 0));
     let opts = LinkOptions {
         speed: speed.0,
         duration_s,
-        ..LinkOptions::new(peer)
+        ..LinkOptions::new(match &target {
+            LinkTarget::Udp(peer) => *peer,
+            LinkTarget::Stream(_) => unspecified,
+        })
     };
-    eprintln!(
-        "balloon-sim: HIL link from {} to {peer}",
-        socket.local_addr()?
-    );
     let mut instant = 0u64;
-    let summary = balloon_sim::hil::run_link(&mut sim, &mut sensors, &socket, &opts, |sim| {
+    let on_instant = |sim: &Simulator| {
         let end = sim.state.phase == Phase::Burst || sim.landing().is_some();
         if let Some(csv) = csv.as_mut()
             && (end || instant.is_multiple_of(sample_every))
@@ -428,7 +464,37 @@ fn link(
         }
         instant += 1;
         Ok(())
-    })?;
+    };
+    let summary = match &target {
+        LinkTarget::Udp(peer) => {
+            let local: SocketAddr = if peer.is_ipv4() {
+                "0.0.0.0:0"
+            } else {
+                "[::]:0"
+            }
+            .parse()?;
+            let socket = UdpSocket::bind(local).context("cannot bind a UDP socket")?;
+            eprintln!(
+                "balloon-sim: HIL link from {} to {peer}",
+                socket.local_addr()?
+            );
+            balloon_sim::hil::run_link(&mut sim, &mut sensors, &socket, &opts, on_instant)?
+        }
+        LinkTarget::Stream(endpoint) => {
+            let mut transport = balloon_sim::hil::StreamTransport::open(endpoint)?;
+            eprintln!(
+                "balloon-sim: HIL link on {}",
+                balloon_sim::hil::Transport::peer(&transport)
+            );
+            balloon_sim::hil::run_link_over(
+                &mut sim,
+                &mut sensors,
+                &mut transport,
+                &opts,
+                on_instant,
+            )?
+        }
+    };
     if let Some(csv) = csv.as_mut() {
         csv.flush()?;
     }
