@@ -99,3 +99,17 @@ fn the_shared_physics_depends_on_neither_side() {
         ],
     );
 }
+
+#[test]
+fn the_shared_link_transports_know_no_mavlink_and_neither_side() {
+    assert_none_of(
+        "balloon-link",
+        &[
+            "mavlink",
+            "balloon-sim",
+            "balloon-flight",
+            "balloon-autopilot",
+            "balloon-hil",
+        ],
+    );
+}
