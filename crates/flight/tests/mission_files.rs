@@ -396,6 +396,21 @@ mod mission {
                 bad: &[0, 2, 3, 7, 8],
             },
         ),
+        // PX4's MAVSDK test: UUID / MISSION_ITEM_ID / groupTag ignored, the geoFence (an
+        // exclusion circle, exclusion and inclusion polygons) read; only the RTL (20) refused.
+        (
+            "px4_multicopter_mission_geofence_avoid.plan",
+            Outcome::Invalid {
+                items: 5,
+                bad: &[4],
+            },
+        ),
+        // PX4's fixed-wing MAVSDK test has a `//` comment after an item (MAVSDK's JSON
+        // reader allows comments, QGroundControl's does not): refused, with the line.
+        (
+            "px4_fw_mission.plan",
+            Outcome::Unreadable("line 82: invalid JSON"),
+        ),
         // MAVSDK's negative tests: refused as QGroundControl refuses them.
         (
             "mavsdk_qgroundcontrol_sample_without_mission.plan",
