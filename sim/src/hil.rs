@@ -105,7 +105,7 @@ fn answer_in(msgs: &[MavMessage], time_us: u64) -> Option<(Actuators, bool, bool
 /// How the link runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkOptions {
-    /// The autopilot's address.
+    /// The autopilot's address on UDP ([`run_link`]); a [`Transport`] knows its own peer.
     pub peer: SocketAddr,
     /// Pacing: `Some(x)` keeps sim time at most `x` times the wall time since the first
     /// set (1 = real time); `None` runs as fast as the autopilot answers.

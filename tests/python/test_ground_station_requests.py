@@ -167,11 +167,11 @@ def test_mavsdk_health_position_home_and_armable_turn_ok_after_start(vehicle):
             return h.is_global_position_ok and h.is_local_position_ok and h.is_home_position_ok and h.is_armable and h
 
         h = wait_for("MAVSDK health: position, home, armable", ready, 20)
-        # MAVSDK's health_all_ok also needs gyro, accelerometer and magnetometer calibration,
-        # which it reads only from SYS_STATUS sensors that are present: the vehicle has none
-        # (docs/mavlink.md, "Known issues"), so those stay false and so does health_all_ok.
-        assert not (h.is_gyrometer_calibration_ok or h.is_accelerometer_calibration_ok or h.is_magnetometer_calibration_ok)
-        print(f"MAVSDK health after start: {h}, health_all_ok={telemetry.health_all_ok()}")
+        # health_all_ok also needs gyro, accelerometer and magnetometer calibration, which MAVSDK
+        # reads from the SYS_STATUS IMU bits: the simulator's pod IMU provides them
+        # (test_health_mavsdk.py has the cases without it).
+        wait_for("MAVSDK health_all_ok", telemetry.health_all_ok, 20)
+        print(f"MAVSDK health after start: {telemetry.health()}")
     finally:
         mavsdk.destroy()
     assert ap.alive()
