@@ -185,6 +185,8 @@ pub struct Config {
     pub launch: LaunchConfig,
     pub atmosphere: Atmosphere,
     pub wind: WindConfig,
+    /// A weather file instead of `[atmosphere]` and `[wind]` ([`crate::weather`]).
+    pub weather: crate::weather::WeatherConfig,
     pub integration: IntegrationConfig,
     pub sensors: SensorConfig,
     /// Staged hardware faults (`[[faults]]`, [`crate::faults`]); none by default.
@@ -210,7 +212,23 @@ impl Config {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
+        cfg.load_weather(path.parent())?;
+        Ok(cfg)
+    }
+
+    /// Uses the weather file `path` (`--weather FILE`) instead of the configured one.
+    pub fn set_weather_file(&mut self, path: &Path) -> Result<(), ConfigError> {
+        self.weather.file = Some(path.to_path_buf());
+        self.load_weather(None)
+    }
+
+    /// Reads `weather.file` (if set); `base` is the directory of the config file.
+    fn load_weather(&mut self, base: Option<&Path>) -> Result<(), ConfigError> {
+        self.weather.load(base).map_err(|e| ConfigError::Invalid {
+            field: "weather.file",
+            reason: e.to_string(),
+        })
     }
 
     /// Loads `path` if given, else the built-in defaults.
@@ -304,6 +322,12 @@ impl Config {
             20.0,
         )?;
         check_positive("wind.turbulence.time_constant_s", tu.time_constant_s, 1.0e5)?;
+        check(
+            "weather.start_offset_s",
+            self.weather.start_offset_s,
+            -1.0e8,
+            1.0e8,
+        )?;
         check(
             "integration.rate_hz",
             self.integration.rate_hz,

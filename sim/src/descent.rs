@@ -26,7 +26,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::atmosphere::Atmosphere;
+use crate::atmosphere::AmbientState;
 
 /// A body of air-relative drag, buoyancy and weight only (see the module doc). NED frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,14 +60,7 @@ impl PointMass {
         (self.volume_m3 * self.reference_pressure_pa / p_pa).min(self.max_volume_m3)
     }
 
-    fn acceleration(
-        &self,
-        atm: &Atmosphere,
-        altitude_m: f64,
-        v: Vector3<f64>,
-        wind: Vector3<f64>,
-    ) -> Vector3<f64> {
-        let a = atm.at(altitude_m);
+    fn acceleration(&self, a: &AmbientState, v: Vector3<f64>, wind: Vector3<f64>) -> Vector3<f64> {
         let rel = v - wind;
         let drag = -0.5 * a.density_kgm3 * self.drag_area_m2 * rel.norm() * rel;
         let lift_n =
@@ -76,12 +69,16 @@ impl PointMass {
         (drag + Vector3::new(0.0, 0.0, -lift_n)) / self.inertial_mass_kg
     }
 
-    /// One RK4 step of `dt_s` with the wind `wind_at(altitude)` (NED, m/s; held over the
-    /// step at each stage's altitude).
-    pub fn step(&mut self, atm: &Atmosphere, wind_at: impl Fn(f64) -> Vector3<f64>, dt_s: f64) {
+    /// One RK4 step of `dt_s` with the air `air_at(position)`: the ambient state and the
+    /// wind (NED, m/s) at a world-frame position, asked at each stage's position.
+    pub fn step(
+        &mut self,
+        air_at: impl Fn(&Vector3<f64>) -> (AmbientState, Vector3<f64>),
+        dt_s: f64,
+    ) {
         let f = |p: Vector3<f64>, v: Vector3<f64>| {
-            let h = -p.z;
-            (v, self.acceleration(atm, h, v, wind_at(h)))
+            let (a, wind) = air_at(&p);
+            (v, self.acceleration(&a, v, wind))
         };
         let (p0, v0) = (self.position_ned_m, self.velocity_ned_mps);
         let (k1p, k1v) = f(p0, v0);
@@ -92,9 +89,9 @@ impl PointMass {
         self.velocity_ned_mps = v0 + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt_s / 6.0);
     }
 
-    /// Acceleration now, NED m/s^2, with `wind` at its altitude.
-    pub fn acceleration_now(&self, atm: &Atmosphere, wind: Vector3<f64>) -> Vector3<f64> {
-        self.acceleration(atm, self.altitude_m(), self.velocity_ned_mps, wind)
+    /// Acceleration now, NED m/s^2, in the air `ambient` moving with `wind`.
+    pub fn acceleration_now(&self, ambient: &AmbientState, wind: Vector3<f64>) -> Vector3<f64> {
+        self.acceleration(ambient, self.velocity_ned_mps, wind)
     }
 }
 
@@ -125,6 +122,15 @@ pub struct CutDown {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::atmosphere::Atmosphere;
+
+    /// The standard atmosphere with a wind of the altitude.
+    fn air(
+        atm: &Atmosphere,
+        wind: impl Fn(f64) -> Vector3<f64>,
+    ) -> impl Fn(&Vector3<f64>) -> (AmbientState, Vector3<f64>) {
+        move |p| (atm.at(-p.z), wind(-p.z))
+    }
 
     fn pod(altitude_m: f64) -> PointMass {
         let d = balloon_physics::vehicle::PodConfig::default();
@@ -146,7 +152,7 @@ mod tests {
         let atm = Atmosphere::standard();
         let mut p = pod(from_m);
         for _ in 0..300 {
-            p.step(&atm, |_| Vector3::zeros(), 0.1);
+            p.step(air(&atm, |_| Vector3::zeros()), 0.1);
         }
         p
     }
@@ -183,7 +189,7 @@ mod tests {
         let mut p = pod(5_000.0);
         let wind = |h: f64| Vector3::new(4.0, -2.0 + h / 5_000.0, 0.0);
         for _ in 0..600 {
-            p.step(&atm, wind, 0.1);
+            p.step(air(&atm, wind), 0.1);
         }
         let w = wind(p.altitude_m());
         assert!(
@@ -211,7 +217,7 @@ mod tests {
             max_volume_m3: v,
         };
         for _ in 0..6_000 {
-            b.step(&atm, |_| Vector3::new(10.0, 0.0, 0.0), 0.1);
+            b.step(air(&atm, |_| Vector3::new(10.0, 0.0, 0.0)), 0.1);
         }
         assert!(b.altitude_m() > 15_500.0, "{}", b.altitude_m());
         assert!((b.velocity_ned_mps.x - 10.0).abs() < 0.5);

@@ -9,6 +9,8 @@
 //! - [`config`]: the TOML configuration, strict and validated.
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
 //! - [`wind`]: wind profile and seeded turbulence.
+//! - [`weather`]: weather sources (the standard atmosphere with the wind table, a
+//!   radiosonde sounding, a GRIB2 forecast field) for the air at a point and time.
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
 //! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed) for
 //!   testing the autopilot's failsafes; off unless configured.
@@ -31,6 +33,7 @@ pub mod model;
 pub mod sensors;
 pub mod sim;
 pub mod table1;
+pub mod weather;
 pub mod wind;
 
 pub use balloon_physics::{atmosphere, statics};

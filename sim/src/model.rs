@@ -24,11 +24,14 @@
 //! two angles the only extra degrees of freedom. The accelerations and T solve one linear
 //! system (9x9 for the 8-DOF model, 6x6 for the point-mass reduction). See `docs/model.md`.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector4};
 use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
 use crate::config::{Config, Fidelity};
+use crate::weather::{AirPoint, Sample, WeatherData};
 use crate::wind::WindProfile;
 
 /// Below this ballonet air mass (kg) the air temperature equation uses this mass as its
@@ -346,6 +349,10 @@ pub struct Model {
     pub cfg: Config,
     pub wind: WindProfile,
     atm: Atmosphere,
+    /// A weather file's data (`[weather]`), replacing `atm` and `wind` as the truth.
+    weather: Option<Arc<WeatherData>>,
+    /// Time of t = 0 in the weather's time, s (`weather.start_offset_s`).
+    weather_start_s: f64,
     r_he: f64,
     cp_he: f64,
     cp_air: f64,
@@ -368,6 +375,8 @@ impl Model {
             cfg: cfg.clone(),
             wind: WindProfile::new(&cfg.wind.profile),
             atm: cfg.atmosphere,
+            weather: cfg.weather.data.clone(),
+            weather_start_s: cfg.weather.start_offset_s,
             r_he: cfg.gas.helium_gas_constant_jkgk,
             cp_he: cfg.gas.helium_cp_jkgk,
             cp_air: cfg.gas.air_cp_jkgk,
@@ -387,14 +396,66 @@ impl Model {
         self
     }
 
+    /// The standard-day atmosphere of the configuration (`[atmosphere]`). With a weather
+    /// file the truth is [`Model::air_at`]; this stays the configured day (what statics
+    /// and tests that know no weather use).
     pub fn atmosphere(&self) -> &Atmosphere {
         &self.atm
+    }
+
+    /// The weather file's data, if the run has one.
+    pub fn weather(&self) -> Option<&WeatherData> {
+        self.weather.as_deref()
+    }
+
+    /// The air at a world-frame position (NED about the launch point, m) and sim time
+    /// (s): the weather file's, or the configured atmosphere and wind table (evaluated at
+    /// the altitude only, as before weather files existed). Gusts are not included.
+    pub fn air_at(&self, time_s: f64, position_ned_m: &Vector3<f64>) -> Sample {
+        let altitude_m = -position_ned_m.z;
+        match &self.weather {
+            None => Sample {
+                ambient: self.atm.at(altitude_m),
+                wind_ned_mps: self.wind.at(altitude_m),
+                outside: false,
+            },
+            Some(w) => w.sample(&self.air_point(time_s, position_ned_m)),
+        }
+    }
+
+    /// The wind alone at a position and time (cheaper than [`Model::air_at`] for the
+    /// built-in table), NED m/s.
+    pub fn wind_at(&self, time_s: f64, position_ned_m: &Vector3<f64>) -> Vector3<f64> {
+        match &self.weather {
+            None => self.wind.at(-position_ned_m.z),
+            Some(w) => {
+                w.sample(&self.air_point(time_s, position_ned_m))
+                    .wind_ned_mps
+            }
+        }
+    }
+
+    /// Latitude, longitude, altitude and weather time of a world-frame point.
+    pub fn air_point(&self, time_s: f64, position_ned_m: &Vector3<f64>) -> AirPoint {
+        let l = &self.cfg.launch;
+        let (latitude_deg, longitude_deg) = crate::sensors::lat_lon_deg(
+            l.latitude_deg,
+            l.longitude_deg,
+            position_ned_m.x,
+            position_ned_m.y,
+        );
+        AirPoint {
+            latitude_deg,
+            longitude_deg,
+            altitude_m: -position_ned_m.z,
+            time_s: self.weather_start_s + time_s,
+        }
     }
 
     /// The vehicle at the launch site, held, gases at ambient temperature, pod hanging.
     pub fn initial_state(&self) -> State {
         let h0 = self.cfg.launch.altitude_m;
-        let amb = self.atm.at(h0);
+        let amb = self.air_at(0.0, &Vector3::new(0.0, 0.0, -h0)).ambient;
         let mut x = StateVector::zeros();
         x[ix::POS + 2] = -h0;
         x[ix::QUAT] = 1.0;
@@ -428,9 +489,10 @@ impl Model {
     /// (which needs the gas masses and volumes), assembled into one state derivative.
     fn evaluate(&self, state: &State, x: &StateVector, act: &Actuators) -> Evaluation {
         let altitude_m = -x[ix::POS + 2];
-        let amb = self.atm.at(altitude_m);
+        let air = self.air_at(state.time_s, &x.fixed_rows::<3>(ix::POS).into());
+        let amb = air.ambient;
         let thermo = self.thermodynamics(state, x, act, &amb);
-        let motion = self.motion(state, x, altitude_m, &amb, &thermo);
+        let motion = self.motion(state, x, altitude_m, &air, &thermo);
         let mut dx = StateVector::zeros();
         thermo.write_rates(&mut dx);
         motion.write_rates(&mut dx);
@@ -574,17 +636,17 @@ impl Model {
     /// (weight, buoyancy, drag) and on the pod, and the Newton-Euler system with the cable
     /// constraint solved for the accelerations and the cable tension (captive, 8-DOF or
     /// point-mass form; nothing moves unless flying). Takes the gas masses and volumes from
-    /// `thermo`; `amb` is the atmosphere at the centre of volume, at `altitude_m`.
+    /// `thermo`; `air` is the air at the centre of volume, at `altitude_m`.
     fn motion(
         &self,
         state: &State,
         x: &StateVector,
         altitude_m: f64,
-        amb: &AmbientState,
+        air: &Sample,
         thermo: &Thermo,
     ) -> Motion {
         let cfg = &self.cfg;
-        let (rho, g) = (amb.density_kgm3, amb.gravity_mps2);
+        let (rho, g) = (air.ambient.density_kgm3, air.ambient.gravity_mps2);
         let moving = state.phase == Phase::Flying;
         let m_he = state.helium_mass_kg;
         let m_air = thermo.air_mass_kg;
@@ -594,7 +656,7 @@ impl Model {
         let vel: Vector3<f64> = x.fixed_rows::<3>(ix::VEL).into();
 
         // ---- Forces ----
-        let wind = self.wind.at(altitude_m) + state.gust_ned_mps;
+        let wind = air.wind_ned_mps + state.gust_ned_mps;
         // Equivalent-sphere area pi r^2 with r = (3 V / 4 pi)^(1/3): pi^(1/3) (3/4)^(2/3) V^(2/3).
         let s_ref = EQUIVALENT_SPHERE_AREA_PER_V23 * thermo.area_m2;
         let e = &cfg.envelope;
@@ -642,7 +704,9 @@ impl Model {
         let e_body = l_vec / len; // unit vector suspension -> pod
         let e_world = rot * e_body;
         let v_pod = vel + rot * (pdot_body + omega.cross(&p_body));
-        let wind_pod = self.wind.at(altitude_m - (rot * p_body).z) + state.gust_ned_mps;
+        let pos: Vector3<f64> = x.fixed_rows::<3>(ix::POS).into();
+        let pod_ned = Vector3::new(pos.x, pos.y, -altitude_m) + rot * p_body;
+        let wind_pod = self.wind_at(state.time_s, &pod_ned) + state.gust_ned_mps;
         let v_rel_p = wind_pod - v_pod;
         let f_drag_p = 0.5
             * rho
@@ -797,7 +861,7 @@ impl Model {
         state.x[ix::QUAT + 2] = q.j;
         state.x[ix::QUAT + 3] = q.k;
 
-        let amb = self.atm.at(state.altitude_m());
+        let amb = self.air_at(state.time_s, &state.position_ned_m()).ambient;
         let (_, p_in, _, _) = self.gas_state(state, &state.x, amb.pressure_pa);
         if p_in - amb.pressure_pa > self.cfg.envelope.burst_dp_pa {
             state.phase = Phase::Burst;
@@ -907,8 +971,8 @@ impl Model {
 
     /// Places the vehicle at an altitude with gases at ambient temperature (studies, tests).
     pub fn place_at(&self, state: &mut State, altitude_m: f64, air_kg: f64) {
-        let amb = self.atm.at(altitude_m);
         state.x[ix::POS + 2] = -altitude_m;
+        let amb = self.air_at(state.time_s, &state.position_ned_m()).ambient;
         state.x[ix::T_HE] = amb.temperature_k;
         state.x[ix::T_AIR] = amb.temperature_k;
         state.x[ix::M_AIR] = air_kg;

@@ -27,6 +27,17 @@ pub struct Simulator {
     /// Staged blower faults act on what the blower is made to do ([`crate::faults`]).
     faults: Vec<Fault>,
     cut: Option<CutDown>,
+    weather_outside: WeatherOutside,
+}
+
+/// How long the vehicle flew outside its weather file's data (where the documented
+/// fallback answered: [`crate::weather`]). All zero without a weather file.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct WeatherOutside {
+    /// Steps that ended outside the data.
+    pub steps: u64,
+    /// Sim time of the first of them, s.
+    pub first_s: Option<f64>,
 }
 
 impl Simulator {
@@ -41,6 +52,7 @@ impl Simulator {
             state,
             actuators: Actuators::default(),
             cut: None,
+            weather_outside: WeatherOutside::default(),
         }
     }
 
@@ -167,16 +179,48 @@ impl Simulator {
         act
     }
 
+    /// Time flown outside the weather file's data so far.
+    pub fn weather_outside(&self) -> WeatherOutside {
+        self.weather_outside
+    }
+
+    /// Counts the step if it ended outside the weather data.
+    fn note_weather(&mut self) {
+        if self.model.weather().is_none() {
+            return;
+        }
+        let position = match &self.cut {
+            Some(c) => c.pod.position_ned_m,
+            None => self.state.position_ned_m(),
+        };
+        if self.model.air_at(self.state.time_s, &position).outside {
+            self.weather_outside.steps += 1;
+            self.weather_outside
+                .first_s
+                .get_or_insert(self.state.time_s);
+        }
+    }
+
     /// One integration step.
     pub fn step(&mut self) -> Phase {
+        let phase = self.step_model();
+        self.note_weather();
+        phase
+    }
+
+    fn step_model(&mut self) -> Phase {
         self.state.gust_ned_mps = self.turbulence.advance(self.step_s);
         if let Some(c) = &mut self.cut {
             let (model, gust, dt) = (&self.model, self.state.gust_ned_mps, self.step_s);
-            let wind = |h: f64| model.wind.at(h) + gust;
+            let t = self.state.time_s;
+            let air = |p: &Vector3<f64>| {
+                let s = model.air_at(t, p);
+                (s.ambient, s.wind_ned_mps + gust)
+            };
             if c.landing.is_none() {
-                c.pod.step(model.atmosphere(), wind, dt);
+                c.pod.step(air, dt);
             }
-            c.balloon.step(model.atmosphere(), wind, dt);
+            c.balloon.step(air, dt);
             self.state.time_s += dt;
             self.check_touchdown();
             return self.state.phase;
@@ -210,12 +254,13 @@ impl Simulator {
         let mut o = self.model.outputs(&self.state, &Actuators::default());
         let p = &c.pod;
         let h = p.altitude_m();
-        let amb = self.model.atmosphere().at(h);
-        let wind = self.model.wind.at(h) + self.state.gust_ned_mps;
+        let air = self.model.air_at(self.state.time_s, &p.position_ned_m);
+        let amb = air.ambient;
+        let wind = air.wind_ned_mps + self.state.gust_ned_mps;
         let acc = if c.landing.is_some() {
             Vector3::zeros()
         } else {
-            p.acceleration_now(self.model.atmosphere(), wind)
+            p.acceleration_now(&amb, wind)
         };
         let weight_n = p.mass_kg * amb.gravity_mps2;
         o.time_s = self.state.time_s;
