@@ -223,6 +223,34 @@ impl Config {
         self.load_weather(None)
     }
 
+    /// Before a flight: checks that the weather file (if any) covers the launch point and
+    /// start time (an error if not) and returns warnings for what its fallback will answer
+    /// (altitudes up to the vehicle's ceiling with an empty ballonet beyond its levels).
+    pub fn check_weather(&self) -> Result<Vec<String>, ConfigError> {
+        let Some(w) = &self.weather.data else {
+            return Ok(Vec::new());
+        };
+        let origin = self
+            .weather
+            .file
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
+        let l = &self.launch;
+        let launch = crate::weather::AirPoint {
+            latitude_deg: l.latitude_deg,
+            longitude_deg: l.longitude_deg,
+            altitude_m: l.altitude_m,
+            time_s: self.weather.start_offset_s,
+        };
+        let max_altitude_m = self.masses().max_altitude_m(&self.atmosphere);
+        w.check(&launch, max_altitude_m, &origin)
+            .map_err(|e| ConfigError::Invalid {
+                field: "weather.file",
+                reason: e.to_string(),
+            })
+    }
+
     /// Reads `weather.file` (if set); `base` is the directory of the config file.
     fn load_weather(&mut self, base: Option<&Path>) -> Result<(), ConfigError> {
         self.weather.load(base).map_err(|e| ConfigError::Invalid {

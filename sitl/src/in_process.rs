@@ -541,6 +541,27 @@ pub fn run_in_process_believing(
         "speedup".into(),
         serde_json::json!(summary.sim_time_s / summary.wall_time_s.max(1e-9)),
     );
+    if let Some(w) = sim.model.weather() {
+        // Only with a weather file: the default run's summary stays as it was.
+        let outside = sim.weather_outside();
+        summary.extra.insert(
+            "weather".into(),
+            serde_json::json!({
+                "kind": w.kind(),
+                "file": cfg.weather.file.as_ref().map(|p| p.display().to_string()),
+                "data": w.describe(),
+                "start_offset_s": cfg.weather.start_offset_s,
+                "outside_data_s": outside.steps as f64 * sim.step_s(),
+                "first_outside_s": outside.first_s,
+            }),
+        );
+        if let Some(first) = outside.first_s {
+            summary.events.push(format!(
+                "warning: {:.0} s of the flight (from t = {first:.0} s) were outside the weather data; the documented fallback answered there",
+                outside.steps as f64 * sim.step_s()
+            ));
+        }
+    }
     Ok(Run { series, summary })
 }
 

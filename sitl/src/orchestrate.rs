@@ -91,6 +91,8 @@ pub struct TwoProcessOptions {
     /// Staged hardware faults, `KIND@START_S[..END_S][:FLOW_KGS]`, given to `balloon-sim
     /// link --fault` (`balloon_sim::faults`).
     pub faults: Vec<String>,
+    /// Weather file given to `balloon-sim link --weather` (`balloon_sim::weather`).
+    pub weather: Option<PathBuf>,
 }
 
 /// Why a run ended.
@@ -271,6 +273,9 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
     }
     for f in &opts.faults {
         sim_cmd.arg("--fault").arg(f);
+    }
+    if let Some(w) = &opts.weather {
+        sim_cmd.arg("--weather").arg(w);
     }
     let started = Instant::now();
     let mut sim = spawn_logged(&mut sim_cmd, &out("sim.log"))?;

@@ -118,11 +118,17 @@ impl VehicleMasses {
 
     /// Altitude (m) where a full envelope holding `air_kg` is neutral (rho V = total mass).
     pub fn float_altitude_m(&self, atm: &Atmosphere, air_kg: f64) -> f64 {
+        self.float_altitude_in_m(|h| atm.at(h).density_kgm3, air_kg)
+    }
+
+    /// The same in any atmosphere: `density_kgm3_at(altitude_m)` must fall with altitude
+    /// (a sounding or a forecast column, `balloon_sim::weather`).
+    pub fn float_altitude_in_m(&self, density_kgm3_at: impl Fn(f64) -> f64, air_kg: f64) -> f64 {
         let target = (self.helium_mass_kg + self.fixed_mass_kg + air_kg) / self.volume_m3;
         let (mut lo, mut hi) = (-400.0, 40_000.0);
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
-            if atm.at(mid).density_kgm3 > target {
+            if density_kgm3_at(mid) > target {
                 lo = mid;
             } else {
                 hi = mid;

@@ -68,6 +68,11 @@ enum Command {
         /// `[[faults]]`).
         #[arg(long = "fault")]
         faults: Vec<String>,
+        /// Weather file (a University of Wyoming TEXT:LIST sounding or a GRIB2 forecast),
+        /// replacing the config's `[weather] file`; default: the standard atmosphere and
+        /// the `[wind]` table.
+        #[arg(long)]
+        weather: Option<PathBuf>,
     },
     /// Print the paper's Table 1 next to the values recomputed from first principles.
     Table1 {
@@ -98,6 +103,10 @@ enum Command {
         /// `[[faults]]`).
         #[arg(long = "fault")]
         faults: Vec<String>,
+        /// Weather file (a University of Wyoming TEXT:LIST sounding or a GRIB2 forecast),
+        /// replacing the config's `[weather] file`.
+        #[arg(long)]
+        weather: Option<PathBuf>,
     },
 }
 
@@ -121,14 +130,40 @@ fn load_config(path: Option<&Path>) -> Result<Config> {
     Config::load_or_default(path).map_err(|e| usage_of(&e))
 }
 
-/// The configuration with the `--fault` specs added to its faults.
-fn load_config_with_faults(path: Option<&Path>, faults: &[String]) -> Result<Config> {
+/// The configuration with the `--fault` specs added to its faults and the `--weather`
+/// file (if any) in place of its own; the weather checked against the launch (warnings
+/// printed, a launch outside the forecast an error).
+fn load_config_with_faults(
+    path: Option<&Path>,
+    faults: &[String],
+    weather: Option<&Path>,
+) -> Result<Config> {
     let mut cfg = load_config(path)?;
     for spec in faults {
         cfg.faults
             .push(balloon_sim::faults::Fault::parse(spec).map_err(|e| usage_of(&e))?);
     }
+    if let Some(w) = weather {
+        cfg.set_weather_file(w).map_err(|e| usage_of(&e))?;
+    }
+    for warning in cfg.check_weather().map_err(|e| usage_of(&e))? {
+        eprintln!("balloon-sim: warning: {warning}");
+    }
+    if let Some(w) = &cfg.weather.data {
+        eprintln!("balloon-sim: weather: {}", w.describe());
+    }
     Ok(cfg)
+}
+
+/// After a flight: a warning if it flew outside the weather data.
+fn warn_weather_outside(sim: &Simulator) {
+    let o = sim.weather_outside();
+    if let Some(first) = o.first_s {
+        eprintln!(
+            "balloon-sim: warning: {:.0} s of the flight (from t = {first:.0} s) were outside the weather data; the documented fallback answered there",
+            o.steps as f64 * sim.step_s()
+        );
+    }
 }
 
 fn main() {
@@ -142,9 +177,11 @@ fn main() {
             out,
             sample_hz,
             faults,
+            weather,
         } => run(
             config.as_deref(),
             &faults,
+            weather.as_deref(),
             blower.as_deref(),
             duration,
             &out,
@@ -157,9 +194,11 @@ fn main() {
             duration,
             out,
             faults,
+            weather,
         } => link(
             config.as_deref(),
             &faults,
+            weather.as_deref(),
             &connect,
             speed,
             duration,
@@ -262,12 +301,13 @@ pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m";
 fn run(
     config: Option<&Path>,
     faults: &[String],
+    weather: Option<&Path>,
     blower: Option<&Path>,
     duration_s: f64,
     out: &Path,
     sample_hz: f64,
 ) -> Result<()> {
-    let cfg = load_config_with_faults(config, faults)?;
+    let cfg = load_config_with_faults(config, faults, weather)?;
     if !duration_s.is_finite() || !(0.0..=1.0e7).contains(&duration_s) {
         return Err(usage(format!(
             "--duration {duration_s} is out of range: allowed [0, 1e7] s"
@@ -330,6 +370,7 @@ fn run(
     }
     bar.finish_and_clear();
     csv.flush()?;
+    warn_weather_outside(&sim);
     if sim.state.phase == Phase::Burst {
         bail!("flight ended by an envelope burst; the CSV holds the run up to it");
     }
@@ -378,12 +419,13 @@ impl CsvOut {
 fn link(
     config: Option<&Path>,
     faults: &[String],
+    weather: Option<&Path>,
     connect: &str,
     speed: Speed,
     duration_s: Option<f64>,
     out: Option<&Path>,
 ) -> Result<()> {
-    let cfg = load_config_with_faults(config, faults)?;
+    let cfg = load_config_with_faults(config, faults, weather)?;
     if let Some(d) = duration_s
         && (!d.is_finite() || !(0.0..=1.0e7).contains(&d))
     {
@@ -432,6 +474,7 @@ fn link(
     if let Some(csv) = csv.as_mut() {
         csv.flush()?;
     }
+    warn_weather_outside(&sim);
     eprintln!(
         "balloon-sim: link ended at t = {:.1} s after {} steps ({} resends)",
         sim.time_s(),

@@ -65,8 +65,50 @@ fn unit_s(unit: &Code<Table4_4, u8>) -> Option<f64> {
     }
 }
 
+/// Checks the message framing: each message starts with `GRIB` edition 2, its length
+/// (section 0) stays inside the file and it ends with `7777`, and the messages fill the
+/// file. (The crate stops quietly at a cut-off last message; a truncated download must be
+/// an error, not a shorter forecast.)
+pub fn check_framing(bytes: &[u8]) -> Result<usize, String> {
+    let mut at = 0;
+    let mut n = 0;
+    while at < bytes.len() {
+        n += 1;
+        let head = bytes
+            .get(at..at + 16)
+            .ok_or_else(|| format!("message {n} at byte {at}: truncated inside its header"))?;
+        if &head[..4] != b"GRIB" || head[7] != 2 {
+            return Err(format!(
+                "message {n} at byte {at}: not a GRIB edition 2 message (corrupt, or bytes between messages)"
+            ));
+        }
+        let len = u64::from_be_bytes([
+            head[8], head[9], head[10], head[11], head[12], head[13], head[14], head[15],
+        ]);
+        let end = usize::try_from(len).ok().and_then(|l| at.checked_add(l));
+        match end {
+            Some(end) if len >= 20 && end <= bytes.len() => {
+                if &bytes[end - 4..end] != b"7777" {
+                    return Err(format!(
+                        "message {n} at byte {at}: does not end with `7777` where its length says (corrupt)"
+                    ));
+                }
+                at = end;
+            }
+            _ => {
+                return Err(format!(
+                    "message {n} at byte {at}: length {len} runs past the end of the file ({} bytes): truncated",
+                    bytes.len()
+                ));
+            }
+        }
+    }
+    Ok(n)
+}
+
 /// Reads the field; errors are sentences for [`super::WeatherError::Grib`].
 pub fn read_field(bytes: &[u8]) -> Result<ForecastField, String> {
+    check_framing(bytes)?;
     let grib2 = grib::from_bytes(bytes)
         .map_err(|e| format!("cannot be read (truncated or corrupt?): {e}"))?;
     // (time s key, level Pa key, var) -> values on the grid order.
@@ -225,6 +267,11 @@ mod tests {
     #[test]
     fn not_grib_is_an_error() {
         let err = read_field(b"GRIB\0\0\0\x02garbage").unwrap_err();
-        assert!(err.contains("truncated or corrupt"), "{err}");
+        assert!(err.contains("truncated"), "{err}");
+        let mut m = b"GRIB\0\0\0\x02".to_vec();
+        m.extend_from_slice(&24u64.to_be_bytes());
+        m.extend_from_slice(b"xxxx7776");
+        let err = read_field(&m).unwrap_err();
+        assert!(err.contains("7777"), "{err}");
     }
 }

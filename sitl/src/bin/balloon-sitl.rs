@@ -100,6 +100,11 @@ struct Cli {
     /// write its full outputs, to look into a row of batch.csv.
     #[arg(long, conflicts_with = "batch")]
     vary: Option<u64>,
+    /// Weather file for the simulator: a University of Wyoming TEXT:LIST sounding or a
+    /// GRIB2 forecast (u, v, t, gh on isobaric levels), recognised by content; replaces the
+    /// config's `[weather] file`. Default: the standard atmosphere and the `[wind]` table.
+    #[arg(long)]
+    weather: Option<PathBuf>,
 }
 
 fn main() {
@@ -126,6 +131,15 @@ fn run(cli: &Cli) -> Result<()> {
     for spec in &cli.faults {
         cfg.faults
             .push(balloon_sim::faults::Fault::parse(spec).map_err(|e| usage_of(&e))?);
+    }
+    if let Some(w) = &cli.weather {
+        cfg.set_weather_file(w).map_err(|e| usage_of(&e))?;
+    }
+    for warning in cfg.check_weather().map_err(|e| usage_of(&e))? {
+        eprintln!("balloon-sitl: warning: {warning}");
+    }
+    if let Some(w) = &cfg.weather.data {
+        eprintln!("balloon-sitl: weather: {}", w.describe());
     }
     let fence_action = cli
         .fence_action
@@ -240,6 +254,7 @@ fn two_process(
         gcs,
         sim_port: cli.sim_port,
         faults: cli.faults.clone(),
+        weather: cli.weather.clone(),
     };
     if opts.stay {
         eprintln!(
