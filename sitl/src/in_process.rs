@@ -67,6 +67,8 @@ impl Default for RunOptions {
 pub struct Run {
     pub series: TimeSeries,
     pub summary: Summary,
+    /// Launch point (latitude, longitude, deg): the origin of the series' north/east.
+    pub launch_deg: (f64, f64),
 }
 
 /// The simulator's truth columns (name, unit), in order, after `time`.
@@ -562,7 +564,11 @@ pub fn run_in_process_believing(
             ));
         }
     }
-    Ok(Run { series, summary })
+    Ok(Run {
+        series,
+        summary,
+        launch_deg: (cfg.launch.latitude_deg, cfg.launch.longitude_deg),
+    })
 }
 
 /// Writes `timeseries.csv`, `summary.json` and (optionally) the PNG plots into `dir`.
@@ -578,6 +584,23 @@ pub fn write_outputs(dir: &Path, run: &Run, plots: bool) -> Result<Vec<String>, 
     let json = dir.join("summary.json");
     run.summary.write_json(&json)?;
     written.push(json.display().to_string());
+    if let Some(track) = crate::report::track::track_from_series(&run.series, run.launch_deg) {
+        use crate::report::track;
+        let marks = track::marks(&track, &run.summary);
+        for p in track::write_track_files(dir, &track, &marks, &run.summary.mission)? {
+            written.push(p.display().to_string());
+        }
+        if plots {
+            let png = dir.join("track.png");
+            track::plot_track(
+                &png,
+                &format!("{}: ground track", run.summary.mission),
+                &track,
+                &marks,
+            )?;
+            written.push(png.display().to_string());
+        }
+    }
     if plots {
         for p in crate::report::standard_plots(dir, &run.series)? {
             written.push(p.display().to_string());

@@ -380,7 +380,11 @@ pub async fn run_two_process(opts: &TwoProcessOptions) -> Result<TwoProcessRun> 
         serde_json::json!(out("autopilot.tlog").display().to_string()),
     );
     Ok(TwoProcessRun {
-        run: Run { series, summary },
+        run: Run {
+            series,
+            summary,
+            launch_deg: (cfg.launch.latitude_deg, cfg.launch.longitude_deg),
+        },
         end,
     })
 }

@@ -14,6 +14,8 @@
 //!   against `time_s`, [`standard_plots`] writes the figures of the paper from whichever
 //!   columns exist, and [`downsample_min_max`] keeps 20,000-sample lines cheap to draw
 //!   without hiding spikes.
+//! - [`track`]: the ground track as `track.geojson`, `track.kml` and a PNG map with the
+//!   start, the targets reached and the end marked.
 //! - [`font`]: the font embedded in the binary (Noto Sans Regular, from the
 //!   `ttf-noto-sans` crate) and its one-time registration with `plotters`, so text renders
 //!   on a machine without any system fonts.
@@ -28,6 +30,7 @@
 pub mod font;
 pub mod plot;
 pub mod summary;
+pub mod track;
 
 /// The record format and its error type live in `balloon-record` (the vehicle's flight log
 /// writes the same format); re-exported so that a report names one path.
