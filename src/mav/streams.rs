@@ -33,6 +33,12 @@
 //!   `GPS_RAW_INT.fix_type` is 3D_FIX, NO_FIX while GNSS is lost, NO_GPS before any data;
 //!   `ESTIMATOR_STATUS.pos_vert_accuracy` is the estimate's vertical uncertainty (1 sigma, m;
 //!   it grows while the altitude is barometric).
+//! - Wind ([`Autopilot::wind_estimate`]: the GNSS horizontal velocity of the released
+//!   balloon, which drifts with the air): `WIND_COV` (what QGroundControl's wind display
+//!   reads; NaN wind before the release or without a fix, as the spec says for unknown;
+//!   vertical wind, variabilities unknown: NaN; accuracy the GNSS velocity's, unknown: 0)
+//!   and ArduPilot's `WIND` (direction it blows from, speed; NaN while unknown, vertical
+//!   speed unknown: NaN).
 //! - The balloon's own quantities as a group of `NAMED_VALUE_FLOAT`
 //!   ([`Telemetry::named_values`]), requested and scheduled under that message's id.
 //!
@@ -78,6 +84,8 @@ pub const STREAMS: &[Stream] = &[
     stream(GPS_RAW_INT_DATA::ID, 1.0),
     stream(ESTIMATOR_STATUS_DATA::ID, 1.0),
     stream(LOCAL_POSITION_NED_DATA::ID, 1.0),
+    stream(WIND_COV_DATA::ID, 1.0),
+    stream(WIND_DATA::ID, 1.0),
 ];
 
 const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
@@ -484,6 +492,28 @@ impl Telemetry<'_> {
                     ..Default::default()
                 })
             }
+            WIND_COV_DATA::ID => {
+                let w = ap.wind_estimate();
+                MavMessage::WIND_COV(WIND_COV_DATA {
+                    time_usec: (ap.time_s() * 1e6) as u64,
+                    wind_x: w.map_or(f32::NAN, |w| w.north_mps as f32),
+                    wind_y: w.map_or(f32::NAN, |w| w.east_mps as f32),
+                    wind_z: f32::NAN,
+                    var_horiz: f32::NAN,
+                    var_vert: f32::NAN,
+                    wind_alt: w.map_or(f32::NAN, |w| w.altitude_m as f32),
+                    horiz_accuracy: 0.0,
+                    vert_accuracy: 0.0,
+                })
+            }
+            WIND_DATA::ID => {
+                let w = ap.wind_estimate();
+                MavMessage::WIND(WIND_DATA {
+                    direction: w.map_or(f32::NAN, |w| w.from_direction_deg() as f32),
+                    speed: w.map_or(f32::NAN, |w| w.speed_mps() as f32),
+                    speed_z: f32::NAN,
+                })
+            }
             ESTIMATOR_STATUS_DATA::ID => {
                 let e = est?;
                 MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
@@ -821,6 +851,26 @@ mod tests {
     }
 
     #[test]
+    fn wind_is_unknown_until_the_balloon_is_released() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        fly_one_sample(&mut ap, &mut hil);
+        let t = view(&ap, &hil, true, true);
+        let MavMessage::WIND_COV(w) = t.message(WIND_COV_DATA::ID).unwrap() else {
+            panic!()
+        };
+        assert!(
+            w.wind_x.is_nan() && w.wind_y.is_nan() && w.wind_alt.is_nan(),
+            "{w:?}"
+        );
+        // Held at the launch site, the vehicle's GNSS velocity is not the wind.
+        let MavMessage::WIND(w) = t.message(WIND_DATA::ID).unwrap() else {
+            panic!()
+        };
+        assert!(w.direction.is_nan() && w.speed.is_nan(), "{w:?}");
+        assert_eq!(availability(WIND_COV_DATA::ID, true), Availability::Now);
+    }
+
+    #[test]
     fn gnss_loss_shows_in_sys_status_gps_raw_int_estimator_status_and_heartbeat() {
         let (mut ap, mut hil) = (autopilot(), Hil::default());
         fly_one_sample(&mut ap, &mut hil);
@@ -1114,7 +1164,9 @@ mod tests {
         // The numbers the table had before it was keyed by the dialect: nothing moved.
         assert_eq!(
             ids,
-            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32]
+            [
+                1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32, 231, 168
+            ]
         );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);

@@ -314,6 +314,34 @@ pub struct Autopilot {
     termination: Option<Termination>,
 }
 
+/// The horizontal wind at the vehicle ([`Autopilot::wind_estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindEstimate {
+    /// Time of the estimate it comes from, s.
+    pub time_s: f64,
+    /// Wind towards the north and the east (where the air moves), m/s.
+    pub north_mps: f64,
+    pub east_mps: f64,
+    /// Altitude of the estimate, m AMSL.
+    pub altitude_m: f64,
+}
+
+impl WindEstimate {
+    /// Horizontal speed, m/s.
+    pub fn speed_mps(&self) -> f64 {
+        self.north_mps.hypot(self.east_mps)
+    }
+
+    /// Meteorological direction: where the wind blows *from*, deg clockwise from north in
+    /// [0, 360) (a wind towards the east is from 270).
+    pub fn from_direction_deg(&self) -> f64 {
+        (-self.east_mps)
+            .atan2(-self.north_mps)
+            .to_degrees()
+            .rem_euclid(360.0)
+    }
+}
+
 impl Autopilot {
     pub fn new(params: VehicleParams, settings: Settings) -> Self {
         let mut controller = Controller::new(settings.controller, params);
@@ -389,6 +417,25 @@ impl Autopilot {
     }
     pub fn is_released(&self) -> bool {
         self.released
+    }
+
+    /// The wind where the vehicle is: a released balloon drifts with the air, so its GNSS
+    /// horizontal velocity is the wind (to within the lag of its drag, seconds; the balloon
+    /// does not fly through the air, it only rises and sinks in it). `None` before the
+    /// release (held at the launch site, the vehicle does not move with the wind) and
+    /// without a GNSS fix. The same samples feed the wind log of the landing prediction.
+    pub fn wind_estimate(&self) -> Option<WindEstimate> {
+        if !self.released {
+            return None;
+        }
+        let est = self.estimate()?;
+        let fix = est.horizontal?;
+        Some(WindEstimate {
+            time_s: est.time_s,
+            north_mps: fix.velocity_north_mps,
+            east_mps: fix.velocity_east_mps,
+            altitude_m: est.altitude_m,
+        })
     }
     pub fn mode(&self) -> FlightMode {
         self.mode
@@ -1349,6 +1396,21 @@ impl Autopilot {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wind_direction_is_where_it_blows_from() {
+        let w = |north_mps, east_mps| WindEstimate {
+            time_s: 0.0,
+            north_mps,
+            east_mps,
+            altitude_m: 0.0,
+        };
+        assert!((w(0.0, 20.0).from_direction_deg() - 270.0).abs() < 1e-9);
+        assert!((w(-5.0, 0.0).from_direction_deg() - 0.0).abs() < 1e-9);
+        assert!((w(3.0, 0.0).from_direction_deg() - 180.0).abs() < 1e-9);
+        assert!((w(0.0, -1.0).from_direction_deg() - 90.0).abs() < 1e-9);
+        assert!((w(3.0, 4.0).speed_mps() - 5.0).abs() < 1e-12);
+    }
     use crate::mission::item::{cmd, frame};
 
     /// Readings of a vehicle standing at `altitude_m` at time `time_s`.
