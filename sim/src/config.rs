@@ -350,6 +350,19 @@ impl Config {
             20.0,
         )?;
         check_positive("wind.turbulence.time_constant_s", tu.time_constant_s, 1.0e5)?;
+        let p = &self.weather.perturbation;
+        check("weather.perturbation.sigma_mps", p.sigma_mps, 0.0, 20.0)?;
+        check_positive(
+            "weather.perturbation.horizontal_length_m",
+            p.horizontal_length_m,
+            1.0e7,
+        )?;
+        check_positive(
+            "weather.perturbation.vertical_length_m",
+            p.vertical_length_m,
+            1.0e5,
+        )?;
+        check_positive("weather.perturbation.time_scale_s", p.time_scale_s, 1.0e7)?;
         check(
             "weather.start_offset_s",
             self.weather.start_offset_s,

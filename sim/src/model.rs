@@ -31,6 +31,7 @@ use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
 use crate::config::{Config, Fidelity};
+use crate::weather::perturbation::WindPerturbation;
 use crate::weather::{AirPoint, Sample, WeatherData};
 use crate::wind::WindProfile;
 
@@ -353,6 +354,8 @@ pub struct Model {
     weather: Option<Arc<WeatherData>>,
     /// Time of t = 0 in the weather's time, s (`weather.start_offset_s`).
     weather_start_s: f64,
+    /// Forecast error added to the weather file's winds (`[weather.perturbation]`).
+    perturbation: Option<WindPerturbation>,
     r_he: f64,
     cp_he: f64,
     cp_air: f64,
@@ -377,6 +380,11 @@ impl Model {
             atm: cfg.atmosphere,
             weather: cfg.weather.data.clone(),
             weather_start_s: cfg.weather.start_offset_s,
+            perturbation: cfg
+                .weather
+                .data
+                .as_ref()
+                .and_then(|_| WindPerturbation::new(&cfg.weather.perturbation)),
             r_he: cfg.gas.helium_gas_constant_jkgk,
             cp_he: cfg.gas.helium_cp_jkgk,
             cp_air: cfg.gas.air_cp_jkgk,
@@ -419,7 +427,13 @@ impl Model {
                 wind_ned_mps: self.wind.at(altitude_m),
                 outside: false,
             },
-            Some(w) => w.sample(&self.air_point(time_s, position_ned_m)),
+            Some(w) => {
+                let mut s = w.sample(&self.air_point(time_s, position_ned_m));
+                if let Some(p) = &self.perturbation {
+                    s.wind_ned_mps += p.at(position_ned_m, time_s);
+                }
+                s
+            }
         }
     }
 
@@ -428,10 +442,7 @@ impl Model {
     pub fn wind_at(&self, time_s: f64, position_ned_m: &Vector3<f64>) -> Vector3<f64> {
         match &self.weather {
             None => self.wind.at(-position_ned_m.z),
-            Some(w) => {
-                w.sample(&self.air_point(time_s, position_ned_m))
-                    .wind_ned_mps
-            }
+            Some(_) => self.air_at(time_s, position_ned_m).wind_ned_mps,
         }
     }
 

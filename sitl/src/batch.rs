@@ -40,6 +40,12 @@ pub struct Dispersion {
 /// specification the autopilot's ceiling budget assumes: 1 Pa, 2 Pa); static pressure
 /// offset +-20 Pa; blower rate x0.9-1.1 and lag 1-3 s; launch fill (ballonet air)
 /// x0.8-1.2. The autopilot is told the nominal blower and launch fill.
+///
+/// With a weather file (`--weather`) the wind scale and the temperature offset act on the
+/// built-in table and day only, which the file replaces; the file's winds get instead a
+/// seeded, spatially and temporally correlated forecast error of 2 m/s per component
+/// (`balloon_sim::weather::perturbation`, seeded with the run's seed), so that a batch
+/// gives a spread of tracks and arrival times.
 pub fn vary(base: &Config, seed: u64) -> Dispersion {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let believed = base.vehicle();
@@ -63,6 +69,14 @@ pub fn vary(base: &Config, seed: u64) -> Dispersion {
     cfg.blower.max_flow_kgs *= rng.random_range(0.9..1.1);
     cfg.blower.time_constant_s = rng.random_range(1.0..3.0);
     cfg.gas.initial_ballonet_air_kg *= rng.random_range(0.8..1.2);
+    if cfg.weather.data.is_some() {
+        // No draw from `rng`: the runs without a weather file stay as they were.
+        cfg.weather.perturbation = balloon_sim::weather::perturbation::PerturbationConfig {
+            sigma_mps: balloon_sim::weather::perturbation::BATCH_SIGMA_MPS,
+            seed: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(13),
+            ..Default::default()
+        };
+    }
     Dispersion {
         truth: cfg,
         believed,

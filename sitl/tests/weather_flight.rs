@@ -135,3 +135,46 @@ fn a_launch_outside_the_forecast_exits_2_before_flying() {
     );
     assert!(!dir.path().join("out/summary.json").exists());
 }
+
+#[test]
+fn a_batch_through_a_forecast_spreads_the_tracks_by_its_seeded_wind_error() {
+    use balloon_sim::config::Config;
+    use balloon_sitl::batch::vary;
+    use balloon_sitl::in_process::{RunOptions, run_in_process_believing};
+    let mut base = Config::default();
+    base.set_weather_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/weather/gfs_complex.grib2"),
+    )
+    .unwrap();
+    let items = balloon_flight::mission::formats::read_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../mission/profile_event.waypoints"),
+    )
+    .unwrap()
+    .items;
+    let end = |seed: u64| {
+        let d = vary(&base, seed);
+        assert!(d.truth.weather.perturbation.sigma_mps > 0.0);
+        let run = run_in_process_believing(
+            &d.truth,
+            &d.believed,
+            items.clone(),
+            vec![],
+            "b",
+            &RunOptions::default(),
+        )
+        .unwrap();
+        let n = run.series.column("north_m").unwrap();
+        let e = run.series.column("east_m").unwrap();
+        (n[n.len() - 1], e[e.len() - 1], run.summary.sim_time_s)
+    };
+    let a = end(11);
+    let b = end(12);
+    assert_eq!(a, end(11), "the same seed flies the same track");
+    let apart_m = (a.0 - b.0).hypot(a.1 - b.1);
+    eprintln!(
+        "seed 11 ends {:.0} m N {:.0} m E at {:.0} s; seed 12 {:.0} m N {:.0} m E at {:.0} s; {apart_m:.0} m apart",
+        a.0, a.1, a.2, b.0, b.1, b.2
+    );
+    // 2 m/s of correlated error over ~5 h: kilometres, not metres, and not the whole drift.
+    assert!(apart_m > 2_000.0 && apart_m < 200_000.0, "{apart_m}");
+}

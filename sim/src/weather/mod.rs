@@ -11,6 +11,9 @@
 //!   geopotential height on isobaric levels, a latitude/longitude grid and several forecast
 //!   times, interpolated in 4-D.
 //!
+//! A file's winds can carry a seeded, correlated forecast error ([`perturbation`],
+//! `[weather.perturbation]`; what `--batch` draws per run).
+//!
 //! The kind of a file is recognised by its content ([`WeatherData::parse`]): GRIB2 starts
 //! with the four bytes `GRIB`; a sounding has the `PRES HGHT TEMP` column header.
 //!
@@ -24,6 +27,7 @@
 
 pub mod field;
 pub mod grib;
+pub mod perturbation;
 pub mod sounding;
 
 use std::path::{Path, PathBuf};
@@ -201,6 +205,8 @@ pub struct WeatherConfig {
     /// Time of the simulator's t = 0 in the forecast, s after the field's reference
     /// (analysis) time. Ignored by soundings (constant in time).
     pub start_offset_s: f64,
+    /// Forecast error added to the file's winds (off by default).
+    pub perturbation: perturbation::PerturbationConfig,
     /// The file's data, once loaded ([`WeatherConfig::load`]); not part of the TOML.
     #[serde(skip)]
     pub data: Option<Arc<WeatherData>>,
@@ -210,6 +216,7 @@ impl PartialEq for WeatherConfig {
     fn eq(&self, other: &Self) -> bool {
         self.file == other.file
             && self.start_offset_s == other.start_offset_s
+            && self.perturbation == other.perturbation
             && match (&self.data, &other.data) {
                 (None, None) => true,
                 (Some(a), Some(b)) => Arc::ptr_eq(a, b) || a == b,
