@@ -147,7 +147,7 @@ fn a_batch_through_a_forecast_spreads_the_tracks_by_its_seeded_wind_error() {
     )
     .unwrap();
     let items = balloon_flight::mission::formats::read_file(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../mission/profile_event.waypoints"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../mission/profile_event.waypoints"),
     )
     .unwrap()
     .items;
