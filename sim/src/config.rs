@@ -196,6 +196,8 @@ pub struct Config {
     pub launch: LaunchConfig,
     pub atmosphere: Atmosphere,
     pub wind: WindConfig,
+    /// A weather file instead of `[atmosphere]` and `[wind]` ([`crate::weather`]).
+    pub weather: crate::weather::WeatherConfig,
     pub integration: IntegrationConfig,
     pub sensors: SensorConfig,
     /// Staged hardware faults (`[[faults]]`, [`crate::faults`]); none by default.
@@ -221,7 +223,51 @@ impl Config {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
+        cfg.load_weather(path.parent())?;
+        Ok(cfg)
+    }
+
+    /// Uses the weather file `path` (`--weather FILE`) instead of the configured one.
+    pub fn set_weather_file(&mut self, path: &Path) -> Result<(), ConfigError> {
+        self.weather.file = Some(path.to_path_buf());
+        self.load_weather(None)
+    }
+
+    /// Before a flight: checks that the weather file (if any) covers the launch point and
+    /// start time (an error if not) and returns warnings for what its fallback will answer
+    /// (altitudes up to the vehicle's ceiling with an empty ballonet beyond its levels).
+    pub fn check_weather(&self) -> Result<Vec<String>, ConfigError> {
+        let Some(w) = &self.weather.data else {
+            return Ok(Vec::new());
+        };
+        let origin = self
+            .weather
+            .file
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
+        let l = &self.launch;
+        let launch = crate::weather::AirPoint {
+            latitude_deg: l.latitude_deg,
+            longitude_deg: l.longitude_deg,
+            altitude_m: l.altitude_m,
+            time_s: self.weather.start_offset_s,
+        };
+        let max_altitude_m = self.masses().max_altitude_m(&self.atmosphere);
+        w.check(&launch, max_altitude_m, &origin)
+            .map_err(|e| ConfigError::Invalid {
+                field: "weather.file",
+                reason: e.to_string(),
+            })
+    }
+
+    /// Reads `weather.file` (if set); `base` is the directory of the config file.
+    fn load_weather(&mut self, base: Option<&Path>) -> Result<(), ConfigError> {
+        self.weather.load(base).map_err(|e| ConfigError::Invalid {
+            field: "weather.file",
+            reason: e.to_string(),
+        })
     }
 
     /// Loads `path` if given, else the built-in defaults.
@@ -315,6 +361,25 @@ impl Config {
             20.0,
         )?;
         check_positive("wind.turbulence.time_constant_s", tu.time_constant_s, 1.0e5)?;
+        let p = &self.weather.perturbation;
+        check("weather.perturbation.sigma_mps", p.sigma_mps, 0.0, 20.0)?;
+        check_positive(
+            "weather.perturbation.horizontal_length_m",
+            p.horizontal_length_m,
+            1.0e7,
+        )?;
+        check_positive(
+            "weather.perturbation.vertical_length_m",
+            p.vertical_length_m,
+            1.0e5,
+        )?;
+        check_positive("weather.perturbation.time_scale_s", p.time_scale_s, 1.0e7)?;
+        check(
+            "weather.start_offset_s",
+            self.weather.start_offset_s,
+            -1.0e8,
+            1.0e8,
+        )?;
         check(
             "integration.rate_hz",
             self.integration.rate_hz,

@@ -67,6 +67,8 @@ impl Default for RunOptions {
 pub struct Run {
     pub series: TimeSeries,
     pub summary: Summary,
+    /// Launch point (latitude, longitude, deg): the origin of the series' north/east.
+    pub launch_deg: (f64, f64),
 }
 
 /// The simulator's truth columns (name, unit), in order, after `time`.
@@ -541,7 +543,32 @@ pub fn run_in_process_believing(
         "speedup".into(),
         serde_json::json!(summary.sim_time_s / summary.wall_time_s.max(1e-9)),
     );
-    Ok(Run { series, summary })
+    if let Some(w) = sim.model.weather() {
+        // Only with a weather file: the default run's summary stays as it was.
+        let outside = sim.weather_outside();
+        summary.extra.insert(
+            "weather".into(),
+            serde_json::json!({
+                "kind": w.kind(),
+                "file": cfg.weather.file.as_ref().map(|p| p.display().to_string()),
+                "data": w.describe(),
+                "start_offset_s": cfg.weather.start_offset_s,
+                "outside_data_s": outside.steps as f64 * sim.step_s(),
+                "first_outside_s": outside.first_s,
+            }),
+        );
+        if let Some(first) = outside.first_s {
+            summary.events.push(format!(
+                "warning: {:.0} s of the flight (from t = {first:.0} s) were outside the weather data; the documented fallback answered there",
+                outside.steps as f64 * sim.step_s()
+            ));
+        }
+    }
+    Ok(Run {
+        series,
+        summary,
+        launch_deg: (cfg.launch.latitude_deg, cfg.launch.longitude_deg),
+    })
 }
 
 /// Writes `timeseries.csv`, `summary.json` and (optionally) the PNG plots into `dir`.
@@ -557,6 +584,23 @@ pub fn write_outputs(dir: &Path, run: &Run, plots: bool) -> Result<Vec<String>, 
     let json = dir.join("summary.json");
     run.summary.write_json(&json)?;
     written.push(json.display().to_string());
+    if let Some(track) = crate::report::track::track_from_series(&run.series, run.launch_deg) {
+        use crate::report::track;
+        let marks = track::marks(&track, &run.summary);
+        for p in track::write_track_files(dir, &track, &marks, &run.summary.mission)? {
+            written.push(p.display().to_string());
+        }
+        if plots {
+            let png = dir.join("track.png");
+            track::plot_track(
+                &png,
+                &format!("{}: ground track", run.summary.mission),
+                &track,
+                &marks,
+            )?;
+            written.push(png.display().to_string());
+        }
+    }
     if plots {
         for p in crate::report::standard_plots(dir, &run.series)? {
             written.push(p.display().to_string());
