@@ -378,6 +378,19 @@ mod tests {
     }
 
     #[test]
+    fn a_launch_time_that_is_not_utc_is_refused_with_its_key() {
+        let err = Config::from_toml_str("[launch]\nutc = \"2026-06-21T12:00:00+02:00\"\n", "t")
+            .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("utc") && msg.contains("must end in Z"),
+            "{msg}"
+        );
+        let cfg = Config::from_toml_str("[launch]\nutc = \"2026-12-21T06:30:00Z\"\n", "t").unwrap();
+        assert_eq!(cfg.launch.utc.to_string(), "2026-12-21T06:30:00Z");
+    }
+
+    #[test]
     fn partial_file_keeps_other_defaults() {
         let cfg = Config::from_toml_str("[blower]\nmax_flow_kgs = 0.3\n", "t").unwrap();
         assert_eq!(cfg.blower.max_flow_kgs, 0.3);

@@ -67,6 +67,7 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
         gps_altitude_m: r.gps_altitude_m,
         gps_velocity_ned_mps: r.gps_velocity_ned_mps,
         gnss_fix: r.gnss_fix,
+        utc_unix_us: Some(balloon_physics::utc::Utc::from_unix_s(out.utc_unix_s).unix_us()),
     };
     let [roll, pitch, yaw] = out.attitude_rpy_rad;
     let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
@@ -441,7 +442,19 @@ mod tests {
 
         // The standard altitude of the noisy static pressure is near the true altitude.
         let set = balloon_hil::sensor_messages(&s, &truth);
-        let MavMessage::HIL_SENSOR(h) = &set[8] else {
+        // The set opens with the simulated UTC (launch time plus sim time).
+        let MavMessage::SYSTEM_TIME(st) = &set[0] else {
+            panic!("{:?}", set[0])
+        };
+        assert_eq!(
+            st.time_unix_usec,
+            balloon_physics::utc::Utc::from_unix_s(out.utc_unix_s).unix_us()
+        );
+        assert_eq!(
+            out.utc_unix_s,
+            Config::default().launch.utc.unix_s() + out.time_s
+        );
+        let Some(MavMessage::HIL_SENSOR(h)) = set.last() else {
             panic!()
         };
         let alt = f64::from(h.pressure_alt);

@@ -14,6 +14,7 @@
 //!   testing the autopilot's failsafes; off unless configured.
 //! - [`descent`]: after a cut-down (flight termination): the pod under its parachute and
 //!   the freed balloon as point masses, and the landing point.
+//! - [`sky`]: the simulated UTC's sun seen from the balloon (held between updates).
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP,
@@ -30,6 +31,7 @@ pub mod hil;
 pub mod model;
 pub mod sensors;
 pub mod sim;
+pub mod sky;
 pub mod table1;
 pub mod wind;
 

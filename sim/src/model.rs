@@ -29,7 +29,9 @@ use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
 use crate::config::{Config, Fidelity};
+use crate::sky::Sky;
 use crate::wind::WindProfile;
+use balloon_physics::utc::Utc;
 
 /// Below this ballonet air mass (kg) the air temperature equation uses this mass as its
 /// heat capacity, so that an almost empty ballonet does not make the step stiff.
@@ -106,6 +108,8 @@ pub struct State {
     pub phase: Phase,
     /// Gust velocity added to the profile wind, NED m/s (held over a step).
     pub gust_ned_mps: Vector3<f64>,
+    /// The sun seen from the balloon, held between updates ([`crate::sky`]).
+    pub sky: Sky,
 }
 
 impl State {
@@ -210,6 +214,15 @@ pub struct Outputs {
     pub pod_body_m: [f64; 3],
     /// Pod position in the world frame, m.
     pub pod_ned_m: [f64; 3],
+    /// Simulated UTC, s since the Unix epoch (launch UTC + `time_s`).
+    pub utc_unix_s: f64,
+    /// Topocentric sun elevation at the balloon, deg (no refraction; held for up to
+    /// [`crate::sky::SKY_UPDATE_PERIOD_S`]).
+    pub sun_elevation_deg: f64,
+    /// Sun azimuth, deg clockwise from north.
+    pub sun_azimuth_deg: f64,
+    /// Direct solar flux normal to the beam at the balloon, W/m^2.
+    pub direct_flux_wm2: f64,
 }
 
 /// Rates and algebraic quantities from one evaluation of the equations.
@@ -401,13 +414,38 @@ impl Model {
         x[ix::T_HE] = amb.temperature_k;
         x[ix::T_AIR] = amb.temperature_k;
         x[ix::M_AIR] = self.cfg.gas.initial_ballonet_air_kg;
-        State {
+        let mut state = State {
             time_s: 0.0,
             x,
             helium_mass_kg: self.cfg.gas.helium_mass_kg,
             phase: Phase::Held,
             gust_ned_mps: Vector3::zeros(),
-        }
+            sky: Sky::night(0.0),
+        };
+        state.sky = self.sky_of(&state);
+        state
+    }
+
+    /// UTC at simulation time `time_s`.
+    pub fn utc_at(&self, time_s: f64) -> Utc {
+        self.cfg.launch.utc.plus_s(time_s)
+    }
+
+    /// The sky seen from the balloon's current position and time (computed now, not held).
+    pub fn sky_of(&self, state: &State) -> Sky {
+        let l = &self.cfg.launch;
+        let pos = state.position_ned_m();
+        let (lat, lon) = crate::sensors::lat_lon_deg(l.latitude_deg, l.longitude_deg, pos.x, pos.y);
+        let h = state.altitude_m();
+        Sky::at(
+            state.time_s,
+            self.utc_at(state.time_s),
+            lat,
+            lon,
+            h,
+            self.atm.at(h).pressure_pa,
+            self.atm.at(l.ground_altitude_m).pressure_pa,
+        )
     }
 
     /// Gas state from temperatures and masses: (regime, P_in, V_He, V_air).
@@ -779,6 +817,9 @@ impl Model {
     /// Advances the state by one RK4 step of `dt_s` with the actuators held.
     /// Returns the phase after the step (a burst ends integration for good).
     pub fn step(&self, state: &mut State, act: &Actuators, dt_s: f64) -> Phase {
+        if state.sky.is_due(state.time_s) {
+            state.sky = self.sky_of(state);
+        }
         if state.phase == Phase::Burst {
             state.time_s += dt_s;
             return Phase::Burst;
@@ -886,6 +927,10 @@ impl Model {
             pod_phi_rad: state.x[ix::POD_ANG + 1],
             pod_body_m: ev.pod_body.into(),
             pod_ned_m: pod_ned.into(),
+            utc_unix_s: self.utc_at(state.time_s).unix_s(),
+            sun_elevation_deg: state.sky.sun_elevation_deg,
+            sun_azimuth_deg: state.sky.sun_azimuth_deg,
+            direct_flux_wm2: state.sky.direct_flux_wm2,
         }
     }
 

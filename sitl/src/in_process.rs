@@ -98,9 +98,11 @@ pub const TRUTH_COLUMNS: &[(&str, &str)] = &[
     ("air_superheat", "k"),
     ("ambient_temp", "k"),
     ("blower_flow", "kgs"),
+    ("utc", "unix_s"),
+    ("sun_elevation", "deg"),
 ];
 
-const TRUTH_COLUMN_COUNT: usize = 27;
+const TRUTH_COLUMN_COUNT: usize = 29;
 const _: () = assert!(TRUTH_COLUMNS.len() == TRUTH_COLUMN_COUNT);
 
 /// Where each of [`TRUTH_COLUMNS`] is in `balloon-sim`'s CSV (`run` and `link`), in the
@@ -133,6 +135,8 @@ const SIM_CSV_TRUTH: [&str; TRUTH_COLUMN_COUNT] = [
     "air_superheat_k",
     "ambient_temp_k",
     "blower_flow_kgs",
+    "utc_unix_s",
+    "sun_elevation_deg",
 ];
 
 /// All columns of a run's time series: `time`, the truth, then the autopilot's.
@@ -183,6 +187,8 @@ pub fn truth_values(out: &Outputs) -> [f64; TRUTH_COLUMN_COUNT] {
         out.air_temperature_k - t_amb,
         t_amb,
         out.blower_flow_kgs,
+        out.utc_unix_s,
+        out.sun_elevation_deg,
     ]
 }
 

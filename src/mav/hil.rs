@@ -104,6 +104,12 @@ impl Hil {
         })
     }
 
+    /// Simulated UTC minus the vehicle's clock (sim time), us, once the simulator has sent
+    /// `SYSTEM_TIME`: the vehicle's UTC is `time_s * 1e6 + offset`.
+    pub fn utc_offset_us(&self) -> Option<i64> {
+        self.assembler.latest().utc_offset_us
+    }
+
     /// The latest display values.
     pub fn extras(&self) -> HilExtras {
         let x = self.assembler.latest();

@@ -27,6 +27,10 @@
 //!   `GPS_RAW_INT.fix_type` is 3D_FIX, NO_FIX while GNSS is lost, NO_GPS before any data;
 //!   `ESTIMATOR_STATUS.pos_vert_accuracy` is the estimate's vertical uncertainty (1 sigma, m;
 //!   it grows while the altitude is barometric).
+//! - Time: `SYSTEM_TIME.time_unix_usec` and `GPS_RAW_INT.time_usec` are the simulated UTC
+//!   (the simulator's `SYSTEM_TIME`, [`Hil::utc_offset_us`], added to the vehicle's clock);
+//!   before the simulator has sent it, `time_unix_usec` is 0 (unknown) and `GPS_RAW_INT`
+//!   carries the time since boot, as MAVLink allows.
 //! - The balloon's own quantities as a group of `NAMED_VALUE_FLOAT`
 //!   ([`Telemetry::named_values`]), requested and scheduled under that message's id.
 //!
@@ -69,6 +73,7 @@ pub const STREAMS: &[Stream] = &[
     stream(CURRENT_MODE_DATA::ID, 0.5),
     stream(GPS_RAW_INT_DATA::ID, 1.0),
     stream(ESTIMATOR_STATUS_DATA::ID, 1.0),
+    stream(SYSTEM_TIME_DATA::ID, 1.0),
 ];
 
 const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
@@ -256,6 +261,13 @@ impl Telemetry<'_> {
         (self.ap.time_s() * 1000.0) as u32
     }
 
+    /// The vehicle's UTC, us since the Unix epoch, once the simulator has sent it.
+    fn utc_unix_us(&self) -> Option<u64> {
+        let offset = self.hil.utc_offset_us()?;
+        let now_us = (self.ap.time_s() * 1e6).round() as i64;
+        Some(now_us.saturating_add(offset).max(0) as u64)
+    }
+
     /// The message with this id, built now (None if the vehicle does not produce it, or has
     /// nothing to report yet).
     pub fn message(&self, message_id: u32) -> Option<MavMessage> {
@@ -366,7 +378,7 @@ impl Telemetry<'_> {
             GPS_RAW_INT_DATA::ID => {
                 let r = self.hil.last_readings;
                 MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-                    time_usec: (ap.time_s() * 1e6) as u64,
+                    time_usec: self.utc_unix_us().unwrap_or((ap.time_s() * 1e6) as u64),
                     lat,
                     lon,
                     alt: r.map_or((home * 1000.0) as i32, |r| {
@@ -396,6 +408,10 @@ impl Telemetry<'_> {
                     ..Default::default()
                 })
             }
+            SYSTEM_TIME_DATA::ID => MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+                time_unix_usec: self.utc_unix_us().unwrap_or(0),
+                time_boot_ms: self.time_boot_ms(),
+            }),
             _ => return None,
         })
     }
@@ -734,12 +750,63 @@ mod tests {
     }
 
     #[test]
+    fn system_time_and_gps_raw_int_carry_the_simulated_utc() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        let system_time = |t: &Telemetry| match t.message(SYSTEM_TIME_DATA::ID) {
+            Some(MavMessage::SYSTEM_TIME(d)) => d,
+            other => panic!("{other:?}"),
+        };
+        // Before the simulator has said the time: unknown (0).
+        assert_eq!(system_time(&view(&ap, &hil, true, false)).time_unix_usec, 0);
+        let utc_us = 1_781_992_812_300_000;
+        let sensors = balloon_hil::SensorSet {
+            time_us: 12_300_000,
+            static_pressure_pa: 101_000.0,
+            dp_pa: 50.0,
+            ambient_temperature_k: 288.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            blower_flow_kgs: 0.0,
+            cable_tension_n: 297.0,
+            pod_theta_rad: 0.0,
+            pod_phi_rad: 0.0,
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+            gps_altitude_m: 10.0,
+            gps_velocity_ned_mps: [0.0; 3],
+            gnss_fix: true,
+            utc_unix_us: Some(utc_us),
+        };
+        let truth = balloon_hil::TruthState {
+            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            body_rates_rps: [0.0; 3],
+            altitude_m: 10.0,
+            velocity_ned_mps: [0.0; 3],
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+        };
+        let now = Instant::now();
+        let answered = balloon_hil::sensor_messages(&sensors, &truth)
+            .iter()
+            .filter_map(|m| hil.on_message(m, &mut ap, now))
+            .count();
+        assert_eq!(answered, 1);
+        let t = view(&ap, &hil, true, true);
+        let st = system_time(&t);
+        assert_eq!((st.time_unix_usec, st.time_boot_ms), (utc_us, 12_300));
+        let Some(MavMessage::GPS_RAW_INT(g)) = t.message(GPS_RAW_INT_DATA::ID) else {
+            panic!()
+        };
+        assert_eq!(g.time_usec, utc_us);
+    }
+
+    #[test]
     fn streams_are_keyed_by_the_dialect_ids() {
         let ids: Vec<u32> = STREAMS.iter().map(|s| s.message_id).collect();
         // The numbers the table had before it was keyed by the dialect: nothing moved.
         assert_eq!(
             ids,
-            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230]
+            [1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 2]
         );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
         assert_eq!(default_interval_s(HEARTBEAT_DATA::ID), None);

@@ -151,6 +151,9 @@ pub struct LatestReadings {
     pub gps_fix_type: Option<u8>,
     /// `HIL_STATE_QUATERNION`.
     pub truth: Option<TruthReading>,
+    /// `SYSTEM_TIME.time_unix_usec` minus the `HIL_SENSOR.time_usec` that followed it, us:
+    /// add it to a sim time in us for the simulated UTC.
+    pub utc_offset_us: Option<i64>,
 }
 
 /// One complete set as the vehicle uses it: the `HIL_SENSOR` that completed it, in SI
@@ -189,6 +192,9 @@ pub struct ReceivedSet {
     pub gnss_fix_age_s: f64,
     /// The latest `HIL_STATE_QUATERNION` (optional: display only).
     pub truth: Option<TruthReading>,
+    /// Simulated UTC at this set, us since the Unix epoch: `time_usec` plus the latest
+    /// `SYSTEM_TIME` offset; `None` before any `SYSTEM_TIME`.
+    pub utc_unix_us: Option<u64>,
 }
 
 /// The vehicle's receiver of sets: feed it every message from the simulator link in
@@ -201,6 +207,8 @@ pub struct ReceivedSet {
 #[derive(Debug, Clone, Default)]
 pub struct SetAssembler {
     latest: LatestReadings,
+    /// `SYSTEM_TIME.time_unix_usec` waiting for the `HIL_SENSOR` of its set.
+    pending_utc_us: Option<u64>,
 }
 
 impl SetAssembler {
@@ -238,7 +246,16 @@ impl SetAssembler {
                 x.truth = Some(TruthReading::from_wire(d));
                 None
             }
-            MavMessage::HIL_SENSOR(d) => self.complete(d),
+            MavMessage::SYSTEM_TIME(d) => {
+                self.pending_utc_us = Some(d.time_unix_usec);
+                None
+            }
+            MavMessage::HIL_SENSOR(d) => {
+                if let Some(utc) = self.pending_utc_us.take() {
+                    self.latest.utc_offset_us = Some(utc as i64 - d.time_usec as i64);
+                }
+                self.complete(d)
+            }
             _ => None,
         }
     }
@@ -273,6 +290,9 @@ impl SetAssembler {
                 d.time_usec.saturating_sub(gps.time_usec) as f64 / 1e6
             },
             truth: x.truth,
+            utc_unix_us: x
+                .utc_offset_us
+                .map(|o| (d.time_usec as i64).saturating_add(o).max(0) as u64),
         })
     }
 
@@ -445,6 +465,33 @@ mod tests {
             Some(f64::from(r.cable_tension_n as f32))
         );
         assert!(got.truth.is_some());
+    }
+
+    #[test]
+    fn system_time_gives_every_later_set_its_utc() {
+        let (r, truth) = fixture::instant();
+        let mut a = SetAssembler::new();
+        // Before any SYSTEM_TIME: no UTC.
+        let got = feed(&mut a, &sensor_messages(&r, &truth));
+        assert_eq!(got[0].utc_unix_us, None);
+        let utc0 = 1_781_992_812_300_000;
+        let with_utc = SensorSet {
+            utc_unix_us: Some(utc0),
+            ..r
+        };
+        let got = feed(&mut a, &sensor_messages(&with_utc, &truth));
+        assert_eq!(got[0].utc_unix_us, Some(utc0));
+        assert_eq!(
+            a.latest().utc_offset_us,
+            Some(utc0 as i64 - r.time_us as i64)
+        );
+        // A later set without SYSTEM_TIME keeps the clock running from the offset.
+        let later = SensorSet {
+            time_us: r.time_us + 2_500_000,
+            ..r
+        };
+        let got = feed(&mut a, &sensor_messages(&later, &truth));
+        assert_eq!(got[0].utc_unix_us, Some(utc0 + 2_500_000));
     }
 
     #[test]

@@ -8,7 +8,7 @@ use mavlink::{MavHeader, MavlinkVersion};
 use crate::dialect::{
     HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA,
     HilActuatorControlsFlags, HilSensorUpdatedFlags, MavMessage, MavModeFlag,
-    NAMED_VALUE_FLOAT_DATA,
+    NAMED_VALUE_FLOAT_DATA, SYSTEM_TIME_DATA,
 };
 use crate::wire::{cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms};
 use crate::{
@@ -28,7 +28,8 @@ fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
 /// `HIL_GPS.fix_type` of a receiver without a fix (`GPS_FIX_TYPE_NO_FIX`).
 pub const GPS_NO_FIX: u8 = 1;
 
-/// One set of messages for one instant, in the order they are sent: `NAMED_VALUE_FLOAT`
+/// One set of messages for one instant, in the order they are sent: `SYSTEM_TIME` (when
+/// `sensors.utc_unix_us` is known), `NAMED_VALUE_FLOAT`
 /// x6 (in the order of [`crate::NAMED_VALUES`]), `HIL_GPS`, `HIL_STATE_QUATERNION`,
 /// `HIL_SENSOR` (last). All times are `sensors.time_us`.
 pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessage> {
@@ -113,17 +114,25 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
         id: 0,
     };
 
-    vec![
-        named(t_ms, NAME_HELIUM_TEMPERATURE, r.helium_temperature_k),
-        named(t_ms, NAME_AIR_TEMPERATURE, r.air_temperature_k),
-        named(t_ms, NAME_BLOWER_FLOW, r.blower_flow_kgs),
-        named(t_ms, NAME_CABLE_TENSION, r.cable_tension_n),
-        named(t_ms, NAME_POD_THETA, r.pod_theta_rad),
-        named(t_ms, NAME_POD_PHI, r.pod_phi_rad),
-        MavMessage::HIL_GPS(gps),
-        MavMessage::HIL_STATE_QUATERNION(state),
-        MavMessage::HIL_SENSOR(sensor),
-    ]
+    let time = r.utc_unix_us.map(|utc| {
+        MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: utc,
+            time_boot_ms: t_ms,
+        })
+    });
+    time.into_iter()
+        .chain([
+            named(t_ms, NAME_HELIUM_TEMPERATURE, r.helium_temperature_k),
+            named(t_ms, NAME_AIR_TEMPERATURE, r.air_temperature_k),
+            named(t_ms, NAME_BLOWER_FLOW, r.blower_flow_kgs),
+            named(t_ms, NAME_CABLE_TENSION, r.cable_tension_n),
+            named(t_ms, NAME_POD_THETA, r.pod_theta_rad),
+            named(t_ms, NAME_POD_PHI, r.pod_phi_rad),
+            MavMessage::HIL_GPS(gps),
+            MavMessage::HIL_STATE_QUATERNION(state),
+            MavMessage::HIL_SENSOR(sensor),
+        ])
+        .collect()
 }
 
 /// The autopilot's answer: `HIL_ACTUATOR_CONTROLS` with `time_usec` = `cmd.time_us`,
@@ -185,6 +194,25 @@ mod tests {
             ),
             other => panic!("not a NAMED_VALUE_FLOAT: {other:?}"),
         }
+    }
+
+    #[test]
+    fn a_known_utc_puts_system_time_first_and_changes_nothing_else() {
+        let (r, truth) = fixture::instant();
+        let without = sensor_messages(&r, &truth);
+        let with_utc = SensorSet {
+            utc_unix_us: Some(1_781_992_812_300_000),
+            ..r
+        };
+        let set = sensor_messages(&with_utc, &truth);
+        let MavMessage::SYSTEM_TIME(st) = &set[0] else {
+            panic!("{:?}", set[0])
+        };
+        assert_eq!(
+            (st.time_unix_usec, st.time_boot_ms),
+            (1_781_992_812_300_000, 12_300)
+        );
+        assert_eq!(&set[1..], &without[..]);
     }
 
     #[test]

@@ -37,13 +37,18 @@
 //! simulator sends one *set*, all its frames back to back in ONE datagram (a receiver must
 //! parse every frame of a datagram, as MAVLink over UDP allows), in this order
 //! ([`sensor_messages`]):
+//! 0. `SYSTEM_TIME` (id 2), when the simulator knows the UTC (it always does since the
+//!    launch time is configured): `time_unix_usec` = simulated UTC, us since the Unix epoch
+//!    (leap seconds not counted), at this set's instant; `time_boot_ms` = sim time in ms
+//!    (wrapping at 2^32). Optional for the vehicle: without it the vehicle has no UTC.
 //! 1. `NAMED_VALUE_FLOAT` (id 251) x6, `time_boot_ms` = sim time in ms (wrapping at 2^32),
 //!    `value` f32, in the order of [`NAMED_VALUES`]: `SIM_THE` = helium temperature, K;
 //!    `SIM_TAIR` = ballonet air temperature, K; `SIM_FLOW` = blower flow meter, kg/s,
 //!    positive into the ballonet; `SIM_TENS` = load cell, cable tension, N; `SIM_PODT` /
 //!    `SIM_PODP` = pod inclinometer, the cable angles theta / phi, rad. (What `HIL_SENSOR`
 //!    has no field for.)
-//! 2. `HIL_GPS` (id 113): `time_usec`, `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
+//! 2. `HIL_GPS` (id 113): `time_usec` = sim time in us (time since boot, which MAVLink
+//!    allows; the UTC is `SYSTEM_TIME`'s), `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
 //!    `vel` = ground speed cm/s (at most 65534), `vn`/`ve`/`vd` cm/s, `eph`/`epv` 100, `cog`
 //!    cdeg in [0, 36000) (65535 below 0.1 m/s ground speed: unknown), `satellites_visible`
 //!    12, `id` 0, `yaw` 0 (not available). A receiver without a fix (an injected GNSS loss)
@@ -83,6 +88,11 @@
 //! latches the release); the other controls are 0; `mode` = the autopilot's base mode (not used by the simulator); `flags`
 //! = LOCKSTEP (1; not used by the simulator either). MAVLink 1 answers are accepted too;
 //! anything else (other messages, garbage, bad CRCs) is ignored ([`parse_actuators`]).
+//!
+//! The vehicle's UTC: a `SYSTEM_TIME` followed by a `HIL_SENSOR` fixes the offset
+//! `time_unix_usec - HIL_SENSOR.time_usec`; every later set's UTC is its `time_usec` plus
+//! the latest offset ([`ReceivedSet::utc_unix_us`]), so a set without `SYSTEM_TIME` keeps
+//! the clock.
 //!
 //! The autopilot acts on a set only when it is complete ([`SetAssembler`]): a
 //! `HIL_SENSOR` counts once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` with a 3-D fix
@@ -199,6 +209,9 @@ pub struct SensorSet {
     /// The GNSS receiver has a 3-D fix. Without one, `HIL_GPS` says `fix_type` 1 (NO_FIX)
     /// and the vehicle ignores its position and velocity.
     pub gnss_fix: bool,
+    /// Simulated UTC at this instant, us since the Unix epoch (`SYSTEM_TIME`); `None`
+    /// sends no `SYSTEM_TIME`.
+    pub utc_unix_us: Option<u64>,
 }
 
 /// The true state at the instant of a [`SensorSet`], for display (`HIL_STATE_QUATERNION`).
@@ -259,6 +272,9 @@ pub(crate) mod fixture {
                 -1.654_616_777_701_553_7,
             ],
             gnss_fix: true,
+            // No SYSTEM_TIME: the set of the golden tests (their indices); the tests of
+            // the time add one.
+            utc_unix_us: None,
         };
         let truth = TruthState {
             attitude_quaternion_wxyz: [

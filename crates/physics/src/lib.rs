@@ -14,9 +14,14 @@
 //! - [`vehicle`]: the vehicle description (the `[envelope]`, `[gas]`, `[pod]`, `[blower]`,
 //!   `[launch]` sections), one schema and one set of defaults for both sides, validated with
 //!   the field name and the allowed range.
+//! - [`utc`]: UTC instants (Unix seconds, RFC 3339 text): the launch time and the clock.
+//! - [`sun`]: the sun's position (NREL SPA via `solar-positioning`), the horizon's dip at
+//!   altitude and the direct solar flux after the air mass above.
 //!
 //! Pure: no I/O, no clocks, no randomness.
 
 pub mod atmosphere;
 pub mod statics;
+pub mod sun;
+pub mod utc;
 pub mod vehicle;

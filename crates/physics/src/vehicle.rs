@@ -14,6 +14,12 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::atmosphere::R_AIR_JKGK;
+use crate::utc::Utc;
+
+/// Default launch time: 2026-06-20T22:00:00Z, a mid-latitude summer dawn at the default
+/// site (40 N 116 E: 05:44 local mean solar time, about an hour after sunrise), so that a
+/// flight climbs into its first day.
+pub const DEFAULT_LAUNCH_UTC: Utc = Utc::from_unix_s(1_781_992_800.0);
 
 /// A configuration that could not be loaded or is out of range.
 #[derive(Debug, Error)]
@@ -202,6 +208,9 @@ pub struct LaunchConfig {
     pub longitude_deg: f64,
     /// Ground elevation at the launch site, m AMSL (the pod lands here).
     pub ground_altitude_m: f64,
+    /// UTC at simulation time 0 (the vehicle held at the site), RFC 3339
+    /// `YYYY-MM-DDTHH:MM:SS[.fff]Z`; a mission may release it later.
+    pub utc: Utc,
 }
 
 impl Default for LaunchConfig {
@@ -211,6 +220,7 @@ impl Default for LaunchConfig {
             latitude_deg: 40.0,
             longitude_deg: 116.0,
             ground_altitude_m: 0.0,
+            utc: DEFAULT_LAUNCH_UTC,
         }
     }
 }
