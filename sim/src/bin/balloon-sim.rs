@@ -5,6 +5,8 @@
 //! - `--fault KIND@START_S[..END_S][:FLOW_KGS]` (repeatable, on `run` and `link`): stage a
 //!   hardware fault (`balloon_sim::faults`).
 //! - `table1`: the paper's Table 1 recomputed (markdown).
+//! - `sun --lat DEG --lon DEG --utc TIME [--altitude M]`: the sun seen from a point, as one
+//!   JSON object (`balloon_physics::sun`; standard atmosphere for the air mass above).
 //! - `link [--connect HOST:PORT] [--speed X|max] [--duration T] [--out FILE.csv]`: the
 //!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
 //!   `balloon_hil` for the wire contract, `balloon_sim::hil` for the lockstep).
@@ -68,6 +70,24 @@ enum Command {
         /// `[[faults]]`).
         #[arg(long = "fault")]
         faults: Vec<String>,
+    },
+    /// Print the sun seen from a point at a UTC instant as one JSON object: topocentric
+    /// elevation (no refraction) and azimuth (clockwise from north), the direct flux after
+    /// the air mass above (standard atmosphere), the horizon's dip and whether the sun is
+    /// above that horizon.
+    Sun {
+        /// Latitude, deg north, [-90, 90].
+        #[arg(long, allow_negative_numbers = true)]
+        lat: f64,
+        /// Longitude, deg east, [-180, 180].
+        #[arg(long, allow_negative_numbers = true)]
+        lon: f64,
+        /// UTC, RFC 3339 with Z, e.g. 2026-06-21T12:00:00Z.
+        #[arg(long)]
+        utc: String,
+        /// Altitude above sea level, m, [-400, 100000].
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        altitude: f64,
     },
     /// Print the paper's Table 1 next to the values recomputed from first principles.
     Table1 {
@@ -165,6 +185,12 @@ fn main() {
             duration,
             out.as_deref(),
         ),
+        Command::Sun {
+            lat,
+            lon,
+            utc,
+            altitude,
+        } => sun(lat, lon, &utc, altitude),
         Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
             print!(
                 "{}",
@@ -175,6 +201,42 @@ fn main() {
     if let Err(e) = result {
         exit_with("balloon-sim", &e);
     }
+}
+
+fn sun(lat_deg: f64, lon_deg: f64, utc: &str, altitude_m: f64) -> Result<()> {
+    use balloon_physics::sun;
+    use balloon_physics::utc::Utc;
+    for (name, v, lo, hi) in [
+        ("--lat", lat_deg, -90.0, 90.0),
+        ("--lon", lon_deg, -180.0, 180.0),
+        ("--altitude", altitude_m, -400.0, 100_000.0),
+    ] {
+        if !v.is_finite() || !(lo..=hi).contains(&v) {
+            return Err(usage(format!(
+                "{name} {v} is out of range: allowed [{lo}, {hi}]"
+            )));
+        }
+    }
+    let t = Utc::parse(utc).map_err(|e| usage(format!("--utc: {e}")))?;
+    let p = sun::position(t, lat_deg, lon_deg, altitude_m).map_err(|e| usage(e.to_string()))?;
+    let pressure_pa = Atmosphere::standard().at(altitude_m).pressure_pa;
+    let json = serde_json::json!({
+        "utc": t.to_string(),
+        "latitude_deg": lat_deg,
+        "longitude_deg": lon_deg,
+        "altitude_m": altitude_m,
+        "elevation_deg": p.elevation_deg,
+        "zenith_deg": 90.0 - p.elevation_deg,
+        "azimuth_deg": p.azimuth_deg,
+        "distance_au": p.distance_au,
+        "horizon_dip_deg": sun::horizon_dip_deg(altitude_m),
+        "above_horizon": sun::above_horizon(p.elevation_deg, altitude_m),
+        "air_mass": sun::air_mass(p.elevation_deg, pressure_pa),
+        "direct_flux_wm2": sun::direct_flux_wm2(&p, altitude_m, pressure_pa),
+        "delta_t_s": sun::delta_t_s(t),
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(())
 }
 
 fn inspect(config: Option<&Path>, altitude_m: f64) -> Result<()> {
