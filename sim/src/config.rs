@@ -17,10 +17,78 @@ pub use balloon_physics::vehicle::{
     ReliefValveConfig, VehicleDescription, check, check_positive,
 };
 
+/// Which heat input the gases get from outside.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThermalModel {
+    /// The paper's Eq 23: `K1 A (T_amb - T_gas) + I a A`, a constant sun, no time of day
+    /// (`solar_flux_wm2`, `absorptivity`, `external_coefficient_wm2k`).
+    Constant,
+    /// The envelope film's radiation balance ([`crate::radiation`], `[thermal.radiation]`):
+    /// the sun of the simulated UTC and place, albedo, Earth and sky infrared, emission,
+    /// free and forced convection outside, natural convection to the gases inside.
+    Radiation,
+}
+
+/// The film's radiation balance (`[thermal.radiation]`, [`crate::radiation`]; each term with
+/// its source in docs/model.md 5c).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RadiationConfig {
+    /// Film absorptivity for sunlight (direct and albedo), [0, 1].
+    pub film_solar_absorptivity: f64,
+    /// Film infrared emissivity = infrared absorptivity (gray, Kirchhoff), [0, 1].
+    pub film_ir_emissivity: f64,
+    /// Film areal mass, kg/m^2 (its heat capacity with the design sphere's area).
+    pub film_areal_mass_kgm2: f64,
+    /// Film specific heat, J/(kg K).
+    pub film_specific_heat_jkgk: f64,
+    /// Ground albedo (no cloud), [0, 1].
+    pub ground_albedo: f64,
+    /// Cloud cover fraction below the balloon, [0, 1].
+    pub cloud_fraction: f64,
+    /// Cloud albedo, [0, 1].
+    pub cloud_albedo: f64,
+    /// Cloud deck altitude, m (the clouds emit at the ambient temperature there).
+    pub cloud_altitude_m: f64,
+    /// Ground temperature, K.
+    pub ground_temperature_k: f64,
+    /// Ground infrared emissivity, [0, 1].
+    pub ground_emissivity: f64,
+    /// Floor of the downwelling sky infrared `max(300 - 0.03 h, floor)`, W/m^2.
+    pub sky_ir_floor_wm2: f64,
+    /// Multiplies the external (film-air) convection coefficient; 0 turns it off.
+    pub external_convection_scale: f64,
+    /// Multiplies the internal (film-gas) convection coefficient, > 0.
+    pub internal_convection_scale: f64,
+}
+
+impl Default for RadiationConfig {
+    fn default() -> Self {
+        Self {
+            film_solar_absorptivity: 0.03,
+            film_ir_emissivity: 0.8,
+            film_areal_mass_kgm2: 0.05,
+            film_specific_heat_jkgk: 1900.0,
+            ground_albedo: 0.2,
+            cloud_fraction: 0.5,
+            cloud_albedo: 0.65,
+            cloud_altitude_m: 3000.0,
+            ground_temperature_k: 288.15,
+            ground_emissivity: 0.95,
+            sky_ir_floor_wm2: 20.0,
+            external_convection_scale: 1.0,
+            internal_convection_scale: 1.0,
+        }
+    }
+}
+
 /// Heat transfer (Eq 23 with corrected signs). Areas: A1 = A2 = V_gas^(2/3), A3 = V_air^(2/3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ThermalConfig {
+    /// `constant` (the paper's Eq 23) or `radiation` (the film's radiation balance).
+    pub model: ThermalModel,
     /// Solar irradiance, W/m^2 (paper: 1367). 0 turns the sun off.
     pub solar_flux_wm2: f64,
     /// Fraction of the irradiance on A1 absorbed by the gas (paper: 0.4; default 0.045,
@@ -28,17 +96,22 @@ pub struct ThermalConfig {
     pub absorptivity: f64,
     /// Heat transfer coefficient gas <-> ambient through the film, W/(m^2 K) (paper K1 = 30).
     pub external_coefficient_wm2k: f64,
-    /// Heat transfer coefficient helium <-> ballonet air, W/(m^2 K) (paper K2 = 10).
+    /// Heat transfer coefficient helium <-> ballonet air, W/(m^2 K) (paper K2 = 10); both
+    /// models.
     pub internal_coefficient_wm2k: f64,
+    /// The radiation model's coefficients (used when `model = "radiation"`).
+    pub radiation: RadiationConfig,
 }
 
 impl Default for ThermalConfig {
     fn default() -> Self {
         Self {
+            model: ThermalModel::Radiation,
             solar_flux_wm2: 1367.0,
             absorptivity: 0.045,
             external_coefficient_wm2k: 30.0,
             internal_coefficient_wm2k: 10.0,
+            radiation: RadiationConfig::default(),
         }
     }
 }
@@ -259,6 +332,59 @@ impl Config {
             t.internal_coefficient_wm2k,
             0.0,
             1000.0,
+        )?;
+        let r = &t.radiation;
+        for (name, v) in [
+            (
+                "thermal.radiation.film_solar_absorptivity",
+                r.film_solar_absorptivity,
+            ),
+            ("thermal.radiation.film_ir_emissivity", r.film_ir_emissivity),
+            ("thermal.radiation.ground_albedo", r.ground_albedo),
+            ("thermal.radiation.cloud_fraction", r.cloud_fraction),
+            ("thermal.radiation.cloud_albedo", r.cloud_albedo),
+            ("thermal.radiation.ground_emissivity", r.ground_emissivity),
+        ] {
+            check(name, v, 0.0, 1.0)?;
+        }
+        check_positive(
+            "thermal.radiation.film_areal_mass_kgm2",
+            r.film_areal_mass_kgm2,
+            10.0,
+        )?;
+        check_positive(
+            "thermal.radiation.film_specific_heat_jkgk",
+            r.film_specific_heat_jkgk,
+            10_000.0,
+        )?;
+        check(
+            "thermal.radiation.cloud_altitude_m",
+            r.cloud_altitude_m,
+            0.0,
+            20_000.0,
+        )?;
+        check(
+            "thermal.radiation.ground_temperature_k",
+            r.ground_temperature_k,
+            180.0,
+            350.0,
+        )?;
+        check(
+            "thermal.radiation.sky_ir_floor_wm2",
+            r.sky_ir_floor_wm2,
+            0.0,
+            500.0,
+        )?;
+        check(
+            "thermal.radiation.external_convection_scale",
+            r.external_convection_scale,
+            0.0,
+            100.0,
+        )?;
+        check_positive(
+            "thermal.radiation.internal_convection_scale",
+            r.internal_convection_scale,
+            100.0,
         )?;
         check(
             "atmosphere.temperature_offset_k",

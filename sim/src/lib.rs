@@ -8,6 +8,8 @@
 //!   autopilot shares (US Standard Atmosphere 1976, gravity, equilibrium relations).
 //! - [`config`]: the TOML configuration, strict and validated.
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
+//! - [`radiation`]: the envelope film's radiation balance (sun, albedo, Earth and sky
+//!   infrared, emission, convection), the default heat input of the gases.
 //! - [`wind`]: wind profile and seeded turbulence.
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
 //! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed) for
@@ -29,6 +31,7 @@ pub mod descent;
 pub mod faults;
 pub mod hil;
 pub mod model;
+pub mod radiation;
 pub mod sensors;
 pub mod sim;
 pub mod sky;

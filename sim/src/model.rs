@@ -28,7 +28,9 @@ use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vect
 use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
+use crate::config::ThermalModel;
 use crate::config::{Config, Fidelity};
+use crate::radiation::{FilmFlows, FilmInputs};
 use crate::sky::Sky;
 use crate::wind::WindProfile;
 use balloon_physics::utc::Utc;
@@ -41,7 +43,7 @@ const MIN_AIR_HEAT_CAPACITY_MASS_KG: f64 = 0.5;
 const EQUIVALENT_SPHERE_AREA_PER_V23: f64 = 1.208_993_965_512_352_3;
 
 /// Number of integrated state variables.
-pub const N: usize = 28;
+pub const N: usize = 32;
 
 /// Indices of the integrated state vector.
 mod ix {
@@ -62,6 +64,10 @@ mod ix {
     pub const W_HE: usize = 25; // integrated work done by helium, integral of P dV, J
     pub const W_AIR: usize = 26; // integrated work done by ballonet air, J
     pub const H_AIR: usize = 27; // integrated enthalpy carried in (+) / out (-) with air, J
+    pub const T_FILM: usize = 28; // envelope film temperature, K (radiation model)
+    pub const E_ABSORBED: usize = 29; // integrated solar + infrared absorbed by the film, J
+    pub const E_EMITTED: usize = 30; // integrated infrared emitted by the film, J
+    pub const E_CONVECTED: usize = 31; // integrated film -> ambient air convection, J
 }
 
 pub type StateVector = SVector<f64, N>;
@@ -151,6 +157,19 @@ impl State {
     pub fn vented_air_kg(&self) -> f64 {
         self.x[ix::VENTED]
     }
+    /// Envelope film temperature, K (radiation model; stays at its launch value otherwise).
+    pub fn film_temperature_k(&self) -> f64 {
+        self.x[ix::T_FILM]
+    }
+    /// The film's energy accounts (J, radiation model; 0 otherwise): absorbed (solar and
+    /// infrared), emitted, convected to the ambient air.
+    pub fn film_accounts_j(&self) -> [f64; 3] {
+        [
+            self.x[ix::E_ABSORBED],
+            self.x[ix::E_EMITTED],
+            self.x[ix::E_CONVECTED],
+        ]
+    }
     /// Energy accounts (J): heat into helium, heat into air, work by helium, work by air,
     /// enthalpy carried into the ballonet with the air flows.
     pub fn energy_accounts_j(&self) -> [f64; 5] {
@@ -223,6 +242,10 @@ pub struct Outputs {
     pub sun_azimuth_deg: f64,
     /// Direct solar flux normal to the beam at the balloon, W/m^2.
     pub direct_flux_wm2: f64,
+    /// Envelope film temperature, K (NaN with the constant thermal model).
+    pub film_temperature_k: f64,
+    /// The film's heat flows (all 0 with the constant thermal model).
+    pub film: FilmFlows,
 }
 
 /// Rates and algebraic quantities from one evaluation of the equations.
@@ -241,6 +264,7 @@ struct Evaluation {
     drag_up_n: f64,
     tension_n: f64,
     pod_body: Vector3<f64>,
+    film: FilmFlows,
 }
 
 /// The thermodynamic part of one evaluation ([`Model::thermodynamics`]): the state of the
@@ -283,6 +307,9 @@ struct Thermo {
     work_air_w: f64,
     /// Enthalpy carried into (+) / out of (-) the ballonet with the air flows, W.
     enthalpy_air_w: f64,
+    /// The film's heat flows and its temperature rate, K/s (radiation model; zero else).
+    film: FilmFlows,
+    dt_film_k_per_s: f64,
 }
 
 impl Thermo {
@@ -300,6 +327,10 @@ impl Thermo {
         dx[ix::W_HE] = self.work_he_w;
         dx[ix::W_AIR] = self.work_air_w;
         dx[ix::H_AIR] = self.enthalpy_air_w;
+        dx[ix::T_FILM] = self.dt_film_k_per_s;
+        dx[ix::E_ABSORBED] = self.film.absorbed_solar_w + self.film.absorbed_ir_w;
+        dx[ix::E_EMITTED] = self.film.emitted_w;
+        dx[ix::E_CONVECTED] = self.film.convected_w;
     }
 }
 
@@ -368,6 +399,10 @@ pub struct Model {
     inertia: Matrix3<f64>,
     /// Captive balloon: see [`Model::with_captive_balloon`].
     captive_balloon: bool,
+    /// Ambient temperature at the cloud deck, K (the clouds' infrared).
+    cloud_top_k: f64,
+    /// Heat capacity of the envelope film, J/K (radiation model).
+    film_capacity_jk: f64,
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -388,7 +423,26 @@ impl Model {
             suspension_body: Vector3::new(0.0, 0.0, e.suspension_offset_m),
             inertia: Matrix3::from_diagonal(&Vector3::from(e.inertia_kgm2)),
             captive_balloon: false,
+            cloud_top_k: cfg
+                .atmosphere
+                .at(cfg.thermal.radiation.cloud_altitude_m)
+                .temperature_k,
+            film_capacity_jk: {
+                let r = &cfg.thermal.radiation;
+                let radius = (3.0 * e.volume_m3 / (4.0 * std::f64::consts::PI)).cbrt();
+                4.0 * std::f64::consts::PI
+                    * radius
+                    * radius
+                    * r.film_areal_mass_kgm2
+                    * r.film_specific_heat_jkgk
+            },
         }
+    }
+
+    /// Heat capacity of the envelope film, J/K: areal mass x specific heat x the area of
+    /// the design sphere.
+    pub fn film_heat_capacity_jk(&self) -> f64 {
+        self.film_capacity_jk
     }
 
     /// A captive balloon (as on a tether or a test rig): its translational and angular
@@ -413,6 +467,7 @@ impl Model {
         x[ix::QUAT] = 1.0;
         x[ix::T_HE] = amb.temperature_k;
         x[ix::T_AIR] = amb.temperature_k;
+        x[ix::T_FILM] = amb.temperature_k;
         x[ix::M_AIR] = self.cfg.gas.initial_ballonet_air_kg;
         let mut state = State {
             time_s: 0.0,
@@ -486,6 +541,7 @@ impl Model {
             drag_up_n: motion.drag_up_n,
             tension_n: motion.tension_n,
             pod_body: motion.pod_body_m,
+            film: thermo.film,
         }
     }
 
@@ -551,8 +607,41 @@ impl Model {
         let cbrt_v_gas = v_gas.cbrt();
         let area = cbrt_v_gas * cbrt_v_gas;
         let t_mean = (t_he * v_he + t_air * v_air) / v_gas;
-        let q_ext = th.external_coefficient_wm2k * area * (t_amb - t_mean)
-            + th.solar_flux_wm2 * th.absorptivity * area;
+        let (q_ext, film, dt_film) = match th.model {
+            ThermalModel::Constant => (
+                th.external_coefficient_wm2k * area * (t_amb - t_mean)
+                    + th.solar_flux_wm2 * th.absorptivity * area,
+                FilmFlows::default(),
+                0.0,
+            ),
+            ThermalModel::Radiation => {
+                let altitude_m = -x[ix::POS + 2];
+                let v: Vector3<f64> = if moving {
+                    x.fixed_rows::<3>(ix::VEL).into()
+                } else {
+                    Vector3::zeros()
+                };
+                let air = self.wind.at(altitude_m) + state.gust_ned_mps - v;
+                let film = crate::radiation::film_flows(
+                    &th.radiation,
+                    &FilmInputs {
+                        altitude_m,
+                        ambient: amb,
+                        sky: &state.sky,
+                        cloud_top_k: self.cloud_top_k,
+                        v_gas_m3: v_gas,
+                        t_film_k: x[ix::T_FILM],
+                        t_gas_k: t_mean,
+                        p_in_pa: p_in,
+                        air_speed_mps: air.norm(),
+                        cp_air: self.cp_air,
+                        r_he: self.r_he,
+                        cp_he: self.cp_he,
+                    },
+                );
+                (film.to_gas_w, film, film.net_w() / self.film_capacity_jk)
+            }
+        };
         let cbrt_v_air = v_air.cbrt();
         let q_int = th.internal_coefficient_wm2k * cbrt_v_air * cbrt_v_air * (t_air - t_he);
         let q_he = q_ext * v_he / v_gas + q_int;
@@ -603,6 +692,8 @@ impl Model {
             q_he_w: q_he,
             q_air_w: q_air,
             work_he_w: p_in * dv_he,
+            film,
+            dt_film_k_per_s: dt_film,
             work_air_w: p_in * dv_air,
             enthalpy_air_w: self.cp_air * (inflow_kgs * t_amb + outflow_kgs * t_air),
         }
@@ -931,6 +1022,11 @@ impl Model {
             sun_elevation_deg: state.sky.sun_elevation_deg,
             sun_azimuth_deg: state.sky.sun_azimuth_deg,
             direct_flux_wm2: state.sky.direct_flux_wm2,
+            film_temperature_k: match self.cfg.thermal.model {
+                ThermalModel::Constant => f64::NAN,
+                ThermalModel::Radiation => state.film_temperature_k(),
+            },
+            film: ev.film,
         }
     }
 
@@ -956,7 +1052,9 @@ impl Model {
         state.x[ix::POS + 2] = -altitude_m;
         state.x[ix::T_HE] = amb.temperature_k;
         state.x[ix::T_AIR] = amb.temperature_k;
+        state.x[ix::T_FILM] = amb.temperature_k;
         state.x[ix::M_AIR] = air_kg;
+        state.sky = self.sky_of(state);
     }
 
     /// Sets gas temperatures (studies, tests).

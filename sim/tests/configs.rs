@@ -7,7 +7,7 @@ mod common;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use balloon_sim::config::{Config, Fidelity};
+use balloon_sim::config::{Config, Fidelity, ThermalModel};
 use balloon_sim::model::{Model, Regime};
 use common::*;
 
@@ -65,10 +65,13 @@ fn default_toml_is_the_built_in_defaults_written_out_in_full() {
 fn paper_toml_holds_the_papers_literal_values_in_full() {
     assert_eq!(keys_of_file("paper.toml"), keys_of_defaults());
     let p = load("paper.toml");
+    let d = Config::default();
     assert_eq!(p.gas.helium_gas_constant_jkgk, 2078.6);
     assert_eq!(p.gas.helium_cp_jkgk, 2.5 * 2078.6);
     assert_eq!(p.gas.helium_mass_kg, 15.5);
     assert_eq!(p.gas.initial_ballonet_air_kg, 5.546);
+    assert_eq!(p.thermal.model, ThermalModel::Constant);
+    assert_eq!(p.thermal.radiation, d.thermal.radiation);
     assert_eq!(p.thermal.solar_flux_wm2, 1367.0);
     assert_eq!(p.thermal.absorptivity, 0.4);
     assert_eq!(p.thermal.external_coefficient_wm2k, 30.0);
@@ -87,14 +90,14 @@ fn paper_toml_holds_the_papers_literal_values_in_full() {
     assert_eq!(p.launch.altitude_m, 10.0);
     assert_eq!(p.integration.fidelity, Fidelity::PointMass);
     // Everything else is the defaults (no silent second set of "not given" values).
-    let d = Config::default();
     assert_eq!(p.wind, d.wind);
     assert_eq!(p.sensors, d.sensors);
     assert_eq!(p.atmosphere, d.atmosphere);
     assert_eq!(p.envelope.inertia_kgm2, d.envelope.inertia_kgm2);
 }
 
-/// Steady superheat at float: the film and sun terms of Eq 23 balance when
+/// Steady superheat at float with the constant thermal model (the paper's; the default
+/// config's four constant-model coefficients): the film and sun terms of Eq 23 balance when
 /// K1 A (T - T_mean) + I a A = 0, so T_mean - T = I a / K1 whatever the area; the internal
 /// exchange then equalises helium and air.
 #[test]
@@ -102,6 +105,7 @@ fn steady_superheat_is_i_a_over_k1_paper_18_k_default_2_k() {
     for (name, expected_k) in [("paper.toml", 18.227), ("default.toml", 2.0505)] {
         let mut cfg = load(name);
         calm(&mut cfg);
+        cfg.thermal.model = ThermalModel::Constant;
         let th = &cfg.thermal;
         let i_a_k1 = th.solar_flux_wm2 * th.absorptivity / th.external_coefficient_wm2k;
         assert!((i_a_k1 - expected_k).abs() < 1e-3, "{name}: {i_a_k1}");

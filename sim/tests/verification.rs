@@ -1,4 +1,6 @@
-//! Verification of the vehicle model against first principles (issue items 9a-9i).
+//! Verification of the vehicle model against first principles (issue items 9a-9i), with
+//! the paper's constant thermal model (`constant_sun_defaults`); the radiation balance is
+//! verified in `tests/radiation.rs`.
 //!
 //! Every expected value here is computed independently of the code under test (its own
 //! formulas, published tables, or a hand derivation written out in `docs/model.md`), and
@@ -63,7 +65,7 @@ fn table1_tolerance(quantity: &str) -> f64 {
 
 #[test]
 fn table1_matches_first_principles_and_the_paper_within_explained_bounds() {
-    let cfg = Config::default();
+    let cfg = constant_sun_defaults();
     let (t10, p10, rho10) = us76_below_20km(cfg.launch.altitude_m);
     let (t20, _, rho20) = us76_below_20km(20_000.0);
     let (m_he, m_air) = (cfg.gas.helium_mass_kg, cfg.gas.initial_ballonet_air_kg);
@@ -225,7 +227,7 @@ fn slack_ascent_without_heat_transfer_follows_both_adiabats() {
         ("Table 1 vehicle", 62.7, 30.0, 1_000.0..2_000.0),
         ("light vehicle", 20.0, 5.0, 20_000.0..25_000.0),
     ] {
-        let mut cfg = Config::default();
+        let mut cfg = constant_sun_defaults();
         no_heat(&mut cfg);
         cfg.envelope.structure_mass_kg = structure_kg;
         cfg.pod.mass_kg = pod_kg;
@@ -288,7 +290,7 @@ fn wandering_blower(t: f64) -> f64 {
 
 #[test]
 fn helium_is_conserved_and_air_is_initial_plus_blown_minus_vented() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     cfg.envelope.relief_valve.enabled = true;
     cfg.envelope.relief_valve.open_dp_pa = 300.0;
@@ -326,7 +328,7 @@ fn helium_is_conserved_and_air_is_initial_plus_blown_minus_vented() {
 /// ballonet air mass (down to -0.022 kg at 10 Hz and 0.5 kg/s) that then stayed there.
 #[test]
 fn deflating_to_empty_never_leaves_negative_air() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     for rate_hz in [1.0, 10.0, 40.0] {
         cfg.integration.rate_hz = rate_hz;
@@ -417,7 +419,7 @@ impl Ledger {
 #[test]
 fn first_law_closes_for_both_gases_across_the_slack_to_full_switch() {
     let cfg = {
-        let mut c = Config::default();
+        let mut c = constant_sun_defaults();
         calm(&mut c);
         c
     };
@@ -520,7 +522,7 @@ fn first_law_closes_for_both_gases_across_the_slack_to_full_switch() {
 /// enthalpy instead of the ballonet's own.
 #[test]
 fn inflating_while_venting_keeps_the_air_streams_apart() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     cfg.envelope.relief_valve.enabled = true;
     cfg.envelope.relief_valve.open_dp_pa = 250.0;
@@ -562,7 +564,7 @@ fn inflating_while_venting_keeps_the_air_streams_apart() {
 
 /// Calm air, no sun, full envelope: the configuration of the small-oscillation tests.
 fn quiet(fidelity: Fidelity) -> Config {
-    let mut cfg = with_fidelity(Config::default(), fidelity);
+    let mut cfg = with_fidelity(constant_sun_defaults(), fidelity);
     calm(&mut cfg);
     no_heat(&mut cfg);
     cfg
@@ -660,7 +662,7 @@ fn eight_dof_modes_s(cfg: &Config, altitude_m: f64, air_kg: f64) -> (f64, f64) {
 
 #[test]
 fn eight_dof_pod_modes_match_the_linearised_three_body_analysis() {
-    for damping in [0.0, Config::default().envelope.rotational_damping_nms] {
+    for damping in [0.0, constant_sun_defaults().envelope.rotational_damping_nms] {
         let mut cfg = quiet(Fidelity::Full8Dof);
         cfg.envelope.rotational_damping_nms = damping;
         let model = Model::new(&cfg);
@@ -714,7 +716,7 @@ fn eight_dof_pod_modes_match_the_linearised_three_body_analysis() {
 fn static_cable_angles_match_corrected_eq38_in_a_steady_relative_wind() {
     let (north, east) = (6.0, -4.0);
     for fidelity in [Fidelity::Full8Dof, Fidelity::PointMass] {
-        let mut cfg = with_fidelity(Config::default(), fidelity);
+        let mut cfg = with_fidelity(constant_sun_defaults(), fidelity);
         cfg.wind.profile = vec![[0.0, north, east]];
         // A draggy pod so that the angles are large (tens of degrees) at 1 km.
         cfg.pod.drag_coefficient = 1.0;
@@ -790,7 +792,7 @@ fn static_cable_angles_match_corrected_eq38_in_a_steady_relative_wind() {
 
 #[test]
 fn floats_for_24_hours_just_above_its_ceiling_without_wind_or_blower() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     let model = Model::new(&cfg);
     let m = cfg.masses();
@@ -837,7 +839,7 @@ fn floats_for_24_hours_just_above_its_ceiling_without_wind_or_blower() {
 #[test]
 fn open_loop_ascent_converges_in_the_step_size() {
     let ascend = |rate_hz: f64| {
-        let mut cfg = Config::default();
+        let mut cfg = constant_sun_defaults();
         cfg.integration.rate_hz = rate_hz;
         let mut sim = Simulator::new(&cfg);
         sim.release();
@@ -847,7 +849,7 @@ fn open_loop_ascent_converges_in_the_step_size() {
     let (t10, a) = ascend(10.0);
     let (t40, b) = ascend(40.0);
     assert!((t10 - 10_000.0).abs() < 1e-6 && (t40 - 10_000.0).abs() < 1e-6);
-    let cfg = Config::default();
+    let cfg = constant_sun_defaults();
     let m = cfg.masses();
     let float = m.float_altitude_m(&cfg.atmosphere, TABLE1_AIR_KG);
     let dz = a.altitude_m - b.altitude_m;
@@ -867,7 +869,7 @@ fn open_loop_ascent_converges_in_the_step_size() {
 
 #[test]
 fn inflating_past_the_burst_pressure_ends_the_flight_without_panicking() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     let model = Model::new(&cfg);
     let mut s = released_at_float(&model, TABLE1_AIR_KG);
@@ -906,7 +908,7 @@ fn inflating_past_the_burst_pressure_ends_the_flight_without_panicking() {
 #[test]
 fn launch_acceleration_is_free_lift_over_total_inertia_with_virtual_mass() {
     for c_vm in [0.5, 0.25] {
-        let mut cfg = Config::default();
+        let mut cfg = constant_sun_defaults();
         calm(&mut cfg);
         cfg.envelope.virtual_mass_coefficient = c_vm;
         let model = Model::new(&cfg);
@@ -945,7 +947,7 @@ fn launch_acceleration_is_free_lift_over_total_inertia_with_virtual_mass() {
 /// stage taken at zero mass with the flow already positive).
 #[test]
 fn work_account_counts_air_blown_into_an_empty_ballonet() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun_defaults();
     calm(&mut cfg);
     cfg.integration.rate_hz = 1.0;
     let model = Model::new(&cfg);

@@ -282,6 +282,9 @@ pub fn summarise(series: &TimeSeries, controller: ControllerKind, mission_name: 
     };
     summary.record_maxima(series);
     summary.targets = target_summaries_of(series, &TargetCriteria::default()).unwrap_or_default();
+    if let Some(t) = summary.targets.iter().find_map(|t| t.reached_at_s) {
+        summary.record_min_dp_from(series, t);
+    }
     summary
 }
 

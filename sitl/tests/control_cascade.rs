@@ -13,6 +13,15 @@ use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 use proptest::prelude::*;
 
+/// Today's default vehicle under the paper's constant sun (`thermal.model = "constant"`):
+/// the model these controller figures were measured with (docs/control.md); with the
+/// radiation balance of the default config see `docs/performance.md` (72 h flights).
+fn constant_sun() -> balloon_sim::config::Config {
+    let mut cfg = balloon_sim::config::Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
+}
+
 /// The highest pressure difference the cascade commands (`CascadeConfig::default`: limit
 /// minus margin).
 const DP_MAX_PA: f64 = 450.0;
@@ -328,7 +337,7 @@ fn common_checks(f: &Flight, seg: &Segment) {
 /// 20 -> 10 km, perfect sensors (figures in docs/control.md).
 #[test]
 fn descent_20_to_10_km_perfect_sensors() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun();
     cfg.sensors.enabled = false;
     let (f, settle, seg, b) = step_run(cfg, 20_000.0, 10_000.0, 3_000.0, 16_000.0);
     common_checks(&f, &seg);
@@ -352,7 +361,7 @@ fn descent_20_to_10_km_perfect_sensors() {
 /// 10 -> 15 km, perfect sensors (figures in docs/control.md).
 #[test]
 fn climb_10_to_15_km_perfect_sensors() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun();
     cfg.sensors.enabled = false;
     let (f, settle, seg, b) = step_run(cfg, 10_000.0, 15_000.0, 3_000.0, 12_000.0);
     common_checks(&f, &seg);
@@ -377,7 +386,7 @@ fn climb_10_to_15_km_perfect_sensors() {
 /// 4 671 s).
 #[test]
 fn steps_without_sun_within_10_percent_of_the_bound() {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun();
     cfg.sensors.enabled = false;
     cfg.thermal.solar_flux_wm2 = 0.0;
     for (from, to) in [(10_000.0, 15_000.0), (20_000.0, 10_000.0)] {
@@ -403,7 +412,7 @@ fn steps_without_sun_within_10_percent_of_the_bound() {
 /// 9 920 s, +10.1 %).
 #[test]
 fn descent_and_climb_with_default_noise() {
-    let (f, settle, seg, b) = step_run(Config::default(), 20_000.0, 10_000.0, 3_000.0, 16_000.0);
+    let (f, settle, seg, b) = step_run(constant_sun(), 20_000.0, 10_000.0, 3_000.0, 16_000.0);
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "20 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "10 km hold {}", seg.hold_err_m);
@@ -415,7 +424,7 @@ fn descent_and_climb_with_default_noise() {
         b.t90 >= b.measured90 && b.t90 <= 1.10 * b.measured90,
         "{b:?}"
     );
-    let (f, settle, seg, b) = step_run(Config::default(), 10_000.0, 15_000.0, 3_000.0, 12_000.0);
+    let (f, settle, seg, b) = step_run(constant_sun(), 10_000.0, 15_000.0, 3_000.0, 12_000.0);
     common_checks(&f, &seg);
     assert!(settle.hold_err_m < 10.0, "10 km hold {}", settle.hold_err_m);
     assert!(seg.hold_err_m < 10.0, "15 km hold {}", seg.hold_err_m);
@@ -436,7 +445,7 @@ proptest! {
         start in 12_000.0f64..20_000.0,
         targets in proptest::collection::vec(12_000.0f64..20_000.0, 2..=3),
     ) {
-        let mut cfg = Config::default();
+        let mut cfg = constant_sun();
         cfg.wind.turbulence.enabled = true;
         cfg.wind.turbulence.seed = seed;
         cfg.sensors.seed = seed;

@@ -14,6 +14,15 @@ use balloon_sim::model::{Actuators, Phase};
 use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 
+/// Today's default vehicle under the paper's constant sun (`thermal.model = "constant"`):
+/// the model these controller figures were measured with (docs/control.md); with the
+/// radiation balance of the default config see `docs/performance.md` (72 h flights).
+fn constant_sun() -> balloon_sim::config::Config {
+    let mut cfg = balloon_sim::config::Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
+}
+
 /// What one run of the paper's law did.
 #[derive(Debug, Clone, Default)]
 struct Stats {
@@ -56,7 +65,7 @@ fn code(a: ProtectionAction) -> usize {
 /// `settle_s` with the blower off, so that the gases reach their sunlit superheat) to
 /// `target_m` for `duration_s`.
 fn fly(pc: PaperConfig, start_m: f64, target_m: f64, settle_s: f64, duration_s: f64) -> Stats {
-    let mut cfg = Config::default();
+    let mut cfg = constant_sun();
     cfg.sensors.enabled = false;
     fly_cfg(cfg, pc, start_m, target_m, settle_s, duration_s)
 }
@@ -295,7 +304,7 @@ fn literal_target_reading_climbs_to_15_km() {
 #[test]
 fn corrected_law_reaches_and_holds_10_km() {
     for sun in [1367.0, 0.0] {
-        let mut cfg = Config::default();
+        let mut cfg = constant_sun();
         cfg.sensors.enabled = false;
         cfg.thermal.solar_flux_wm2 = sun;
         let s = fly_cfg(

@@ -4,8 +4,16 @@
 
 use balloon_flight::mission::MissionItem;
 use balloon_flight::mission::item::{cmd, frame};
-use balloon_sim::config::Config;
 use balloon_sitl::in_process::{RunOptions, run_in_process};
+
+/// Today's default vehicle under the paper's constant sun (`thermal.model = "constant"`):
+/// the model these controller figures were measured with (docs/control.md); with the
+/// radiation balance of the default config see `docs/performance.md` (72 h flights).
+fn constant_sun() -> balloon_sim::config::Config {
+    let mut cfg = balloon_sim::config::Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
+}
 
 fn item(seq: u16, command: u16, z: f32) -> MissionItem {
     MissionItem {
@@ -26,7 +34,7 @@ fn item(seq: u16, command: u16, z: f32) -> MissionItem {
 
 #[test]
 fn an_unreachable_low_target_is_reported_and_the_envelope_stays_under_the_limit() {
-    let cfg = Config::default();
+    let cfg = constant_sun();
     // Climb to 12 km, then ask for 3 km: the ballonet cannot make the balloon heavy enough
     // there in daylight (warm ballonet air raises the pressure, not the weight).
     let items = vec![

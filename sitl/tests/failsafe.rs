@@ -12,6 +12,15 @@ use balloon_sim::sensors::SensorModel;
 use balloon_sim::sim::Simulator;
 use balloon_sitl::in_process::{RunOptions, run_in_process};
 
+/// Today's default vehicle under the paper's constant sun (`thermal.model = "constant"`):
+/// the model these controller figures were measured with (docs/control.md); with the
+/// radiation balance of the default config see `docs/performance.md` (72 h flights).
+fn constant_sun() -> balloon_sim::config::Config {
+    let mut cfg = balloon_sim::config::Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
+}
+
 fn mission() -> Vec<balloon_flight::mission::MissionItem> {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../mission/profile_event.waypoints");
@@ -85,7 +94,9 @@ fn fly(cfg: &Config, max_s: f64) -> Flight {
 }
 
 fn with_faults(toml: &str) -> Config {
-    Config::from_toml_str(toml, "test").expect("a valid config")
+    let mut cfg = Config::from_toml_str(toml, "test").expect("a valid config");
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
 }
 
 fn events_starting(f: &Flight, prefix: &str) -> Vec<(f64, String)> {
@@ -99,7 +110,7 @@ fn events_starting(f: &Flight, prefix: &str) -> Vec<(f64, String)> {
 #[test]
 fn the_nominal_profile_raises_no_failsafe() {
     let run = run_in_process(
-        &Config::default(),
+        &constant_sun(),
         mission(),
         "profile_event",
         &RunOptions::default(),

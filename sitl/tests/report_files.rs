@@ -307,6 +307,7 @@ fn report_standard_plots_writes_every_figure_as_a_valid_png() {
             "fig10_volumes.png",
             "fig11_pressure.png",
             "fig12_temperatures.png",
+            "sky.png",
             "blower.png",
         ]
     );
@@ -343,7 +344,14 @@ fn report_missing_columns_are_skipped_and_missing_time_is_an_error() {
             .set(dp, 100.0 + f64::from(i % 7));
     }
     let files = standard_plots(dir.path(), &ts).expect("plots");
-    assert_eq!(files, [dir.path().join("fig11_pressure.png")]);
+    // dp alone: the pressure figure and the day-and-night figure's dp panel.
+    assert_eq!(
+        files,
+        [
+            dir.path().join("fig11_pressure.png"),
+            dir.path().join("sky.png")
+        ]
+    );
     png_dimensions(&files[0]);
 
     let mut no_time = TimeSeries::new();

@@ -14,7 +14,15 @@ fn sitl() -> Command {
 fn event_profile_flies_to_completion_and_writes_reports() {
     let dir = tempfile::tempdir().unwrap();
     let out = sitl()
-        .args(["mission/profile_event.waypoints", "--in-process", "--out"])
+        // The paper's constant sun: the profile's figures below (the default sky's
+        // descent from 20 to 10 km waits for the night: docs/performance.md).
+        .args([
+            "mission/profile_event.waypoints",
+            "--in-process",
+            "--config",
+            "sim/configs/constant_sun.toml",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
@@ -142,6 +150,8 @@ fn a_fault_on_the_command_line_is_staged_and_the_vehicle_reports_it() {
         .args([
             "mission/profile_event.waypoints",
             "--in-process",
+            "--config",
+            "sim/configs/constant_sun.toml",
             "--no-plots",
             "--fault",
             "gnss-loss@3000..3600",

@@ -2,7 +2,7 @@
 //! signal analysis (zero crossings, spectral peaks) the verification tests measure with.
 #![allow(dead_code)] // each test crate uses a different subset
 
-use balloon_sim::config::{Config, Fidelity};
+use balloon_sim::config::{Config, Fidelity, ThermalModel};
 use balloon_sim::model::{Actuators, Model, Outputs, State};
 
 /// The paper's Table 1 ballonet air, kg (also the default fill).
@@ -14,8 +14,17 @@ pub fn calm(cfg: &mut Config) {
     cfg.wind.turbulence.enabled = false;
 }
 
-/// No heat transfer at all: no sun, no film, no helium <-> air exchange.
+/// The built-in defaults with the paper's constant thermal model (Eq 23) instead of the
+/// radiation balance: the model the verification of sections 3-13 of docs/model.md is about.
+pub fn constant_sun_defaults() -> Config {
+    let mut cfg = Config::default();
+    cfg.thermal.model = ThermalModel::Constant;
+    cfg
+}
+
+/// No heat transfer at all: no sun, no film, no helium <-> air exchange (constant model).
 pub fn no_heat(cfg: &mut Config) {
+    cfg.thermal.model = ThermalModel::Constant;
     cfg.thermal.solar_flux_wm2 = 0.0;
     cfg.thermal.absorptivity = 0.0;
     cfg.thermal.external_coefficient_wm2k = 0.0;

@@ -35,6 +35,11 @@ pub struct Summary {
     /// Largest envelope pressure difference (inside minus ambient), Pa.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_dp_pa: f64,
+    /// Smallest envelope pressure difference from the first target reached on (the flight
+    /// at float), Pa; NaN when no target was reached. (`#[serde(default)]`: summaries
+    /// written before it read as NaN.)
+    #[serde(deserialize_with = "nan_if_null", default = "nan")]
+    pub min_dp_pa: f64,
     /// Largest blower mass flow into the ballonet, kg/s.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_blower_flow_kgs: f64,
@@ -68,6 +73,7 @@ impl Default for Summary {
             sim_time_s: f64::NAN,
             wall_time_s: f64::NAN,
             max_dp_pa: f64::NAN,
+            min_dp_pa: f64::NAN,
             max_blower_flow_kgs: f64::NAN,
             max_vertical_speed_ms: f64::NAN,
             max_cable_tension_n: f64::NAN,
@@ -82,6 +88,10 @@ impl Default for Summary {
 }
 
 /// Largest finite value, NaN if there is none.
+fn nan() -> f64 {
+    f64::NAN
+}
+
 fn finite_max(values: impl IntoIterator<Item = f64>) -> f64 {
     values
         .into_iter()
@@ -90,6 +100,18 @@ fn finite_max(values: impl IntoIterator<Item = f64>) -> f64 {
 }
 
 impl Summary {
+    /// Sets `min_dp_pa`: the smallest finite `dp_pa` at or after `from_s` (`time_s`).
+    pub fn record_min_dp_from(&mut self, series: &TimeSeries, from_s: f64) {
+        if let (Some(t), Some(dp)) = (series.column("time_s"), series.column("dp_pa")) {
+            self.min_dp_pa = t
+                .iter()
+                .zip(dp)
+                .filter(|(t, d)| **t >= from_s && d.is_finite())
+                .map(|(_, d)| *d)
+                .fold(f64::NAN, f64::min);
+        }
+    }
+
     /// Sets the `max_*` figures from the columns of `series` that exist; a figure whose
     /// column is missing (or all NaN) is left as it is.
     ///
