@@ -36,6 +36,11 @@ use balloon_flight::flight_record::{AUTOPILOT_COLUMNS, autopilot_values};
 use balloon_flight::mission::MissionItem;
 use balloon_flight::vehicle::VehicleParams;
 
+/// `summary.min_dp_pa` is measured from this long after the first target is reached, s: a
+/// balloon arriving at its float fills its envelope on the way in, and dp rises from 0 over
+/// the first minutes (about 30 s to 200 Pa at 20 km), which is the arrival, not the float.
+pub const MIN_DP_SETTLE_S: f64 = 600.0;
+
 /// Options of one in-process run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunOptions {
@@ -283,7 +288,7 @@ pub fn summarise(series: &TimeSeries, controller: ControllerKind, mission_name: 
     summary.record_maxima(series);
     summary.targets = target_summaries_of(series, &TargetCriteria::default()).unwrap_or_default();
     if let Some(t) = summary.targets.iter().find_map(|t| t.reached_at_s) {
-        summary.record_min_dp_from(series, t);
+        summary.record_min_dp_from(series, t + MIN_DP_SETTLE_S);
     }
     summary
 }

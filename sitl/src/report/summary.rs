@@ -35,8 +35,9 @@ pub struct Summary {
     /// Largest envelope pressure difference (inside minus ambient), Pa.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_dp_pa: f64,
-    /// Smallest envelope pressure difference from the first target reached on (the flight
-    /// at float), Pa; NaN when no target was reached. (`#[serde(default)]`: summaries
+    /// Smallest envelope pressure difference from 600 s after the first target was reached
+    /// on (the flight at float; `in_process::MIN_DP_SETTLE_S`), Pa; NaN when no target was
+    /// reached. (`#[serde(default)]`: summaries
     /// written before it read as NaN.)
     #[serde(deserialize_with = "nan_if_null", default = "nan")]
     pub min_dp_pa: f64,
@@ -587,5 +588,23 @@ mod tests {
         assert!((summary.max_pod_angle_deg - 30.0).abs() < 1e-9);
         assert!(summary.max_cable_tension_n.is_nan());
         assert!(summary.max_blower_flow_kgs.is_nan());
+    }
+
+    #[test]
+    fn min_dp_counts_only_the_rows_from_the_given_time_on() {
+        let mut ts = TimeSeries::new();
+        ts.add_column("time", "s").unwrap();
+        ts.add_column("dp", "pa").unwrap();
+        for (t, dp) in [(0.0, 0.0), (10.0, 5.0), (20.0, 180.0), (30.0, f64::NAN), (40.0, 150.0)] {
+            ts.push_row(&[t, dp]).unwrap();
+        }
+        let mut summary = Summary::default();
+        assert!(summary.min_dp_pa.is_nan());
+        summary.record_min_dp_from(&ts, 20.0);
+        assert_eq!(summary.min_dp_pa, 150.0);
+        summary.record_min_dp_from(&ts, 0.0);
+        assert_eq!(summary.min_dp_pa, 0.0);
+        summary.record_min_dp_from(&ts, 50.0);
+        assert!(summary.min_dp_pa.is_nan());
     }
 }
