@@ -595,7 +595,13 @@ mod tests {
         let mut ts = TimeSeries::new();
         ts.add_column("time", "s").unwrap();
         ts.add_column("dp", "pa").unwrap();
-        for (t, dp) in [(0.0, 0.0), (10.0, 5.0), (20.0, 180.0), (30.0, f64::NAN), (40.0, 150.0)] {
+        for (t, dp) in [
+            (0.0, 0.0),
+            (10.0, 5.0),
+            (20.0, 180.0),
+            (30.0, f64::NAN),
+            (40.0, 150.0),
+        ] {
             ts.push_row(&[t, dp]).unwrap();
         }
         let mut summary = Summary::default();
