@@ -1,7 +1,10 @@
 //! `sim/configs/paper.toml` flies exactly as it did before the sky (UTC, sun, radiation)
 //! came in: cells of its event-profile time series, as the build before the sky wrote them
-//! (commit 41dc254, `balloon-sitl mission/profile_event.plan --in-process --config
-//! sim/configs/paper.toml`), compared as text (the CSV writes the shortest exact `f64`).
+//! (`balloon-sitl mission/profile_event.plan --in-process --config sim/configs/paper.toml`),
+//! compared as text (the CSV writes the shortest exact `f64`). The reference is main at
+//! 170bf31 (the rebuilt cascade, ceiling and protection; every one of its 40 001 rows equals
+//! the merged build's, checked when the sky branch was merged); the first reference, 41dc254,
+//! predates that controller, which changed the series.
 
 use std::process::Command;
 
@@ -50,43 +53,43 @@ const BEFORE: [(usize, [&str; 9]); 5] = [
     (
         7000,
         [
-            "20316.631092376938",
-            "-0.008003045676872076",
-            "656.5092369847771",
-            "18.226320846940922",
-            "16.73967697708835",
+            "20316.42278346749",
+            "-0.026445572783515458",
+            "656.3280090753251",
+            "18.226143054265748",
+            "16.970401580260813",
             "0.0",
-            "-2.090007432958262e-6",
+            "1.8712969961364967e-6",
             "-0.5",
-            "656.5952165276277",
+            "656.4139886181757",
         ],
     ),
     (
         20000,
         [
-            "20315.28289544772",
-            "-0.004651341706763913",
-            "655.3716987099087",
-            "18.226580125506274",
-            "16.741016597592818",
+            "20315.213400078832",
+            "-0.006837311218352231",
+            "655.3123773358384",
+            "18.226566544075013",
+            "16.971603270326",
             "0.0",
-            "-2.1303867122535606e-6",
+            "2.4146921170429637e-6",
             "-0.5",
-            "656.1350387694921",
+            "656.0757173954217",
         ],
     ),
     (
         39999,
         [
-            "20315.14960725787",
-            "-0.0026227673202132073",
-            "655.2597059827567",
-            "18.226624909116822",
-            "16.74114903791346",
+            "20315.11361143655",
+            "-0.003327632339413064",
+            "655.2291019392133",
+            "18.226622745772204",
+            "16.971702424197133",
             "0.0",
-            "1.4428643238913544e-6",
+            "-3.5296817862371147e-7",
             "-0.5",
-            "656.0476895571131",
+            "656.0170855135697",
         ],
     ),
 ];

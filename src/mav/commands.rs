@@ -21,6 +21,9 @@
 //! | `REQUEST_MESSAGE` | p1 message id (p2 mode index for `AVAILABLE_MODES`) | TEMPORARILY_REJECTED with nothing to report yet, UNSUPPORTED for a message the vehicle does not produce |
 //! | `REQUEST_AUTOPILOT_CAPABILITIES`, `GET_HOME_POSITION` | | ACCEPTED and the message |
 //! | `SET_MESSAGE_INTERVAL` | p1 message id, p2 interval us (-1 off, 0 default) | DENIED for a non-finite interval, UNSUPPORTED for a message the vehicle does not produce |
+//! | `GET_MESSAGE_INTERVAL` | p1 message id | ACCEPTED and `MESSAGE_INTERVAL` from the requester's schedule; DENIED for an id outside 0..65535 |
+//! | `REQUEST_PROTOCOL_VERSION` (deprecated) | | ACCEPTED and `PROTOCOL_VERSION` |
+//! | `CONTROL_HIGH_LATENCY` | p1 1 on / 0 off | ACCEPTED (HIGH_LATENCY2 on the `high-latency` links starts / stops); DENIED for another p1; UNSUPPORTED without such a link |
 //! | anything else, including ids the dialect lacks | | UNSUPPORTED |
 //!
 //! "core" means: the flight core decides; a refusal is `MAV_RESULT_DENIED` and a STATUSTEXT
@@ -68,6 +71,8 @@ pub struct State {
     pub takeoff_altitude_above_home_m: f64,
     /// A sensor set has arrived (some messages have nothing to report before).
     pub have_sensor_data: bool,
+    /// A ground link is marked `high-latency` (MAV_CMD_CONTROL_HIGH_LATENCY has one to act on).
+    pub has_high_latency_link: bool,
 }
 
 /// An effect for the event loop, in order, before the ack.
@@ -80,6 +85,11 @@ pub enum Effect {
         message_id: u32,
         interval_s: Option<f64>,
     },
+    /// Send the requester `MESSAGE_INTERVAL` for this message, from its own schedule
+    /// ([`streams::message_interval`]).
+    ReportInterval { message_id: u32 },
+    /// Start (`true`) or stop HIGH_LATENCY2 on the high-latency links.
+    SetHighLatency(bool),
     /// Tell the operator (STATUSTEXT to every ground station).
     Notice {
         severity: StatusSeverity,
@@ -189,6 +199,13 @@ fn frame_param(p: f32) -> u8 {
     p as u8
 }
 
+/// The message id a GET_MESSAGE_INTERVAL / REQUEST_MESSAGE(MESSAGE_INTERVAL) asks about: a
+/// whole number in 0..=65535 (`MESSAGE_INTERVAL.message_id` is a u16).
+fn interval_subject(p: f32) -> Option<u32> {
+    (p.is_finite() && p.fract() == 0.0 && (0.0..=f32::from(u16::MAX)).contains(&p))
+        .then_some(p as u32)
+}
+
 /// The altitude target of a command, or its refusal for the frame.
 fn altitude_target(
     command: u16,
@@ -282,6 +299,16 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
                 None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
             }
         }
+        // The replacement of GET_MESSAGE_INTERVAL: p2 is the message asked about.
+        MavCmd::MAV_CMD_REQUEST_MESSAGE if p[0] as u32 == MESSAGE_INTERVAL_DATA::ID => {
+            match interval_subject(p[1]) {
+                Some(message_id) => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::ReportInterval { message_id }],
+                ),
+                None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+            }
+        }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
             let id = p[0] as u32;
             match streams::availability(id, state.have_sensor_data) {
@@ -309,6 +336,42 @@ pub fn decide(command: u16, p: [f32; 7], frame: Option<u8>, state: &State) -> De
             MavResult::MAV_RESULT_ACCEPTED,
             vec![Effect::Reply(Requested::Message(HOME_POSITION_DATA::ID))],
         ),
+        #[allow(deprecated)]
+        MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => done(
+            MavResult::MAV_RESULT_ACCEPTED,
+            vec![Effect::Reply(Requested::Message(
+                #[allow(deprecated)]
+                PROTOCOL_VERSION_DATA::ID,
+            ))],
+        ),
+        // Answered for any id (the interval says whether the message exists: 0 when the
+        // vehicle never builds it); the interval is the requester's, as SET_MESSAGE_INTERVAL's.
+        // Deprecated for REQUEST_MESSAGE(MESSAGE_INTERVAL) and still what clients send.
+        #[allow(deprecated)]
+        MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => match interval_subject(p[0]) {
+            Some(message_id) => done(
+                MavResult::MAV_RESULT_ACCEPTED,
+                vec![Effect::ReportInterval { message_id }],
+            ),
+            None => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+        },
+        // p1 1 on, 0 off (ArduPilot's and PX4's reading); UNSUPPORTED without such a link.
+        MavCmd::MAV_CMD_CONTROL_HIGH_LATENCY => {
+            if !state.has_high_latency_link {
+                return unsupported();
+            }
+            match p[0] {
+                1.0 => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::SetHighLatency(true)],
+                ),
+                0.0 => done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::SetHighLatency(false)],
+                ),
+                _ => done(MavResult::MAV_RESULT_DENIED, Vec::new()),
+            }
+        }
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
             let (id, us) = (p[0] as u32, p[1]);
             if !us.is_finite() {
@@ -430,6 +493,38 @@ mod tests {
             home_altitude_m: HOME_M,
             takeoff_altitude_above_home_m: 19_000.0,
             have_sensor_data: false,
+            has_high_latency_link: false,
+        }
+    }
+
+    #[test]
+    fn control_high_latency_needs_a_high_latency_link_and_p1_0_or_1() {
+        let c = MavCmd::MAV_CMD_CONTROL_HIGH_LATENCY;
+        assert_eq!(
+            result_of(&decide_long(c, p12(1.0, NAN))),
+            Some(MavResult::MAV_RESULT_UNSUPPORTED)
+        );
+        let s = State {
+            has_high_latency_link: true,
+            ..state()
+        };
+        for (p1, want) in [
+            (1.0, Some(true)),
+            (0.0, Some(false)),
+            (0.5, None),
+            (NAN, None),
+        ] {
+            let d = decide(id(c), p12(p1, NAN), None, &s);
+            match want {
+                Some(on) => assert_eq!(
+                    d,
+                    done(
+                        MavResult::MAV_RESULT_ACCEPTED,
+                        vec![Effect::SetHighLatency(on)]
+                    )
+                ),
+                None => assert_eq!(result_of(&d), Some(MavResult::MAV_RESULT_DENIED), "{p1}"),
+            }
         }
     }
 
@@ -521,6 +616,61 @@ mod tests {
             "{}",
             n[0].1
         );
+    }
+
+    // ---- What ground stations ask for on connection ----
+
+    #[test]
+    #[allow(deprecated)] // PROTOCOL_VERSION, GET_MESSAGE_INTERVAL: what QGC / MAVSDK send
+    fn protocol_version_is_requestable_both_ways() {
+        // Regression: REQUEST_MESSAGE(300) was UNSUPPORTED and QGC capped the link at MAVLink 1.
+        for d in [
+            decide_long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                p12(PROTOCOL_VERSION_DATA::ID as f32, NAN),
+            ),
+            decide_long(MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION, p12(1.0, NAN)),
+        ] {
+            assert_eq!(
+                d,
+                done(
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    vec![Effect::Reply(Requested::Message(PROTOCOL_VERSION_DATA::ID))]
+                )
+            );
+        }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn get_message_interval_reports_for_any_whole_id_and_denies_the_rest() {
+        let want = |message_id| {
+            done(
+                MavResult::MAV_RESULT_ACCEPTED,
+                vec![Effect::ReportInterval { message_id }],
+            )
+        };
+        assert_eq!(
+            decide_long(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, p12(33.0, NAN)),
+            want(33)
+        );
+        assert_eq!(
+            decide_long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                p12(MESSAGE_INTERVAL_DATA::ID as f32, 141.0)
+            ),
+            want(141)
+        );
+        for bad in [NAN, -1.0, 65_536.0, 33.5, f32::INFINITY] {
+            assert_eq!(
+                result_of(&decide_long(
+                    MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
+                    p12(bad, NAN)
+                )),
+                Some(MavResult::MAV_RESULT_DENIED),
+                "{bad}"
+            );
+        }
     }
 
     // ---- The ids: the dialect's, and the core's numbers agree with it ----

@@ -11,6 +11,7 @@
 //! | PARAM_* | [`super::params`] | replies, reconfigures the core, saves the parameter file |
 //! | MISSION_* | [`super::mission_protocol`] | replies, announces MISSION_CURRENT, keeps the mission store |
 //! | SETUP_SIGNING | [`super::signing::setup_decision`] | writes the key file, then sets the key; a STATUSTEXT either way |
+//! | TIMESYNC | [`super::streams::timesync_reply`] | answers a request at once |
 //!
 //! Failsafes: a HEARTBEAT of type GCS from another system is the ground-station link's
 //! fact (wall time since boot); the link check runs on the heartbeat timer; the decisions
@@ -64,7 +65,7 @@ use super::mission_protocol::{self, MissionProtocol, Output as MissionOutput, Pe
 use super::refusals::{self, RefusalReports};
 use super::signing::{self as sign, SetupDecision, Signing, SigningKey};
 use super::statustext::{StatusSeverity, StatusTexts};
-use super::streams::{LinkSchedules, Telemetry};
+use super::streams::{self, LinkSchedules, Telemetry};
 use super::{Endpoint, Inbound, LinkConfig, MavLink, Received, SharedSigning, modes, params};
 use crate::flight_log::FlightLog;
 use crate::storage::mission::{self as store, StoredMission};
@@ -87,12 +88,16 @@ pub struct ServerConfig {
     pub sim: Option<Endpoint>,
     pub param_file: Option<PathBuf>,
     pub tlog: Option<PathBuf>,
+    /// Stamp the tlog with flight time (the sensor clock) instead of the wall clock.
+    pub tlog_flight_time: bool,
     /// Sensor silence after which the failsafe engages.
     pub sim_timeout: Duration,
     pub home_lat_deg: f64,
     pub home_lon_deg: f64,
     /// The flight log CSV ([`crate::flight_log`]), one row per second of flight time.
     pub flight_log: Option<PathBuf>,
+    /// The same flight log, and the events, as a PX4 ULog file ([`crate::ulog`]).
+    pub ulog: Option<PathBuf>,
     /// Where the mission and its current item are kept across restarts (rewritten
     /// atomically whenever either changes); `None`: not kept.
     pub mission_store: Option<PathBuf>,
@@ -174,6 +179,12 @@ pub struct Vehicle {
     last_sensor_report: Option<Instant>,
     /// The rate limiter of the refused-frame reports.
     refused_frames: RefusalReports,
+    /// The flight clock a `--tlog-clock flight` tlog is stamped with (µs, set per sample).
+    flight_clock: super::link::TlogClock,
+    /// HIGH_LATENCY2 on the `high-latency` links (MAV_CMD_CONTROL_HIGH_LATENCY); on at start.
+    high_latency_on: bool,
+    /// Per link: when its last HIGH_LATENCY2 left (high-latency links only).
+    high_latency_sent: Vec<Option<Instant>>,
 }
 
 impl Vehicle {
@@ -191,11 +202,15 @@ impl Vehicle {
                 super::link::signing_now(),
             )))
         });
+        let flight_clock: super::link::TlogClock = Arc::new(std::sync::atomic::AtomicU64::new(
+            super::link::FLIGHT_CLOCK_UNSET,
+        ));
         let mut links = Vec::new();
         for (i, e) in cfg.gcs.iter().enumerate() {
             let lc = LinkConfig {
                 identity,
                 tlog: if i == 0 { cfg.tlog.clone() } else { None },
+                tlog_flight_clock: (i == 0 && cfg.tlog_flight_time).then(|| flight_clock.clone()),
                 signing: signing.clone(),
                 // The link id in our signatures: the link's index (as ArduPilot uses its
                 // channel number).
@@ -224,15 +239,26 @@ impl Vehicle {
             None => None,
         };
         let ap_mode = ap.mode();
-        let flight_log = match &cfg.flight_log {
-            Some(path) => Some(FlightLog::create(path).context("creating the flight log")?),
-            None => None,
+        let flight_log = if cfg.flight_log.is_some() || cfg.ulog.is_some() {
+            let values: Vec<(String, f32)> = (0..params.len())
+                .filter_map(|i| params.get(i))
+                .map(|(def, v)| (def.name.to_string(), v as f32))
+                .collect();
+            Some(
+                FlightLog::create_with(cfg.flight_log.as_deref(), cfg.ulog.as_deref(), values)
+                    .context("creating the flight log")?,
+            )
+        } else {
+            None
         };
         let schedules = links
             .iter()
-            .map(|l| match l.endpoint() {
-                Endpoint::UdpIn { .. } => LinkSchedules::per_peer(),
-                Endpoint::UdpOut { .. } => LinkSchedules::per_link(),
+            .map(|l| {
+                if l.endpoint().serves_many() {
+                    LinkSchedules::per_peer()
+                } else {
+                    LinkSchedules::per_link()
+                }
             })
             .collect();
         let mut pending_notices = Vec::new();
@@ -253,6 +279,9 @@ impl Vehicle {
             pending_notices,
             last_sensor_report: None,
             refused_frames: RefusalReports::new(Instant::now(), refusals::REPORT_PERIOD),
+            high_latency_on: true,
+            flight_clock,
+            high_latency_sent: vec![None; links.len()],
             cfg,
             ap,
             params,
@@ -353,6 +382,7 @@ impl Vehicle {
                     self.broadcast(&hb).await;
                     self.report_sensor_rejections().await;
                     self.report_refused_frames().await;
+                    self.report_link_notices().await;
                     self.persist_signing_timestamp(false).await;
                 }
                 _ = telemetry.tick() => self.telemetry().await,
@@ -453,6 +483,28 @@ impl Vehicle {
         }
     }
 
+    /// Stream connections that came or went (a TCP client, a serial device), on stderr and as
+    /// STATUSTEXT to every ground station that can hear (a lost connection is a WARNING, a new
+    /// one a NOTICE). The simulator link's are logged and said too: it may be a serial cable.
+    async fn report_link_notices(&mut self) {
+        let notices: Vec<(usize, super::LinkNotice)> = self
+            .links
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| l.take_notices().into_iter().map(move |n| (i, n)))
+            .collect();
+        for (i, n) in notices {
+            let text = format!("link {i}: {}", n.text);
+            eprintln!("balloon-autopilot: {text}");
+            let severity = if n.up {
+                StatusSeverity::Notice
+            } else {
+                StatusSeverity::Warning
+            };
+            self.statustext(severity, &text).await;
+        }
+    }
+
     /// What telemetry reads, now.
     fn view(&self) -> Telemetry<'_> {
         Telemetry {
@@ -479,10 +531,41 @@ impl Vehicle {
         }
     }
 
+    /// `msg` to every ground link but the high-latency ones (they carry HIGH_LATENCY2 and
+    /// command acks only).
     async fn broadcast(&self, msg: &MavMessage) {
         for (i, l) in self.links.iter().enumerate() {
-            if Some(i) != self.sim_link {
+            if Some(i) != self.sim_link && !self.is_high_latency(i) {
                 let _ = l.broadcast(msg).await;
+            }
+        }
+    }
+
+    /// Whether ground link `link` is marked `high-latency`.
+    fn is_high_latency(&self, link: usize) -> bool {
+        Some(link) != self.sim_link && self.links[link].endpoint().high_latency_s().is_some()
+    }
+
+    /// HIGH_LATENCY2 on each high-latency link whose interval is over (while switched on).
+    async fn send_high_latency(&mut self, now: Instant) {
+        if !self.high_latency_on {
+            return;
+        }
+        for i in 0..self.links.len() {
+            let Some(interval_s) = self.links[i].endpoint().high_latency_s() else {
+                continue;
+            };
+            if Some(i) == self.sim_link {
+                continue;
+            }
+            let due = self.high_latency_sent[i].is_none_or(|t| {
+                now.saturating_duration_since(t).as_secs_f64()
+                    >= f64::from(interval_s) - streams::EARLY_S
+            });
+            if due {
+                self.high_latency_sent[i] = Some(now);
+                let msg = self.view().high_latency2();
+                let _ = self.links[i].broadcast(&msg).await;
             }
         }
     }
@@ -500,8 +583,17 @@ impl Vehicle {
 
     async fn flush_events(&mut self) {
         for e in self.ap.take_events() {
-            // The flight's event log, in flight time (stderr; balloon-sitl keeps it).
+            // The flight's event log, in flight time (stderr; balloon-sitl keeps it; the ULog).
             eprintln!("{EVENT_PREFIX}{:.1} s: {}", e.time_s, e.text);
+            if let Some(log) = &mut self.flight_log
+                && let Err(err) = log.event(
+                    super::statustext::mav_severity(e.severity) as u8,
+                    e.time_s,
+                    &e.text,
+                )
+            {
+                tracing::error!("flight log: {err}");
+            }
             self.statustext(e.severity, &e.text).await;
         }
         for seq in self.ap.take_reached() {
@@ -653,6 +745,8 @@ impl Vehicle {
                 self.handle_gcs(link, peer, &header, received.authenticated, m)
                     .await
             }
+            // No mission traffic on a high-latency link.
+            Inbound::MissionItem(_) if self.is_high_latency(link) => {}
             Inbound::MissionItem(raw) => {
                 let (to, request) = mission_protocol::Request::from_raw_item(&raw);
                 self.mission_request(link, peer, &header, to, request).await;
@@ -670,6 +764,13 @@ impl Vehicle {
         self.reply(link, peer, &step.reply).await;
         // Only samples the core adopted are logged: a refused one (a time far in the future,
         // say) must not move the log's clock; a new sensor session restarts it.
+        if matches!(
+            self.ap.last_sample(),
+            Some(Verdict::NewSession { .. } | Verdict::Adopted)
+        ) {
+            self.flight_clock
+                .store(step.time_usec, std::sync::atomic::Ordering::Relaxed);
+        }
         match self.ap.last_sample() {
             Some(Verdict::NewSession { .. }) => {
                 if let Some(log) = &mut self.flight_log {
@@ -691,6 +792,14 @@ impl Vehicle {
         authenticated: bool,
         m: MavMessage,
     ) {
+        // A high-latency link carries commands (and their acks) and heartbeats, nothing else:
+        // no parameter, mission or other traffic there (the MAVLink high-latency protocol).
+        if self.is_high_latency(link)
+            && commands::fields(&m).is_none()
+            && !matches!(m, MavMessage::HEARTBEAT(_))
+        {
+            return;
+        }
         if let Some((command, p, frame)) = commands::fields(&m) {
             if !commands::for_us(&m, self.identity) {
                 return; // for another system or component: no effect, no ack
@@ -724,6 +833,14 @@ impl Vehicle {
                     && (authenticated || !self.signing_active()) =>
             {
                 self.ap.gcs_heartbeat(self.boot.elapsed().as_secs_f64());
+            }
+            // TIMESYNC requests are answered at once (the round trip is what the sender
+            // measures); replies to someone else's requests are ignored.
+            MavMessage::TIMESYNC(d) => {
+                let now_ns = (self.ap.time_s() * 1e9) as i64;
+                if let Some(reply) = streams::timesync_reply(&d, header, self.identity, now_ns) {
+                    self.reply(link, peer, &reply).await;
+                }
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
                 let frame = d.coordinate_frame as u32 as u8;
@@ -864,6 +981,7 @@ impl Vehicle {
             home_altitude_m: self.ap.params().home_altitude_m,
             takeoff_altitude_above_home_m: params::takeoff_altitude_above_home_m(&self.params),
             have_sensor_data: self.hil.last_readings.is_some(),
+            has_high_latency_link: (0..self.links.len()).any(|i| self.is_high_latency(i)),
         }
     }
 
@@ -924,6 +1042,25 @@ impl Vehicle {
                 } => self.schedules[link]
                     .for_peer(peer)
                     .set_interval(message_id, interval_s),
+                Effect::SetHighLatency(on) => {
+                    if self.high_latency_on != on {
+                        self.high_latency_on = on;
+                        // Due at once when switched on.
+                        self.high_latency_sent.iter_mut().for_each(|t| *t = None);
+                        let text = if on {
+                            "High-latency link on: HIGH_LATENCY2 sent"
+                        } else {
+                            "High-latency link off: nothing sent on it"
+                        };
+                        tracing::info!("{text}");
+                        self.statustext(StatusSeverity::Info, text).await;
+                    }
+                }
+                Effect::ReportInterval { message_id } => {
+                    let msg =
+                        streams::message_interval(message_id, self.schedules[link].for_peer(peer));
+                    self.reply(link, peer, &msg).await;
+                }
                 Effect::Notice { severity, text } => self.statustext(severity, &text).await,
             }
         }
@@ -937,7 +1074,10 @@ impl Vehicle {
         }
         // Each client at its own rates; a message due for several is built once.
         let mut due: Vec<(usize, SocketAddr, Vec<u32>)> = Vec::new();
-        for link in (0..self.links.len()).filter(|link| Some(*link) != self.sim_link) {
+        let normal: Vec<usize> = (0..self.links.len())
+            .filter(|link| Some(*link) != self.sim_link && !self.is_high_latency(*link))
+            .collect();
+        for link in normal {
             let targets = self.links[link].broadcast_targets();
             for (peer, ids) in self.schedules[link].due(now, &targets) {
                 due.push((link, peer, ids));
@@ -955,6 +1095,7 @@ impl Vehicle {
                 }
             }
         }
+        self.send_high_latency(now).await;
         // MISSION_ITEM_REACHED again once a second of wall time (MAVSDK's progress needs it).
         if let Some((seq, left @ 1..)) = self.reached_repeat
             && self

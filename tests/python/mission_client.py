@@ -14,6 +14,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pymavlink import mavutil
 
@@ -218,11 +219,27 @@ def start_autopilot(spawn, balloon_bin, gcs_port: int, sim_port: int, tmp_path, 
     )
 
 
-def start_sim(spawn, balloon_bin, sim_port: int, tmp_path, name="sim", speed="max"):
+# The default vehicle under the paper's constant sun (sim/configs/constant_sun.toml): the sky
+# these MAVLink and control tests were written against. The default radiation sky launches
+# at dawn and its flights are several times longer in simulated time (the event profile
+# 67 000 s instead of 18 400 s), which would triple the lockstep part of CI for nothing
+# these tests look at; the tests of the sky itself pass `config=None`.
+CONSTANT_SUN = Path(__file__).resolve().parents[2] / "sim" / "configs" / "constant_sun.toml"
+
+
+def sim_config_args(config=CONSTANT_SUN) -> list:
+    """`--config FILE` for balloon-sim / balloon-sitl, nothing for the built-in default (None)."""
+    return [] if config is None else ["--config", config]
+
+
+def start_sim(spawn, balloon_bin, sim_port: int, tmp_path, name="sim", speed="max", config=CONSTANT_SUN):
     """balloon-sim link in lockstep, at most `speed` times real time ("max": as fast as the
-    autopilot answers)."""
+    autopilot answers), with `config` (constant sun by default, None: the built-in sky)."""
     return spawn(
-        [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim_port}", "--speed", str(speed), "--out", tmp_path / f"{name}-truth.csv"],
+        [
+            balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim_port}", "--speed", str(speed),
+            "--out", tmp_path / f"{name}-truth.csv", *sim_config_args(config),
+        ],
         name=name,
     )
 

@@ -15,6 +15,8 @@ import time
 
 import pytest
 
+from mission_client import sim_config_args
+
 pytestmark = pytest.mark.timeout(900)
 
 SCRIPT_BUDGET_S = 600
@@ -37,6 +39,7 @@ def start_sitl(balloon_bin, free_udp_port, repo_root, tmp_path, gcs_urls):
         out,
         "--sim-port",
         str(free_udp_port()),
+        *sim_config_args(),
     ]
     for url in gcs_urls:
         args += ["--gcs", url]

@@ -2,7 +2,9 @@
 balloon-sim as separate processes in lockstep, arms and starts the mission as a ground
 station would, and writes the same files as the in-process mode plus the autopilot's tlog.
 
-- The event-driven profile flies to completion through the two processes, every target is
+- The event-driven profile flies to completion through the two processes (under the
+  constant sun of sim/configs/constant_sun.toml: ~18 400 s of flight; the default dawn
+  launch under the radiation sky takes ~67 000 s, beyond the default --max-time), every target is
   reached, the pressure difference stays under the limit, and the figures agree with the
   in-process run of the same mission: same model, same seeded sensor noise, and lockstep
   runs are deterministic, but the wire carries the readings as float32 (static pressure in
@@ -23,6 +25,8 @@ import subprocess
 import time
 
 from pymavlink import mavutil
+
+from mission_client import sim_config_args
 
 # Wall-clock budgets bound the waits; they do not measure speed (docs/performance.md does).
 PROFILE_BUDGET_S = 900
@@ -56,6 +60,7 @@ def test_the_profile_flies_through_two_processes_like_in_process(
             str(free_udp_port()),
             "--gcs",
             f"udpout:127.0.0.1:{free_udp_port()}",
+            *sim_config_args(),
         ],
         capture_output=True,
         text=True,
@@ -63,7 +68,7 @@ def test_the_profile_flies_through_two_processes_like_in_process(
     )
     assert run.returncode == 0, run.stdout + run.stderr
     ref = subprocess.run(
-        [sitl, mission, "--in-process", "--out", one, "--no-plots"],
+        [sitl, mission, "--in-process", "--out", one, "--no-plots", *sim_config_args()],
         capture_output=True,
         text=True,
         timeout=PROFILE_BUDGET_S,
@@ -88,7 +93,8 @@ def test_the_profile_flies_through_two_processes_like_in_process(
     assert header(two / "timeseries.csv") == header(one / "timeseries.csv")
     with open(two / "timeseries.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) > 20000
+    # One row a second of flight: as many as the in-process run's (the flight is the same).
+    assert abs(len(rows) - r["sim_time_s"]) <= 25, (len(rows), r["sim_time_s"])
     late = rows[len(rows) // 2]
     assert late["est_altitude_m"] != "" and late["target_altitude_m"] != ""
     assert abs(float(late["est_altitude_m"]) - float(late["altitude_m"])) < 50.0

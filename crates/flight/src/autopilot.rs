@@ -63,7 +63,8 @@ use crate::failsafe::{
 use crate::fence::{Breach, Fence, FenceError, LatLon, validate_fence};
 use crate::landing::{LandingPrediction, Parachute, WindLog, predict_landing};
 use crate::mission::{
-    Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, validate,
+    Executor, ExecutorConfig, MissionError, MissionItem, MissionLimits, Plan, near_start_targets,
+    validate,
 };
 use crate::sensor_check::{
     FAILSAFE_REJECTIONS, RejectionReport, SensorCheck, SensorLimits, Verdict,
@@ -72,6 +73,9 @@ use crate::vehicle::VehicleParams;
 
 /// Shortest flight time between two envelope-protection events, s.
 const PROTECTION_EVENT_GAP_S: f64 = 30.0;
+/// Items completing at once that a new mission's events name one by one; the rest are
+/// counted in one more event (a STATUSTEXT each: a long list would flood a radio link).
+const NEAR_START_REPORTED: usize = 3;
 
 /// Flight modes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -708,6 +712,7 @@ impl Autopilot {
     }
 
     /// Validates and installs a mission. The previous mission stays on error.
+    /// Sets the mission (the `--mission` file, the store): see [`Self::replace_mission`].
     pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
         self.replace_mission(items)
             .map_err(|e| Refusal::Mission(e.to_string()))
@@ -733,6 +738,25 @@ impl Autopilot {
     }
 
     fn install_plan(&mut self, items: Vec<MissionItem>, plan: Plan) {
+        // Items that complete at once because the vehicle is already at their target when they
+        // start (from home, or from the current altitude in flight): said, not refused.
+        let start_m = match (self.released, self.estimate()) {
+            (true, Some(e)) => e.altitude_m,
+            _ => self.params.home_altitude_m,
+        };
+        let near = near_start_targets(&plan, start_m, self.settings.executor.acceptance_m);
+        let near_texts: Vec<String> = near
+            .iter()
+            .take(NEAR_START_REPORTED)
+            .map(ToString::to_string)
+            .chain((near.len() > NEAR_START_REPORTED).then(|| {
+                format!(
+                    "{} more mission items are within the acceptance band of where the vehicle \
+                     will be (mission check lists them)",
+                    near.len() - NEAR_START_REPORTED
+                )
+            }))
+            .collect();
         // `Settings::executor` was validated when the settings were made; should it ever be
         // invalid, fall back to the defaults rather than lose the mission.
         let exec = Executor::new(plan.clone(), self.settings.executor).unwrap_or_else(|e| {
@@ -758,6 +782,9 @@ impl Autopilot {
                 format!("Mission of {n} items accepted")
             },
         );
+        for text in near_texts {
+            self.event(Severity::Warning, text);
+        }
         if self.mode == FlightMode::Mission && self.armed {
             self.begin_or_resume_mission();
         }
@@ -1255,7 +1282,7 @@ impl Autopilot {
             && self.mode != FlightMode::Manual
             && let Some(target) = self.target_altitude_m
         {
-            let ceiling = self.params.dp_limit_pa - CascadeConfig::default().dp_margin_pa;
+            let ceiling = CascadeConfig::default().working_ceiling_pa(&self.params, est);
             if let Some(msg) =
                 self.reach
                     .update(est, target, ceiling, self.settings.executor.acceptance_m)
@@ -1273,12 +1300,16 @@ impl Autopilot {
     fn protect(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) -> ActuatorCommand {
         let dp_per_kg_pa =
             balloon_physics::atmosphere::R_AIR_JKGK * est.air_temperature_k / self.params.volume_m3;
+        let ambient_rate_pa_s = -est.ambient_density_kgm3
+            * balloon_physics::atmosphere::Atmosphere::gravity_mps2(est.altitude_m)
+            * est.vertical_speed_mps;
         let (cmd, action) = self.protection.apply(
             self.raw_cmd_kgs,
             est.dp_pa,
             est.ballonet_air_kg,
             flow_kgs,
             dp_per_kg_pa,
+            ambient_rate_pa_s,
             dt_s,
         );
         // Reported when protection starts acting, at most once per PROTECTION_EVENT_GAP_S of
@@ -1384,13 +1415,13 @@ mod tests {
 
     /// Samples `from..to` (sample numbers at `DT_S`) of a vehicle at `altitude_m`, with the
     /// clock starting at `t0_s`; returns the commands. So that the command has something to
-    /// respond to, the envelope reads 490 Pa (at its limit) over samples 600..700.
+    /// respond to, the envelope reads 500 Pa (at its limit) over samples 600..700.
     fn fly(ap: &mut Autopilot, t0_s: f64, from: u32, to: u32, altitude_m: f64) -> Vec<f64> {
         (from..to)
             .map(|k| {
                 let mut m = readings(t0_s + f64::from(k) * DT_S, altitude_m);
                 if (600..700).contains(&k) {
-                    m.dp_pa = 490.0;
+                    m.dp_pa = 500.0;
                 }
                 ap.on_measurements(&m).blower_cmd_kgs
             })
@@ -1610,6 +1641,48 @@ mod tests {
         ap.on_measurements(&readings(30.0, 15_000.0));
         assert!(!ap.sensor_failsafe());
         assert!(ap.take_events()[0].text.contains("resuming"));
+    }
+
+    #[test]
+    fn a_mission_whose_targets_are_where_the_vehicle_will_be_is_accepted_with_warnings() {
+        // QGroundControl's simple_square.plan on this vehicle: 30 m AMSL targets, home 10 m.
+        let mut ap = autopilot();
+        let home = ap.params().home_altitude_m;
+        let items: Vec<MissionItem> = (0..5)
+            .map(|i| item(i, cmd::NAV_WAYPOINT, 0.0, (home + 20.0) as f32))
+            .chain([item(5, cmd::NAV_WAYPOINT, 0.0, 15_000.0)])
+            .collect();
+        ap.set_mission(items).unwrap();
+        let warnings: Vec<String> = ap
+            .take_events()
+            .into_iter()
+            .filter(|e| e.severity == Severity::Warning)
+            .map(|e| e.text)
+            .collect();
+        assert_eq!(warnings.len(), NEAR_START_REPORTED + 1, "{warnings:?}");
+        assert!(
+            warnings[0].starts_with("mission item 0: target 30.0 m AMSL is within the 50 m")
+                && warnings[0].contains("of home (10.0 m AMSL)"),
+            "{}",
+            warnings[0]
+        );
+        assert!(
+            warnings[1].contains("of item 0's target"),
+            "{}",
+            warnings[1]
+        );
+        assert!(
+            warnings[3].starts_with("2 more mission items"),
+            "{}",
+            warnings[3]
+        );
+        // A mission that moves is said nothing of.
+        ap.set_mission(timed()).unwrap();
+        assert!(
+            ap.take_events()
+                .iter()
+                .all(|e| e.severity != Severity::Warning)
+        );
     }
 
     #[test]
@@ -1944,7 +2017,7 @@ mod tests {
     }
 
     /// 10 Hz samples at 15 km, holding 15 km, whose flow meter reads `flow(cmd)` of the
-    /// command held; the envelope reads 490 Pa (at its limit, so the protection deflates at
+    /// command held; the envelope reads 500 Pa (at its limit, so the protection deflates at
     /// full flow) from sample 100 on. Returns the commands.
     fn fly_blower(
         ap: &mut Autopilot,
@@ -1955,7 +2028,7 @@ mod tests {
         (from..to)
             .map(|k| {
                 let mut m = readings(f64::from(k) * DT_S, 15_000.0);
-                m.dp_pa = if k >= 100 { 490.0 } else { 100.0 };
+                m.dp_pa = if k >= 100 { 500.0 } else { 100.0 };
                 m.blower_flow_kgs = flow(ap.command().blower_cmd_kgs);
                 ap.on_measurements(&m).blower_cmd_kgs
             })
