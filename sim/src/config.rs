@@ -260,6 +260,8 @@ pub struct Config {
     pub wind: WindConfig,
     pub integration: IntegrationConfig,
     pub sensors: SensorConfig,
+    /// Panels, battery, loads, blower efficiency ([`crate::power`]).
+    pub power: crate::power::PowerConfig,
     /// Staged hardware faults (`[[faults]]`, [`crate::faults`]); none by default.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::Fault>,
@@ -318,6 +320,7 @@ impl Config {
     /// Checks every numeric field against its physical range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.vehicle().validate()?;
+        self.power.validate()?;
         let t = &self.thermal;
         check("thermal.solar_flux_wm2", t.solar_flux_wm2, 0.0, 2000.0)?;
         check("thermal.absorptivity", t.absorptivity, 0.0, 1.0)?;

@@ -68,6 +68,11 @@ pub fn contract_set(out: &Outputs, readings: &SensorReadings) -> (SensorSet, Tru
         gps_velocity_ned_mps: r.gps_velocity_ned_mps,
         gnss_fix: r.gnss_fix,
         utc_unix_us: Some(balloon_physics::utc::Utc::from_unix_s(out.utc_unix_s).unix_us()),
+        battery: Some(balloon_hil::BatteryReading {
+            voltage_v: out.battery_voltage_v,
+            current_a: out.battery_current_a,
+            remaining: out.battery_soc,
+        }),
     };
     let [roll, pitch, yaw] = out.attitude_rpy_rad;
     let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);

@@ -10,6 +10,8 @@
 //! - [`model`]: the state, the equations (thermodynamics, blower, 8-DOF motion) and RK4.
 //! - [`radiation`]: the envelope film's radiation balance (sun, albedo, Earth and sky
 //!   infrared, emission, convection), the default heat input of the gases.
+//! - [`power`]: solar panels, battery, avionics loads and the blower's electrical power
+//!   (an empty battery stops the blower).
 //! - [`wind`]: wind profile and seeded turbulence.
 //! - [`sensors`]: what the hardware would measure, with configurable noise and bias.
 //! - [`faults`]: staged hardware faults (GNSS loss, blower stuck, off, reversed) for
@@ -31,6 +33,7 @@ pub mod descent;
 pub mod faults;
 pub mod hil;
 pub mod model;
+pub mod power;
 pub mod radiation;
 pub mod sensors;
 pub mod sim;

@@ -30,6 +30,7 @@ use serde::Serialize;
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
 use crate::config::ThermalModel;
 use crate::config::{Config, Fidelity};
+use crate::power::{self, Battery, PowerInputs};
 use crate::radiation::{FilmFlows, FilmInputs};
 use crate::sky::Sky;
 use crate::wind::WindProfile;
@@ -116,6 +117,8 @@ pub struct State {
     pub gust_ned_mps: Vector3<f64>,
     /// The sun seen from the balloon, held between updates ([`crate::sky`]).
     pub sky: Sky,
+    /// The battery and the power accounts ([`crate::power`]), stepped after each model step.
+    pub power: Battery,
 }
 
 impl State {
@@ -246,6 +249,22 @@ pub struct Outputs {
     pub film_temperature_k: f64,
     /// The film's heat flows (all 0 with the constant thermal model).
     pub film: FilmFlows,
+    /// Battery state of charge, [0, 1].
+    pub battery_soc: f64,
+    /// Battery terminal voltage, V.
+    pub battery_voltage_v: f64,
+    /// Battery current of the last step, A, positive discharging.
+    pub battery_current_a: f64,
+    /// Panel output of the last step, W.
+    pub solar_power_w: f64,
+    /// Avionics load of the last step, W.
+    pub avionics_power_w: f64,
+    /// Blower electrical power of the last step, W.
+    pub blower_power_w: f64,
+    /// Blower electrical energy since launch, J.
+    pub blower_energy_j: f64,
+    /// The empty battery has disconnected the blower.
+    pub blower_unpowered: bool,
 }
 
 /// Rates and algebraic quantities from one evaluation of the equations.
@@ -476,6 +495,7 @@ impl Model {
             phase: Phase::Held,
             gust_ned_mps: Vector3::zeros(),
             sky: Sky::night(0.0),
+            power: Battery::new(&self.cfg.power),
         };
         state.sky = self.sky_of(&state);
         state
@@ -915,6 +935,18 @@ impl Model {
             state.time_s += dt_s;
             return Phase::Burst;
         }
+        // An empty battery has disconnected the blower: it neither blows nor lets air out,
+        // and stops at once (an unpowered fan does not keep the flow going).
+        let unpowered;
+        let act = if power::blower_powered(&state.power) {
+            act
+        } else {
+            state.x[ix::FLOW] = 0.0;
+            unpowered = Actuators {
+                blower_cmd_kgs: 0.0,
+            };
+            &unpowered
+        };
         let x0 = state.x;
         let k1 = self.evaluate(state, &x0, act).dx;
         let k2 = self.evaluate(state, &(x0 + k1 * (0.5 * dt_s)), act).dx;
@@ -931,6 +963,20 @@ impl Model {
 
         let amb = self.atm.at(state.altitude_m());
         let (_, p_in, _, _) = self.gas_state(state, &state.x, amb.pressure_pa);
+        power::step(
+            &self.cfg.power,
+            &mut state.power,
+            &PowerInputs {
+                dt_s,
+                blown_kg: state.x[ix::BLOWN] - x0[ix::BLOWN],
+                ambient_pressure_pa: amb.pressure_pa,
+                ambient_temperature_k: amb.temperature_k,
+                internal_pressure_pa: p_in,
+                direct_flux_wm2: state.sky.direct_flux_wm2,
+                sun_elevation_deg: state.sky.sun_elevation_deg,
+                above_horizon: state.sky.above_horizon,
+            },
+        );
         if p_in - amb.pressure_pa > self.cfg.envelope.burst_dp_pa {
             state.phase = Phase::Burst;
         } else if state.phase == Phase::Flying {
@@ -1027,6 +1073,14 @@ impl Model {
                 ThermalModel::Radiation => state.film_temperature_k(),
             },
             film: ev.film,
+            battery_soc: state.power.soc(&self.cfg.power),
+            battery_voltage_v: state.power.voltage_v(&self.cfg.power),
+            battery_current_a: state.power.current_a,
+            solar_power_w: state.power.solar_w,
+            avionics_power_w: state.power.avionics_w,
+            blower_power_w: state.power.blower_w,
+            blower_energy_j: state.power.accounts.blower_j,
+            blower_unpowered: !power::blower_powered(&state.power),
         }
     }
 

@@ -92,6 +92,7 @@ fn paper_toml_holds_the_papers_literal_values_in_full() {
     // Everything else is the defaults (no silent second set of "not given" values).
     assert_eq!(p.wind, d.wind);
     assert_eq!(p.sensors, d.sensors);
+    assert_eq!(p.power, d.power);
     assert_eq!(p.atmosphere, d.atmosphere);
     assert_eq!(p.envelope.inertia_kgm2, d.envelope.inertia_kgm2);
 }

@@ -174,10 +174,10 @@ fn lockstep_one_answer_per_set_releases_and_blows() {
     assert_eq!(f.sim.state.phase, Phase::Flying);
     assert!((f.sim.time_s() - 30.0).abs() < 1e-9);
 
-    // One set per instant, each exactly SYSTEM_TIME, NAMED_VALUE_FLOAT x6, HIL_GPS,
-    // HIL_STATE_QUATERNION, HIL_SENSOR (last), all from system 1 component 51.
+    // One set per instant, each exactly SYSTEM_TIME, BATTERY_STATUS, NAMED_VALUE_FLOAT x6,
+    // HIL_GPS, HIL_STATE_QUATERNION, HIL_SENSOR (last), all from system 1 component 51.
     let expected: Vec<u32> = (0..301)
-        .flat_map(|_| [2, 251, 251, 251, 251, 251, 251, 113, 115, 107])
+        .flat_map(|_| [2, 147, 251, 251, 251, 251, 251, 251, 113, 115, 107])
         .collect();
     assert_eq!(f.seen.ids, expected);
     assert!(f.seen.identities.iter().all(|&i| i == (1, 51)));

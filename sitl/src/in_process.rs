@@ -105,9 +105,15 @@ pub const TRUTH_COLUMNS: &[(&str, &str)] = &[
     ("blower_flow", "kgs"),
     ("utc", "unix_s"),
     ("sun_elevation", "deg"),
+    ("battery", "soc"),
+    ("battery_voltage", "v"),
+    ("battery_current", "a"),
+    ("solar_power", "w"),
+    ("blower_power", "w"),
+    ("blower_energy", "kwh"),
 ];
 
-const TRUTH_COLUMN_COUNT: usize = 29;
+const TRUTH_COLUMN_COUNT: usize = 35;
 const _: () = assert!(TRUTH_COLUMNS.len() == TRUTH_COLUMN_COUNT);
 
 /// Where each of [`TRUTH_COLUMNS`] is in `balloon-sim`'s CSV (`run` and `link`), in the
@@ -142,6 +148,12 @@ const SIM_CSV_TRUTH: [&str; TRUTH_COLUMN_COUNT] = [
     "blower_flow_kgs",
     "utc_unix_s",
     "sun_elevation_deg",
+    "battery_soc",
+    "battery_voltage_v",
+    "battery_current_a",
+    "solar_power_w",
+    "blower_power_w",
+    "blower_energy_kwh",
 ];
 
 /// All columns of a run's time series: `time`, the truth, then the autopilot's.
@@ -194,6 +206,12 @@ pub fn truth_values(out: &Outputs) -> [f64; TRUTH_COLUMN_COUNT] {
         out.blower_flow_kgs,
         out.utc_unix_s,
         out.sun_elevation_deg,
+        out.battery_soc,
+        out.battery_voltage_v,
+        out.battery_current_a,
+        out.solar_power_w,
+        out.blower_power_w,
+        out.blower_energy_j / 3.6e6,
     ]
 }
 

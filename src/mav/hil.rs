@@ -110,6 +110,11 @@ impl Hil {
         self.assembler.latest().utc_offset_us
     }
 
+    /// The simulator's latest battery reading (`BATTERY_STATUS`), once it has sent one.
+    pub fn battery(&self) -> Option<balloon_hil::BatteryReading> {
+        self.assembler.latest().battery
+    }
+
     /// The latest display values.
     pub fn extras(&self) -> HilExtras {
         let x = self.assembler.latest();

@@ -15,7 +15,10 @@
 //!   GPS) are present and enabled when there is such a link, and healthy only while it
 //!   delivers fresh sensor sets and the core has an estimate; the extended sensor fields are
 //!   empty (the generated bitflags' `Default` would be their first flag, a recovery system);
-//!   no battery (`voltage_battery` 65535, current and remaining -1). PREARM_CHECK is present with
+//!   the battery (BATTERY bit, `voltage_battery` mV, `current_battery` cA, `battery_remaining`
+//!   %) as the simulator's `BATTERY_STATUS` says it, present once it has, healthy while not
+//!   empty; before that no battery (65535, -1, -1); `BATTERY_STATUS` (0.5 Hz) repeats it
+//!   with the cell fields unknown. PREARM_CHECK is present with
 //!   a sensor link and healthy while the vehicle can really be released
 //!   ([`Telemetry::ready_to_release`]; MAVSDK's `is_armable`). The geofence health bit is "not
 //!   breached", set with or without a fence, as ArduPilot sends it.
@@ -83,6 +86,7 @@ pub const STREAMS: &[Stream] = &[
     stream(ESTIMATOR_STATUS_DATA::ID, 1.0),
     stream(LOCAL_POSITION_NED_DATA::ID, 1.0),
     stream(SYSTEM_TIME_DATA::ID, 1.0),
+    stream(BATTERY_STATUS_DATA::ID, 0.5),
 ];
 
 const fn stream(message_id: u32, default_rate_hz: f64) -> Stream {
@@ -189,7 +193,10 @@ pub enum Availability {
 #[allow(deprecated)] // PROTOCOL_VERSION, see `protocol_version`
 pub fn availability(message_id: u32, have_sensor_data: bool) -> Availability {
     match message_id {
-        SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID if !have_sensor_data => {
+        // BATTERY_STATUS needs the simulator's battery, which comes with its sensor sets.
+        SCALED_PRESSURE_DATA::ID | ESTIMATOR_STATUS_DATA::ID | BATTERY_STATUS_DATA::ID
+            if !have_sensor_data =>
+        {
             Availability::NotYet
         }
         HEARTBEAT_DATA::ID
@@ -511,6 +518,9 @@ impl Telemetry<'_> {
                 time_unix_usec: self.utc_unix_us().unwrap_or(0),
                 time_boot_ms: self.time_boot_ms(),
             }),
+            BATTERY_STATUS_DATA::ID => {
+                MavMessage::BATTERY_STATUS(balloon_hil::battery_status(&self.hil.battery()?))
+            }
             _ => return None,
         })
     }
@@ -638,7 +648,10 @@ impl Telemetry<'_> {
             climb_rate: (est.map_or(0.0, |e| e.vertical_speed_mps) * 10.0)
                 .round()
                 .clamp(-128.0, 127.0) as i8,
-            battery: -1,
+            battery: self
+                .hil
+                .battery()
+                .map_or(-1, |b| balloon_hil::battery_fields(&b).2),
             custom0: 0,
             custom1: 0,
             custom2: 0,
@@ -704,13 +717,26 @@ impl Telemetry<'_> {
         // ArduPilot sends it: MAVProxy says "fence breach" when the bit goes from set to clear
         // and read the masked bit of a vehicle without a fence as a breach on connect.
         let fence_bit = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+        // The battery: present and enabled once the simulator reports it, healthy while it
+        // is not empty.
+        let battery = self.hil.battery();
+        let (voltage_battery, current_battery, battery_remaining) = match battery {
+            Some(b) => {
+                sensors |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+                if b.remaining > 0.0 {
+                    health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+                }
+                balloon_hil::battery_fields(&b)
+            }
+            None => (u16::MAX, -1, -1),
+        };
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: sensors,
             onboard_control_sensors_enabled: sensors,
             onboard_control_sensors_health: health & (sensors | fence_bit),
-            voltage_battery: u16::MAX,
-            current_battery: -1,
-            battery_remaining: -1,
+            voltage_battery,
+            current_battery,
+            battery_remaining,
             // Said explicitly: the generated bitflags' Default is their first flag
             // (MAV_SYS_STATUS_RECOVERY_SYSTEM), which MAVSDK and QGC would read as present.
             onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
@@ -1032,6 +1058,82 @@ mod tests {
     }
 
     #[test]
+    fn sys_status_battery_status_and_high_latency2_carry_the_simulated_battery() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        // Before the simulator has reported a battery: unknown, no BATTERY_STATUS.
+        let t = view(&ap, &hil, true, false);
+        assert!(t.message(BATTERY_STATUS_DATA::ID).is_none());
+        let d = sys_status(&t);
+        assert_eq!(
+            (d.voltage_battery, d.current_battery, d.battery_remaining),
+            (u16::MAX, -1, -1)
+        );
+        let battery = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+        assert!(!d.onboard_control_sensors_present.contains(battery));
+        let sensors = balloon_hil::SensorSet {
+            time_us: 12_300_000,
+            static_pressure_pa: 101_000.0,
+            dp_pa: 50.0,
+            ambient_temperature_k: 288.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            blower_flow_kgs: 0.0,
+            cable_tension_n: 297.0,
+            pod_theta_rad: 0.0,
+            pod_phi_rad: 0.0,
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+            gps_altitude_m: 10.0,
+            gps_velocity_ned_mps: [0.0; 3],
+            gnss_fix: true,
+            utc_unix_us: None,
+            battery: Some(balloon_hil::BatteryReading {
+                voltage_v: 26.5,
+                current_a: 1.37,
+                remaining: 0.62,
+            }),
+        };
+        let truth = balloon_hil::TruthState {
+            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            body_rates_rps: [0.0; 3],
+            altitude_m: 10.0,
+            velocity_ned_mps: [0.0; 3],
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+        };
+        let now = Instant::now();
+        let answered = balloon_hil::sensor_messages(&sensors, &truth)
+            .iter()
+            .filter_map(|m| hil.on_message(m, &mut ap, now))
+            .count();
+        assert_eq!(answered, 1);
+        let t = view(&ap, &hil, true, true);
+        let d = sys_status(&t);
+        assert_eq!(
+            (d.voltage_battery, d.current_battery, d.battery_remaining),
+            (26_500, 137, 62)
+        );
+        assert!(d.onboard_control_sensors_present.contains(battery));
+        assert!(d.onboard_control_sensors_health.contains(battery));
+        let Some(MavMessage::BATTERY_STATUS(b)) = t.message(BATTERY_STATUS_DATA::ID) else {
+            panic!()
+        };
+        assert_eq!(
+            (
+                b.voltages[0],
+                b.voltages[1],
+                b.current_battery,
+                b.battery_remaining
+            ),
+            (26_500, u16::MAX, 137, 62)
+        );
+        let MavMessage::HIGH_LATENCY2(h) = t.high_latency2() else {
+            panic!()
+        };
+        assert_eq!(h.battery, 62);
+    }
+
+    #[test]
     fn system_time_and_gps_raw_int_carry_the_simulated_utc() {
         let (mut ap, mut hil) = (autopilot(), Hil::default());
         let system_time = |t: &Telemetry| match t.message(SYSTEM_TIME_DATA::ID) {
@@ -1058,6 +1160,7 @@ mod tests {
             gps_velocity_ned_mps: [0.0; 3],
             gnss_fix: true,
             utc_unix_us: Some(utc_us),
+            battery: None,
         };
         let truth = balloon_hil::TruthState {
             attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
@@ -1182,7 +1285,7 @@ mod tests {
         assert_eq!(
             ids,
             [
-                1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32, 2
+                1, 33, 141, 74, 30, 29, 245, 42, 251, 242, 436, 24, 230, 32, 2, 147
             ]
         );
         assert_eq!(default_interval_s(HOME_POSITION_DATA::ID), Some(5.0));
@@ -1195,6 +1298,14 @@ mod tests {
         for with_data in [false, true] {
             if with_data {
                 fly_one_sample(&mut ap, &mut hil);
+                // The simulator's battery monitor, which comes with its sets.
+                let b = balloon_hil::BatteryReading {
+                    voltage_v: 28.0,
+                    current_a: 1.0,
+                    remaining: 0.9,
+                };
+                let m = MavMessage::BATTERY_STATUS(balloon_hil::battery_status(&b));
+                assert!(hil.on_message(&m, &mut ap, Instant::now()).is_none());
             }
             let t = view(&ap, &hil, true, with_data);
             for id in 0..=u32::from(u16::MAX) {

@@ -294,6 +294,7 @@ fn set_at(t: f64, alt: f64) -> (SensorSet, TruthState) {
         gps_velocity_ned_mps: [0.65, 3.18, -1.65],
         gnss_fix: true,
         utc_unix_us: None,
+        battery: None,
     };
     let truth = TruthState {
         attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],

@@ -129,6 +129,35 @@ impl TruthReading {
     }
 }
 
+/// The battery monitor's reading (`BATTERY_STATUS`), SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatteryReading {
+    /// Terminal voltage, V (`voltages[0]` mV).
+    pub voltage_v: f64,
+    /// Current, A, positive discharging (`current_battery` cA).
+    pub current_a: f64,
+    /// State of charge, [0, 1] (`battery_remaining` %).
+    pub remaining: f64,
+}
+
+impl BatteryReading {
+    /// From the wire; `None` when the message says the voltage or the charge is unknown.
+    pub fn from_wire(d: &crate::dialect::BATTERY_STATUS_DATA) -> Option<Self> {
+        if d.voltages[0] == u16::MAX || d.battery_remaining < 0 {
+            return None;
+        }
+        Some(Self {
+            voltage_v: f64::from(d.voltages[0]) / 1000.0,
+            current_a: if d.current_battery == -1 {
+                f64::NAN
+            } else {
+                f64::from(d.current_battery) / 100.0
+            },
+            remaining: f64::from(d.battery_remaining) / 100.0,
+        })
+    }
+}
+
 /// The latest value of every message of a set that is not `HIL_SENSOR`, `None` until the
 /// first one arrives. Values are kept until a newer one replaces them (never cleared).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -154,6 +183,8 @@ pub struct LatestReadings {
     /// `SYSTEM_TIME.time_unix_usec` minus the `HIL_SENSOR.time_usec` that followed it, us:
     /// add it to a sim time in us for the simulated UTC.
     pub utc_offset_us: Option<i64>,
+    /// The latest `BATTERY_STATUS` with a known voltage and charge.
+    pub battery: Option<BatteryReading>,
 }
 
 /// One complete set as the vehicle uses it: the `HIL_SENSOR` that completed it, in SI
@@ -248,6 +279,12 @@ impl SetAssembler {
             }
             MavMessage::SYSTEM_TIME(d) => {
                 self.pending_utc_us = Some(d.time_unix_usec);
+                None
+            }
+            MavMessage::BATTERY_STATUS(d) => {
+                if let Some(b) = BatteryReading::from_wire(d) {
+                    x.battery = Some(b);
+                }
                 None
             }
             MavMessage::HIL_SENSOR(d) => {

@@ -6,13 +6,16 @@ use balloon_physics::atmosphere::Atmosphere;
 use mavlink::{MavHeader, MavlinkVersion};
 
 use crate::dialect::{
-    HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA,
-    HilActuatorControlsFlags, HilSensorUpdatedFlags, MavMessage, MavModeFlag,
-    NAMED_VALUE_FLOAT_DATA, SYSTEM_TIME_DATA,
+    BATTERY_STATUS_DATA, HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA, HIL_SENSOR_DATA,
+    HIL_STATE_QUATERNION_DATA, HilActuatorControlsFlags, HilSensorUpdatedFlags,
+    MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
+    MavMessage, MavModeFlag, NAMED_VALUE_FLOAT_DATA, SYSTEM_TIME_DATA,
 };
-use crate::wire::{cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms};
+use crate::wire::{
+    battery_fields, cm_i16, cog_cdeg, deg_e7, ground_speed_cms, mm_i32, time_boot_ms,
+};
 use crate::{
-    ActuatorCommand, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE,
+    ActuatorCommand, BatteryReading, COMPONENT_ID, CONTROL_BLOWER, CONTROL_CUT, CONTROL_RELEASE,
     NAME_AIR_TEMPERATURE, NAME_BLOWER_FLOW, NAME_CABLE_TENSION, NAME_HELIUM_TEMPERATURE,
     NAME_POD_PHI, NAME_POD_THETA, SENSOR_FIELDS, SYSTEM_ID, SensorSet, TruthState,
 };
@@ -29,7 +32,8 @@ fn named(time_ms: u32, name: &str, value: f64) -> MavMessage {
 pub const GPS_NO_FIX: u8 = 1;
 
 /// One set of messages for one instant, in the order they are sent: `SYSTEM_TIME` (when
-/// `sensors.utc_unix_us` is known), `NAMED_VALUE_FLOAT`
+/// `sensors.utc_unix_us` is known), `BATTERY_STATUS` (when `sensors.battery` is),
+/// `NAMED_VALUE_FLOAT`
 /// x6 (in the order of [`crate::NAMED_VALUES`]), `HIL_GPS`, `HIL_STATE_QUATERNION`,
 /// `HIL_SENSOR` (last). All times are `sensors.time_us`.
 pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessage> {
@@ -120,7 +124,11 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
             time_boot_ms: t_ms,
         })
     });
+    let battery = r
+        .battery
+        .map(|b| MavMessage::BATTERY_STATUS(battery_status(&b)));
     time.into_iter()
+        .chain(battery)
         .chain([
             named(t_ms, NAME_HELIUM_TEMPERATURE, r.helium_temperature_k),
             named(t_ms, NAME_AIR_TEMPERATURE, r.air_temperature_k),
@@ -133,6 +141,38 @@ pub fn sensor_messages(sensors: &SensorSet, truth: &TruthState) -> Vec<MavMessag
             MavMessage::HIL_SENSOR(sensor),
         ])
         .collect()
+}
+
+/// `BATTERY_STATUS` of a battery reading, as the contract gives it (the simulator sends
+/// it; the vehicle streams the same to its ground stations): `voltages[0]`, current and
+/// remaining from [`battery_fields`], the other cells unknown; `charge_state` EMERGENCY at
+/// 0 %, CHARGING while the current is negative, OK otherwise.
+pub fn battery_status(b: &BatteryReading) -> BATTERY_STATUS_DATA {
+    let (mv, ca, pct) = battery_fields(b);
+    let mut voltages = [u16::MAX; 10];
+    voltages[0] = mv;
+    BATTERY_STATUS_DATA {
+        current_consumed: -1,
+        energy_consumed: -1,
+        temperature: i16::MAX,
+        voltages,
+        current_battery: ca,
+        id: 0,
+        battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: MavBatteryType::MAV_BATTERY_TYPE_LION,
+        battery_remaining: pct,
+        time_remaining: 0,
+        charge_state: if pct == 0 {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY
+        } else if ca < -1 {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CHARGING
+        } else {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK
+        },
+        voltages_ext: [0; 4],
+        mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
+        fault_bitmask: MavBatteryFault::empty(),
+    }
 }
 
 /// The autopilot's answer: `HIL_ACTUATOR_CONTROLS` with `time_usec` = `cmd.time_us`,
@@ -213,6 +253,42 @@ mod tests {
             (1_781_992_812_300_000, 12_300)
         );
         assert_eq!(&set[1..], &without[..]);
+    }
+
+    #[test]
+    fn a_battery_puts_battery_status_after_the_time_and_reads_back_in_si() {
+        let (r, truth) = fixture::instant();
+        let without = sensor_messages(&r, &truth);
+        let battery = crate::BatteryReading {
+            voltage_v: 27.834,
+            current_a: -3.216,
+            remaining: 0.8149,
+        };
+        let with = SensorSet {
+            utc_unix_us: Some(1_781_992_812_300_000),
+            battery: Some(battery),
+            ..r
+        };
+        let set = sensor_messages(&with, &truth);
+        let MavMessage::BATTERY_STATUS(b) = &set[1] else {
+            panic!("{:?}", set[1])
+        };
+        assert_eq!(b.voltages[0], 27_834);
+        assert!(b.voltages[1..].iter().all(|v| *v == u16::MAX));
+        assert_eq!((b.current_battery, b.battery_remaining), (-322, 81));
+        assert_eq!(&set[2..], &without[..]);
+        // Through the frames and the vehicle's assembler: the reading in SI units.
+        let mut seq = 0;
+        let datagram = encode_set(&set, &mut seq);
+        let mut a = crate::SetAssembler::new();
+        for m in decode_datagram(&datagram) {
+            a.push(&m);
+        }
+        let got = a.latest().battery.unwrap();
+        assert_eq!(
+            (got.voltage_v, got.current_a, got.remaining),
+            (27.834, -3.22, 0.81)
+        );
     }
 
     #[test]

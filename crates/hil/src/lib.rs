@@ -41,6 +41,15 @@
 //!    launch time is configured): `time_unix_usec` = simulated UTC, us since the Unix epoch
 //!    (leap seconds not counted), at this set's instant; `time_boot_ms` = sim time in ms
 //!    (wrapping at 2^32). Optional for the vehicle: without it the vehicle has no UTC.
+//! 0b. `BATTERY_STATUS` (id 147), when the simulator models the battery (it does since its
+//!    `[power]` model came in): `id` 0, `battery_function` ALL, `type` LION, `voltages[0]`
+//!    = terminal voltage mV (the other cells `UINT16_MAX`: not sent), `current_battery` =
+//!    current cA, positive discharging (charging is negative), `battery_remaining` = state
+//!    of charge % (0-100), `current_consumed` / `energy_consumed` / `temperature` /
+//!    `time_remaining` unknown (-1, -1, `INT16_MAX`, 0), `charge_state` EMERGENCY at 0 %,
+//!    CHARGING while charging, OK otherwise ([`battery_status`]).
+//!    Optional for the vehicle: without it the vehicle has no battery readings. The battery
+//!    monitor reads the simulated battery exactly (no noise).
 //! 1. `NAMED_VALUE_FLOAT` (id 251) x6, `time_boot_ms` = sim time in ms (wrapping at 2^32),
 //!    `value` f32, in the order of [`NAMED_VALUES`]: `SIM_THE` = helium temperature, K;
 //!    `SIM_TAIR` = ballonet air temperature, K; `SIM_FLOW` = blower flow meter, kg/s,
@@ -117,11 +126,11 @@ pub mod encode;
 pub mod wire;
 
 pub use decode::{
-    GpsReading, LatestReadings, ReceivedSet, SetAssembler, TruthReading, decode_datagram,
-    parse_actuators,
+    BatteryReading, GpsReading, LatestReadings, ReceivedSet, SetAssembler, TruthReading,
+    decode_datagram, parse_actuators,
 };
-pub use encode::{actuator_message, encode_frame, encode_set, sensor_messages};
-pub use wire::{euler_rpy_rad, time_usec};
+pub use encode::{actuator_message, battery_status, encode_frame, encode_set, sensor_messages};
+pub use wire::{battery_fields, euler_rpy_rad, time_usec};
 
 /// The dialect both ends speak (ardupilotmega, a superset of common), re-exported so the
 /// message types in this API need no second `mavlink` import.
@@ -212,6 +221,8 @@ pub struct SensorSet {
     /// Simulated UTC at this instant, us since the Unix epoch (`SYSTEM_TIME`); `None`
     /// sends no `SYSTEM_TIME`.
     pub utc_unix_us: Option<u64>,
+    /// The battery monitor (`BATTERY_STATUS`); `None` sends no `BATTERY_STATUS`.
+    pub battery: Option<BatteryReading>,
 }
 
 /// The true state at the instant of a [`SensorSet`], for display (`HIL_STATE_QUATERNION`).
@@ -272,9 +283,10 @@ pub(crate) mod fixture {
                 -1.654_616_777_701_553_7,
             ],
             gnss_fix: true,
-            // No SYSTEM_TIME: the set of the golden tests (their indices); the tests of
-            // the time add one.
+            // No SYSTEM_TIME and no BATTERY_STATUS: the set of the golden tests (their
+            // indices); the tests of the time and the battery add them.
             utc_unix_us: None,
+            battery: None,
         };
         let truth = TruthState {
             attitude_quaternion_wxyz: [

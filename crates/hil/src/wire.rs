@@ -44,6 +44,26 @@ pub fn ground_speed_cms(vn_mps: f64, ve_mps: f64) -> u16 {
     (vn_mps.hypot(ve_mps) * 100.0).round().clamp(0.0, 65_534.0) as u16
 }
 
+/// A battery reading as `BATTERY_STATUS` / `SYS_STATUS` carry it: voltage mV in
+/// [0, 65534] (65535 is unknown), current cA (-1 is unknown: a measured -1 cA is sent as
+/// -2; NaN reads as unknown), remaining % in [0, 100].
+pub fn battery_fields(b: &crate::BatteryReading) -> (u16, i16, i8) {
+    let mv = (b.voltage_v * 1000.0).round().clamp(0.0, 65_534.0) as u16;
+    let ca = if b.current_a.is_finite() {
+        match (b.current_a * 100.0)
+            .round()
+            .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+        {
+            -1 => -2,
+            c => c,
+        }
+    } else {
+        -1
+    };
+    let pct = (b.remaining * 100.0).round().clamp(0.0, 100.0) as i8;
+    (mv, ca, pct)
+}
+
 /// Ground speed below which the course is not sent: a course from a near-zero velocity is
 /// noise.
 pub const COURSE_MIN_SPEED_MPS: f64 = 0.1;

@@ -71,6 +71,7 @@ fn sensor_set() -> impl Strategy<Value = SensorSet> {
                 gps_velocity_ned_mps: v,
                 gnss_fix: true,
                 utc_unix_us: Some(t + 1_781_992_800_000_000),
+                battery: None,
             },
         )
 }

@@ -319,7 +319,8 @@ accel_down_mps2,roll_deg,pitch_deg,yaw_deg,ambient_pressure_pa,ambient_temp_k,de
 wind_n_mps,wind_e_mps,internal_pressure_pa,dp_pa,helium_volume_m3,ballonet_volume_m3,\
 helium_temp_k,air_temp_k,helium_superheat_k,air_superheat_k,ballonet_air_kg,blower_cmd_kgs,\
 blower_flow_kgs,relief_flow_kgs,buoyancy_n,weight_n,drag_up_n,net_lift_n,cable_tension_n,\
-pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m,utc_unix_s,sun_elevation_deg";
+pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m,utc_unix_s,sun_elevation_deg,battery_soc,\
+battery_voltage_v,battery_current_a,solar_power_w,blower_power_w,blower_energy_kwh";
 
 fn run(
     config: Option<&Path>,
@@ -575,6 +576,12 @@ fn write_row(w: &mut impl Write, sim: &Simulator) -> Result<()> {
         o.pod_body_m[2],
         o.utc_unix_s,
         o.sun_elevation_deg,
+        o.battery_soc,
+        o.battery_voltage_v,
+        o.battery_current_a,
+        o.solar_power_w,
+        o.blower_power_w,
+        o.blower_energy_j / 3.6e6,
     ];
     let line: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
     writeln!(w, "{}", line.join(","))?;

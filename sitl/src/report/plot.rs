@@ -490,11 +490,12 @@ const STANDARD_FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         file: "sky.png",
-        title: "Day and night: sun, superheat, pressure difference, altitude",
+        title: "Day and night: sun, superheat, pressure difference, battery, altitude",
         panels: &[
             ("sun elevation [deg]", &["sun_elevation_deg"]),
             ("helium superheat [K]", &["helium_superheat_k"]),
             ("pressure difference [Pa]", &["dp_pa"]),
+            ("battery state of charge", &["battery_soc"]),
             ("altitude [m]", &["altitude_m", "target_altitude_m"]),
         ],
     },
@@ -516,7 +517,7 @@ const STANDARD_FIGURES: &[FigureSpec] = &[
 /// | `fig10_volumes.png` | `helium_volume_m3`, `ballonet_volume_m3`; `ballonet_air_kg` |
 /// | `fig11_pressure.png` | `dp_pa`, `dp_limit_pa`, `dp_estimate_pa` |
 /// | `fig12_temperatures.png` | `helium_superheat_k`, `air_superheat_k`; `ambient_temp_k` |
-/// | `sky.png` | `sun_elevation_deg`; `helium_superheat_k`; `dp_pa`; `altitude_m`, `target_altitude_m` |
+/// | `sky.png` | `sun_elevation_deg`; `helium_superheat_k`; `dp_pa`; `battery_soc`; `altitude_m`, `target_altitude_m` |
 /// | `blower.png` | `blower_cmd_kgs`, `blower_flow_kgs` |
 ///
 /// Columns the series lacks are left out, a panel left with none is dropped, and a

@@ -45,6 +45,13 @@ pub struct Summary {
     /// Largest blower mass flow into the ballonet, kg/s.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_blower_flow_kgs: f64,
+    /// Electrical energy the blower took over the run, kWh (the last `blower_energy_kwh`);
+    /// NaN without a power model. (`default`: older summaries read as NaN.)
+    #[serde(deserialize_with = "nan_if_null", default = "nan")]
+    pub blower_energy_kwh: f64,
+    /// Lowest battery state of charge of the run, [0, 1] (`battery_soc`); NaN without one.
+    #[serde(deserialize_with = "nan_if_null", default = "nan")]
+    pub min_battery_soc: f64,
     /// Largest vertical speed magnitude, up or down, m/s.
     #[serde(deserialize_with = "nan_if_null")]
     pub max_vertical_speed_ms: f64,
@@ -77,6 +84,8 @@ impl Default for Summary {
             max_dp_pa: f64::NAN,
             min_dp_pa: f64::NAN,
             max_blower_flow_kgs: f64::NAN,
+            blower_energy_kwh: f64::NAN,
+            min_battery_soc: f64::NAN,
             max_vertical_speed_ms: f64::NAN,
             max_cable_tension_n: f64::NAN,
             max_pod_angle_deg: f64::NAN,
@@ -124,6 +133,8 @@ impl Summary {
     /// | `max_vertical_speed_ms` | max of \|`vd_mps`\| |
     /// | `max_cable_tension_n` | max of `cable_tension_n` |
     /// | `max_pod_angle_deg` | max tilt from vertical, `acos(cos θ cos φ)` of `pod_theta_deg` and `pod_phi_deg` (one of them alone: its magnitude) |
+    /// | `blower_energy_kwh` | the last finite `blower_energy_kwh` (a running total) |
+    /// | `min_battery_soc` | min of `battery_soc` |
     pub fn record_maxima(&mut self, series: &TimeSeries) {
         let set = |field: &mut f64, value: f64| {
             if !value.is_nan() {
@@ -160,6 +171,17 @@ impl Summary {
             (None, None) => f64::NAN,
         };
         set(&mut self.max_pod_angle_deg, tilt);
+        if let Some(e) = series.column("blower_energy_kwh") {
+            let last = e.iter().rev().find(|v| v.is_finite()).copied();
+            set(&mut self.blower_energy_kwh, last.unwrap_or(f64::NAN));
+        }
+        if let Some(soc) = series.column("battery_soc") {
+            let min = soc
+                .iter()
+                .filter(|v| v.is_finite())
+                .fold(f64::NAN, |a, b| a.min(*b));
+            set(&mut self.min_battery_soc, min);
+        }
     }
 
     /// Writes the summary as pretty JSON (two-space indent, trailing newline) to `path`.
@@ -613,5 +635,32 @@ mod tests {
         assert_eq!(summary.min_dp_pa, 0.0);
         summary.record_min_dp_from(&ts, 50.0);
         assert!(summary.min_dp_pa.is_nan());
+    }
+
+    #[test]
+    fn blower_energy_is_the_last_running_total_and_the_battery_its_lowest_charge() {
+        let mut ts = TimeSeries::new();
+        ts.add_column("time", "s").unwrap();
+        ts.add_column("battery", "soc").unwrap();
+        ts.add_column("blower_energy", "kwh").unwrap();
+        for row in [
+            [0.0, 1.0, 0.0],
+            [1.0, 0.7, 0.2],
+            [2.0, 0.4, 0.5],
+            [3.0, 0.6, 0.6],
+            [4.0, f64::NAN, f64::NAN],
+        ] {
+            ts.push_row(&row).unwrap();
+        }
+        let mut summary = Summary::default();
+        summary.record_maxima(&ts);
+        assert_eq!(summary.min_battery_soc, 0.4);
+        assert_eq!(summary.blower_energy_kwh, 0.6);
+        // Without the columns: not measured.
+        let mut bare = TimeSeries::new();
+        bare.add_column("time", "s").unwrap();
+        let mut summary = Summary::default();
+        summary.record_maxima(&bare);
+        assert!(summary.min_battery_soc.is_nan() && summary.blower_energy_kwh.is_nan());
     }
 }
