@@ -502,6 +502,8 @@ pub fn run_in_process_believing(
         let out = sim.outputs();
         max_dp_every_step_pa = max_dp_every_step_pa.max(out.dp_pa);
         let readings = sensors.measure(&out);
+        // The battery monitor, as the HIL link's BATTERY_STATUS carries it to the vehicle.
+        ap.set_battery_soc(Some(out.battery_soc));
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
             sim.release();

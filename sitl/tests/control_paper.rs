@@ -40,7 +40,7 @@ struct Stats {
     /// Largest truth pressure difference, Pa.
     max_dp_pa: f64,
     /// Samples (0.1 s) by protection action: none, clamped, hold, deflate, empty, invalid.
-    protection: [u64; 6],
+    protection: [u64; 7],
     samples: u64,
     /// Control periods and sign changes of the controller's blower command.
     periods: u64,
@@ -58,6 +58,7 @@ fn code(a: ProtectionAction) -> usize {
         ProtectionAction::Deflate => 3,
         ProtectionAction::Empty => 4,
         ProtectionAction::Invalid => 5,
+        ProtectionAction::LowBattery => 6,
     }
 }
 

@@ -87,6 +87,11 @@ impl Hil {
             ap.set_link_lost(false);
         }
         self.last_readings = Some(m);
+        // The simulator's battery monitor for protection's low-battery rule (kept as it was
+        // when a set carries no BATTERY_STATUS).
+        if let Some(b) = self.assembler.latest().battery {
+            ap.set_battery_soc(Some(b.remaining));
+        }
         let cmd = ap.on_measurements(&m);
         let reply = balloon_hil::actuator_message(
             &ActuatorCommand {

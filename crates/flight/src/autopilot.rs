@@ -243,6 +243,9 @@ pub struct Settings {
     pub failsafe: FailsafeConfig,
     /// What a geofence breach does (`GF_ACTION`).
     pub fence_action: FenceAction,
+    /// Battery state of charge below which inflation is refused (`BAT_LOW_SOC`, protection
+    /// rule 3); 0 turns the rule off.
+    pub battery_low_soc: f64,
 }
 
 impl Default for Settings {
@@ -254,6 +257,7 @@ impl Default for Settings {
             executor: ExecutorConfig::default(),
             failsafe: FailsafeConfig::default(),
             fence_action: FenceAction::default(),
+            battery_low_soc: 0.15,
         }
     }
 }
@@ -300,6 +304,8 @@ pub struct Autopilot {
     command: ActuatorCommand,
     protection_action: ProtectionAction,
     last_protection_event_s: f64,
+    /// The latest battery state of charge ([`Self::set_battery_soc`]).
+    battery_soc: Option<f64>,
     events: Vec<Event>,
     now_s: f64,
     link_lost: bool,
@@ -355,6 +361,7 @@ impl Autopilot {
             },
             protection_action: ProtectionAction::None,
             last_protection_event_s: f64::NEG_INFINITY,
+            battery_soc: None,
             events: Vec::new(),
             now_s: 0.0,
             link_lost: false,
@@ -1297,6 +1304,37 @@ impl Autopilot {
     }
 
     /// The last stage, at every sample: envelope protection on the held command.
+    /// The battery's latest state of charge, [0, 1] (from the simulator's or the power
+    /// system's battery monitor; `None`: no reading), for protection's low-battery rule.
+    /// Engaging and releasing the rule are reported as events.
+    pub fn set_battery_soc(&mut self, soc: Option<f64>) {
+        self.battery_soc = soc;
+        let was = self.protection.low_battery.engaged;
+        let now = self
+            .protection
+            .low_battery
+            .update(soc, self.settings.battery_low_soc);
+        if now != was {
+            let pct = soc.map_or(f64::NAN, |s| s * 100.0);
+            if now {
+                self.event(
+                    Severity::Warning,
+                    format!("Battery low ({pct:.0} %): inflation refused"),
+                );
+            } else {
+                self.event(
+                    Severity::Notice,
+                    format!("Battery recovered ({pct:.0} %): inflation allowed"),
+                );
+            }
+        }
+    }
+
+    /// The latest battery state of charge given to [`Self::set_battery_soc`].
+    pub fn battery_soc(&self) -> Option<f64> {
+        self.battery_soc
+    }
+
     fn protect(&mut self, est: &Estimate, flow_kgs: f64, dt_s: f64) -> ActuatorCommand {
         let dp_per_kg_pa =
             balloon_physics::atmosphere::R_AIR_JKGK * est.air_temperature_k / self.params.volume_m3;

@@ -43,7 +43,8 @@ pub const AUTOPILOT_COLUMNS: &[(&str, &str)] = &[
 pub const AUTOPILOT_COLUMN_COUNT: usize = 18;
 const _: () = assert!(AUTOPILOT_COLUMNS.len() == AUTOPILOT_COLUMN_COUNT);
 
-/// `protection` column: 0 none, 1 clamped, 2 hold, 3 deflate, 4 empty, 5 invalid input.
+/// `protection` column: 0 none, 1 clamped, 2 hold, 3 deflate, 4 empty, 5 invalid input,
+/// 6 battery low.
 pub fn protection_code(a: ProtectionAction) -> f64 {
     match a {
         ProtectionAction::None => 0.0,
@@ -52,6 +53,7 @@ pub fn protection_code(a: ProtectionAction) -> f64 {
         ProtectionAction::Deflate => 3.0,
         ProtectionAction::Empty => 4.0,
         ProtectionAction::Invalid => 5.0,
+        ProtectionAction::LowBattery => 6.0,
     }
 }
 

@@ -173,6 +173,14 @@ pub const PARAMS: &[ParamDef] = &[
         description: "geofence breach action (PX4's numbers): 0 none, 1 warning, 4 flight \
                       termination; 2 hold, 3 return are refused (a balloon cannot steer)",
     },
+    ParamDef {
+        name: "BAT_LOW_SOC",
+        min: 0.0,
+        max: 0.9,
+        unit: "",
+        description: "battery state of charge below which inflation is refused (released 0.05 \
+                      above it); 0 off",
+    },
 ];
 
 /// Parameters whose values are codes (whole numbers): a PARAM_SET is rounded.
@@ -237,6 +245,7 @@ impl ParamStore {
                 "FS_BLOW_THR" => s.failsafe.blower_threshold_kgs,
                 "FS_BLOW_TIME" => s.failsafe.blower_time_s,
                 "GF_ACTION" => f64::from(s.fence_action.code()),
+                "BAT_LOW_SOC" => s.battery_low_soc,
                 _ => f64::NAN,
             })
             .collect();
@@ -285,6 +294,7 @@ impl ParamStore {
                     s.fence_action =
                         FenceAction::from_code(x.round() as u8).unwrap_or(s.fence_action)
                 }
+                "BAT_LOW_SOC" => s.battery_low_soc = x,
                 _ => {}
             }
         }

@@ -34,8 +34,13 @@
 //!    inflation, and 15 of 1000 dispersed runs peaked at 500.1-502.1 Pa at the end of the
 //!    climb to 15 km: the law, seeing the ceiling near, asked -0.02 kg/s, so nothing held
 //!    back the rise until `dp_now` reached 497 Pa, and the deflation came one blower lag late.
-//! 3. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
-//! 4. The command exceeds the blower's limit: clamp (`Clamped`).
+//! 3. The battery is low ([`LowBattery`]: its state of charge fell below `BAT_LOW_SOC` and
+//!    has not yet risen [`LOW_BATTERY_HYSTERESIS`] above it): no inflation, the command is at
+//!    most 0 (`LowBattery`). Inflating is what costs energy (the compression work); letting
+//!    air out does not, so rules 1 and 2 still deflate. The battery's own cut-off stops
+//!    the blower only at empty; this rule keeps the charge for the night's avionics.
+//! 4. The ballonet is (estimated) empty and the command deflates: hold (`Empty`).
+//! 5. The command exceeds the blower's limit: clamp (`Clamped`).
 //!
 //! A non-finite command becomes 0 (`Invalid`). The margins come from
 //! [`super::ceiling::CeilingBudget`] (the sensor's bias and noise).
@@ -54,6 +59,36 @@ pub const LOOKAHEAD_S: f64 = 2.0;
 /// an excess of ~25 Pa (half a kilogram of air at ~50 Pa/kg) asks the full rate, and the
 /// pascal a noisy prediction may stray over the threshold asks ~0.02 kg/s for a sample.
 pub const BLEED_TIME_S: f64 = 1.0;
+
+/// How far above `BAT_LOW_SOC` the state of charge must climb before inflation is allowed
+/// again: 5 % of capacity, about an hour of panel surplus at the default sizing, so that the
+/// rule does not chatter around the threshold with the noise of the load.
+pub const LOW_BATTERY_HYSTERESIS: f64 = 0.05;
+
+/// The low-battery rule's state (rule 3): engaged below the threshold, released above the
+/// threshold plus [`LOW_BATTERY_HYSTERESIS`]. Without a battery reading it keeps its state
+/// (a reading that stops arriving does not release it). A threshold of 0 turns it off.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct LowBattery {
+    pub engaged: bool,
+}
+
+impl LowBattery {
+    /// Takes the latest state of charge ([0, 1], `None`: no reading) and the threshold;
+    /// returns whether the rule is engaged.
+    pub fn update(&mut self, soc: Option<f64>, threshold: f64) -> bool {
+        if threshold.is_nan() || threshold <= 0.0 {
+            self.engaged = false;
+        } else if let Some(soc) = soc.filter(|s| s.is_finite()) {
+            if soc < threshold {
+                self.engaged = true;
+            } else if soc > threshold + LOW_BATTERY_HYSTERESIS {
+                self.engaged = false;
+            }
+        }
+        self.engaged
+    }
+}
 
 /// The linear part of the protection's dp filter: filtered level and rise rate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -125,6 +160,8 @@ pub enum ProtectionAction {
     Deflate,
     /// Near the limit: inflation refused, the predicted excess let out.
     Hold,
+    /// Battery low: inflation refused.
+    LowBattery,
     /// Ballonet empty: deflation refused.
     Empty,
     /// Command beyond the blower's capacity.
@@ -139,6 +176,7 @@ impl ProtectionAction {
             Self::None => "none",
             Self::Deflate => "envelope pressure near limit: deflating",
             Self::Hold => "envelope pressure approaching limit: inflation held, excess let out",
+            Self::LowBattery => "battery low: inflation refused",
             Self::Empty => "ballonet empty: deflation held",
             Self::Clamped => "blower command clamped to its limit",
             Self::Invalid => "invalid blower command replaced by 0",
@@ -156,6 +194,8 @@ pub struct EnvelopeProtection {
     pub max_flow_kgs: f64,
     /// Blower response time constant, s.
     pub blower_time_constant_s: f64,
+    /// The low-battery rule (rule 3), updated by the caller ([`LowBattery::update`]).
+    pub low_battery: LowBattery,
     filter: DpFilter,
     last: Prediction,
 }
@@ -188,6 +228,7 @@ impl EnvelopeProtection {
             deflate_margin_pa: budget.deflate_margin_pa(),
             max_flow_kgs,
             blower_time_constant_s: 2.0,
+            low_battery: LowBattery::default(),
             filter: DpFilter::default(),
             last: Prediction::default(),
         }
@@ -305,6 +346,9 @@ impl EnvelopeProtection {
                 return (-bleed_kgs, ProtectionAction::Hold);
             }
         }
+        if self.low_battery.engaged && cmd_kgs > 0.0 {
+            return (0.0, ProtectionAction::LowBattery);
+        }
         if cmd_kgs < 0.0 && air_kg <= 0.0 {
             return (0.0, ProtectionAction::Empty);
         }
@@ -321,6 +365,46 @@ impl EnvelopeProtection {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn low_battery_refuses_inflation_with_hysteresis_and_still_deflates() {
+        let mut p = EnvelopeProtection::new(500.0, 0.5);
+        let apply = |p: &mut EnvelopeProtection, cmd: f64, dp: f64| {
+            p.apply(cmd, dp, 100.0, 0.0, 50.0, 0.0, 0.1)
+        };
+        let thr = 0.15;
+        // Above the threshold: inflation as asked.
+        assert!(!p.low_battery.update(Some(0.30), thr));
+        assert_eq!(apply(&mut p, 0.2, 200.0), (0.2, ProtectionAction::None));
+        // Below: refused; deflation still allowed.
+        assert!(p.low_battery.update(Some(0.149), thr));
+        assert_eq!(
+            apply(&mut p, 0.2, 200.0),
+            (0.0, ProtectionAction::LowBattery)
+        );
+        assert_eq!(apply(&mut p, -0.2, 200.0), (-0.2, ProtectionAction::None));
+        // Recharging: still refused up to threshold + hysteresis, then released.
+        for soc in [0.16, 0.18, 0.199, 0.2] {
+            assert!(p.low_battery.update(Some(soc), thr), "{soc}");
+        }
+        assert!(!p.low_battery.update(Some(0.2001), thr));
+        assert_eq!(apply(&mut p, 0.2, 200.0), (0.2, ProtectionAction::None));
+        // Between the two thresholds from above: not engaged (the band keeps the state).
+        assert!(!p.low_battery.update(Some(0.17), thr));
+        // No reading keeps the state; a threshold of 0 turns the rule off.
+        assert!(p.low_battery.update(Some(0.1), thr));
+        assert!(p.low_battery.update(None, thr));
+        assert!(p.low_battery.update(Some(f64::NAN), thr));
+        assert!(!p.low_battery.update(Some(0.1), 0.0));
+        // Near the limit the envelope rules come first: deflate whatever the battery says.
+        p.low_battery.update(Some(0.0), thr);
+        let mut q = p;
+        let (cmd, action) = q.apply(0.2, 500.0, 100.0, 0.0, 50.0, 0.0, 0.1);
+        assert!(
+            cmd < 0.0 && action != ProtectionAction::LowBattery,
+            "{cmd} {action:?}"
+        );
+    }
 
     /// Deterministic standard normal samples (xorshift + Box-Muller): no rand in the core.
     struct Noise(u64);
