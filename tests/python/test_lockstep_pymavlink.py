@@ -17,7 +17,7 @@ import pytest
 
 from pymavlink import mavutil
 
-from mission_client import start_autopilot, start_sim
+from mission_client import keepalive, start_autopilot, start_sim
 
 MAV_RESULT_ACCEPTED = 0
 # Position target with only the altitude used: ignore vx..yaw_rate; lat/lon are ignored by
@@ -60,6 +60,9 @@ def fly_until(m, target_m, max_wall_s, max_dp_seen, stream=None):
     last = None
     next_stream = 0.0
     while time.time() < deadline:
+        # A GCS heartbeat a second: the vehicle forgets a udpin peer silent for 10 s and
+        # stops its telemetry (a slow climb, e.g. on a loaded machine, outlasted that).
+        keepalive(m)
         if stream is not None and time.time() >= next_stream:
             stream()
             next_stream = time.time() + 1.0
