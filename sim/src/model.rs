@@ -30,10 +30,15 @@ use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vect
 use serde::Serialize;
 
 use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
+use crate::config::ThermalModel;
 use crate::config::{Config, Fidelity};
+use crate::power::{self, Battery, PowerInputs};
+use crate::radiation::{FilmFlows, FilmInputs};
+use crate::sky::Sky;
 use crate::weather::perturbation::WindPerturbation;
 use crate::weather::{AirPoint, Sample, WeatherData};
 use crate::wind::WindProfile;
+use balloon_physics::utc::Utc;
 
 /// Below this ballonet air mass (kg) the air temperature equation uses this mass as its
 /// heat capacity, so that an almost empty ballonet does not make the step stiff.
@@ -43,7 +48,7 @@ const MIN_AIR_HEAT_CAPACITY_MASS_KG: f64 = 0.5;
 const EQUIVALENT_SPHERE_AREA_PER_V23: f64 = 1.208_993_965_512_352_3;
 
 /// Number of integrated state variables.
-pub const N: usize = 28;
+pub const N: usize = 32;
 
 /// Indices of the integrated state vector.
 mod ix {
@@ -64,6 +69,10 @@ mod ix {
     pub const W_HE: usize = 25; // integrated work done by helium, integral of P dV, J
     pub const W_AIR: usize = 26; // integrated work done by ballonet air, J
     pub const H_AIR: usize = 27; // integrated enthalpy carried in (+) / out (-) with air, J
+    pub const T_FILM: usize = 28; // envelope film temperature, K (radiation model)
+    pub const E_ABSORBED: usize = 29; // integrated solar + infrared absorbed by the film, J
+    pub const E_EMITTED: usize = 30; // integrated infrared emitted by the film, J
+    pub const E_CONVECTED: usize = 31; // integrated film -> ambient air convection, J
 }
 
 pub type StateVector = SVector<f64, N>;
@@ -110,6 +119,10 @@ pub struct State {
     pub phase: Phase,
     /// Gust velocity added to the profile wind, NED m/s (held over a step).
     pub gust_ned_mps: Vector3<f64>,
+    /// The sun seen from the balloon, held between updates ([`crate::sky`]).
+    pub sky: Sky,
+    /// The battery and the power accounts ([`crate::power`]), stepped after each model step.
+    pub power: Battery,
 }
 
 impl State {
@@ -150,6 +163,19 @@ impl State {
     /// Integrated relief-valve outflow since launch, kg.
     pub fn vented_air_kg(&self) -> f64 {
         self.x[ix::VENTED]
+    }
+    /// Envelope film temperature, K (radiation model; stays at its launch value otherwise).
+    pub fn film_temperature_k(&self) -> f64 {
+        self.x[ix::T_FILM]
+    }
+    /// The film's energy accounts (J, radiation model; 0 otherwise): absorbed (solar and
+    /// infrared), emitted, convected to the ambient air.
+    pub fn film_accounts_j(&self) -> [f64; 3] {
+        [
+            self.x[ix::E_ABSORBED],
+            self.x[ix::E_EMITTED],
+            self.x[ix::E_CONVECTED],
+        ]
     }
     /// Energy accounts (J): heat into helium, heat into air, work by helium, work by air,
     /// enthalpy carried into the ballonet with the air flows.
@@ -217,6 +243,35 @@ pub struct Outputs {
     /// Specific force on the pod (cable pull plus drag, per pod mass), body axes FRD,
     /// m/s^2: what an accelerometer in the pod reads (about (0, 0, -g) hanging still).
     pub pod_specific_force_frd_mps2: [f64; 3],
+    /// Simulated UTC, s since the Unix epoch (launch UTC + `time_s`).
+    pub utc_unix_s: f64,
+    /// Topocentric sun elevation at the balloon, deg (no refraction; held for up to
+    /// [`crate::sky::SKY_UPDATE_PERIOD_S`]).
+    pub sun_elevation_deg: f64,
+    /// Sun azimuth, deg clockwise from north.
+    pub sun_azimuth_deg: f64,
+    /// Direct solar flux normal to the beam at the balloon, W/m^2.
+    pub direct_flux_wm2: f64,
+    /// Envelope film temperature, K (NaN with the constant thermal model).
+    pub film_temperature_k: f64,
+    /// The film's heat flows (all 0 with the constant thermal model).
+    pub film: FilmFlows,
+    /// Battery state of charge, [0, 1].
+    pub battery_soc: f64,
+    /// Battery terminal voltage, V.
+    pub battery_voltage_v: f64,
+    /// Battery current of the last step, A, positive discharging.
+    pub battery_current_a: f64,
+    /// Panel output of the last step, W.
+    pub solar_power_w: f64,
+    /// Avionics load of the last step, W.
+    pub avionics_power_w: f64,
+    /// Blower electrical power of the last step, W.
+    pub blower_power_w: f64,
+    /// Blower electrical energy since launch, J.
+    pub blower_energy_j: f64,
+    /// The empty battery has disconnected the blower.
+    pub blower_unpowered: bool,
 }
 
 /// Rates and algebraic quantities from one evaluation of the equations.
@@ -236,6 +291,7 @@ struct Evaluation {
     tension_n: f64,
     pod_body: Vector3<f64>,
     pod_specific_force_body: Vector3<f64>,
+    film: FilmFlows,
 }
 
 /// The thermodynamic part of one evaluation ([`Model::thermodynamics`]): the state of the
@@ -278,6 +334,9 @@ struct Thermo {
     work_air_w: f64,
     /// Enthalpy carried into (+) / out of (-) the ballonet with the air flows, W.
     enthalpy_air_w: f64,
+    /// The film's heat flows and its temperature rate, K/s (radiation model; zero else).
+    film: FilmFlows,
+    dt_film_k_per_s: f64,
 }
 
 impl Thermo {
@@ -295,6 +354,10 @@ impl Thermo {
         dx[ix::W_HE] = self.work_he_w;
         dx[ix::W_AIR] = self.work_air_w;
         dx[ix::H_AIR] = self.enthalpy_air_w;
+        dx[ix::T_FILM] = self.dt_film_k_per_s;
+        dx[ix::E_ABSORBED] = self.film.absorbed_solar_w + self.film.absorbed_ir_w;
+        dx[ix::E_EMITTED] = self.film.emitted_w;
+        dx[ix::E_CONVECTED] = self.film.convected_w;
     }
 }
 
@@ -372,6 +435,10 @@ pub struct Model {
     inertia: Matrix3<f64>,
     /// Captive balloon: see [`Model::with_captive_balloon`].
     captive_balloon: bool,
+    /// Ambient temperature at the cloud deck, K (the clouds' infrared).
+    cloud_top_k: f64,
+    /// Heat capacity of the envelope film, J/K (radiation model).
+    film_capacity_jk: f64,
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -399,7 +466,26 @@ impl Model {
             suspension_body: Vector3::new(0.0, 0.0, e.suspension_offset_m),
             inertia: Matrix3::from_diagonal(&Vector3::from(e.inertia_kgm2)),
             captive_balloon: false,
+            cloud_top_k: cfg
+                .atmosphere
+                .at(cfg.thermal.radiation.cloud_altitude_m)
+                .temperature_k,
+            film_capacity_jk: {
+                let r = &cfg.thermal.radiation;
+                let radius = (3.0 * e.volume_m3 / (4.0 * std::f64::consts::PI)).cbrt();
+                4.0 * std::f64::consts::PI
+                    * radius
+                    * radius
+                    * r.film_areal_mass_kgm2
+                    * r.film_specific_heat_jkgk
+            },
         }
+    }
+
+    /// Heat capacity of the envelope film, J/K: areal mass x specific heat x the area of
+    /// the design sphere.
+    pub fn film_heat_capacity_jk(&self) -> f64 {
+        self.film_capacity_jk
     }
 
     /// A captive balloon (as on a tether or a test rig): its translational and angular
@@ -479,14 +565,41 @@ impl Model {
         x[ix::QUAT] = 1.0;
         x[ix::T_HE] = amb.temperature_k;
         x[ix::T_AIR] = amb.temperature_k;
+        x[ix::T_FILM] = amb.temperature_k;
         x[ix::M_AIR] = self.cfg.gas.initial_ballonet_air_kg;
-        State {
+        let mut state = State {
             time_s: 0.0,
             x,
             helium_mass_kg: self.cfg.gas.helium_mass_kg,
             phase: Phase::Held,
             gust_ned_mps: Vector3::zeros(),
-        }
+            sky: Sky::night(0.0),
+            power: Battery::new(&self.cfg.power),
+        };
+        state.sky = self.sky_of(&state);
+        state
+    }
+
+    /// UTC at simulation time `time_s`.
+    pub fn utc_at(&self, time_s: f64) -> Utc {
+        self.cfg.launch.utc.plus_s(time_s)
+    }
+
+    /// The sky seen from the balloon's current position and time (computed now, not held).
+    pub fn sky_of(&self, state: &State) -> Sky {
+        let l = &self.cfg.launch;
+        let pos = state.position_ned_m();
+        let (lat, lon) = crate::sensors::lat_lon_deg(l.latitude_deg, l.longitude_deg, pos.x, pos.y);
+        let h = state.altitude_m();
+        Sky::at(
+            state.time_s,
+            self.utc_at(state.time_s),
+            lat,
+            lon,
+            h,
+            self.atm.at(h).pressure_pa,
+            self.atm.at(l.ground_altitude_m).pressure_pa,
+        )
     }
 
     /// Gas state from temperatures and masses: (regime, P_in, V_He, V_air).
@@ -529,6 +642,7 @@ impl Model {
             tension_n: motion.tension_n,
             pod_body: motion.pod_body_m,
             pod_specific_force_body: motion.pod_specific_force_body_mps2,
+            film: thermo.film,
         }
     }
 
@@ -594,8 +708,41 @@ impl Model {
         let cbrt_v_gas = v_gas.cbrt();
         let area = cbrt_v_gas * cbrt_v_gas;
         let t_mean = (t_he * v_he + t_air * v_air) / v_gas;
-        let q_ext = th.external_coefficient_wm2k * area * (t_amb - t_mean)
-            + th.solar_flux_wm2 * th.absorptivity * area;
+        let (q_ext, film, dt_film) = match th.model {
+            ThermalModel::Constant => (
+                th.external_coefficient_wm2k * area * (t_amb - t_mean)
+                    + th.solar_flux_wm2 * th.absorptivity * area,
+                FilmFlows::default(),
+                0.0,
+            ),
+            ThermalModel::Radiation => {
+                let altitude_m = -x[ix::POS + 2];
+                let v: Vector3<f64> = if moving {
+                    x.fixed_rows::<3>(ix::VEL).into()
+                } else {
+                    Vector3::zeros()
+                };
+                let air = self.wind.at(altitude_m) + state.gust_ned_mps - v;
+                let film = crate::radiation::film_flows(
+                    &th.radiation,
+                    &FilmInputs {
+                        altitude_m,
+                        ambient: amb,
+                        sky: &state.sky,
+                        cloud_top_k: self.cloud_top_k,
+                        v_gas_m3: v_gas,
+                        t_film_k: x[ix::T_FILM],
+                        t_gas_k: t_mean,
+                        p_in_pa: p_in,
+                        air_speed_mps: air.norm(),
+                        cp_air: self.cp_air,
+                        r_he: self.r_he,
+                        cp_he: self.cp_he,
+                    },
+                );
+                (film.to_gas_w, film, film.net_w() / self.film_capacity_jk)
+            }
+        };
         let cbrt_v_air = v_air.cbrt();
         let q_int = th.internal_coefficient_wm2k * cbrt_v_air * cbrt_v_air * (t_air - t_he);
         let q_he = q_ext * v_he / v_gas + q_int;
@@ -646,6 +793,8 @@ impl Model {
             q_he_w: q_he,
             q_air_w: q_air,
             work_he_w: p_in * dv_he,
+            film,
+            dt_film_k_per_s: dt_film,
             work_air_w: p_in * dv_air,
             enthalpy_air_w: self.cp_air * (inflow_kgs * t_amb + outflow_kgs * t_air),
         }
@@ -871,10 +1020,25 @@ impl Model {
     /// Advances the state by one RK4 step of `dt_s` with the actuators held.
     /// Returns the phase after the step (a burst ends integration for good).
     pub fn step(&self, state: &mut State, act: &Actuators, dt_s: f64) -> Phase {
+        if state.sky.is_due(state.time_s) {
+            state.sky = self.sky_of(state);
+        }
         if state.phase == Phase::Burst {
             state.time_s += dt_s;
             return Phase::Burst;
         }
+        // An empty battery has disconnected the blower: it neither blows nor lets air out,
+        // and stops at once (an unpowered fan does not keep the flow going).
+        let unpowered;
+        let act = if power::blower_powered(&state.power) {
+            act
+        } else {
+            state.x[ix::FLOW] = 0.0;
+            unpowered = Actuators {
+                blower_cmd_kgs: 0.0,
+            };
+            &unpowered
+        };
         let x0 = state.x;
         let k1 = self.evaluate(state, &x0, act).dx;
         let k2 = self.evaluate(state, &(x0 + k1 * (0.5 * dt_s)), act).dx;
@@ -891,6 +1055,20 @@ impl Model {
 
         let amb = self.air_at(state.time_s, &state.position_ned_m()).ambient;
         let (_, p_in, _, _) = self.gas_state(state, &state.x, amb.pressure_pa);
+        power::step(
+            &self.cfg.power,
+            &mut state.power,
+            &PowerInputs {
+                dt_s,
+                blown_kg: state.x[ix::BLOWN] - x0[ix::BLOWN],
+                ambient_pressure_pa: amb.pressure_pa,
+                ambient_temperature_k: amb.temperature_k,
+                internal_pressure_pa: p_in,
+                direct_flux_wm2: state.sky.direct_flux_wm2,
+                sun_elevation_deg: state.sky.sun_elevation_deg,
+                above_horizon: state.sky.above_horizon,
+            },
+        );
         if p_in - amb.pressure_pa > self.cfg.envelope.burst_dp_pa {
             state.phase = Phase::Burst;
         } else if state.phase == Phase::Flying {
@@ -979,6 +1157,23 @@ impl Model {
             pod_body_m: ev.pod_body.into(),
             pod_ned_m: pod_ned.into(),
             pod_specific_force_frd_mps2: ev.pod_specific_force_body.into(),
+            utc_unix_s: self.utc_at(state.time_s).unix_s(),
+            sun_elevation_deg: state.sky.sun_elevation_deg,
+            sun_azimuth_deg: state.sky.sun_azimuth_deg,
+            direct_flux_wm2: state.sky.direct_flux_wm2,
+            film_temperature_k: match self.cfg.thermal.model {
+                ThermalModel::Constant => f64::NAN,
+                ThermalModel::Radiation => state.film_temperature_k(),
+            },
+            film: ev.film,
+            battery_soc: state.power.soc(&self.cfg.power),
+            battery_voltage_v: state.power.voltage_v(&self.cfg.power),
+            battery_current_a: state.power.current_a,
+            solar_power_w: state.power.solar_w,
+            avionics_power_w: state.power.avionics_w,
+            blower_power_w: state.power.blower_w,
+            blower_energy_j: state.power.accounts.blower_j,
+            blower_unpowered: !power::blower_powered(&state.power),
         }
     }
 
@@ -1004,7 +1199,9 @@ impl Model {
         let amb = self.air_at(state.time_s, &state.position_ned_m()).ambient;
         state.x[ix::T_HE] = amb.temperature_k;
         state.x[ix::T_AIR] = amb.temperature_k;
+        state.x[ix::T_FILM] = amb.temperature_k;
         state.x[ix::M_AIR] = air_kg;
+        state.sky = self.sky_of(state);
     }
 
     /// Sets gas temperatures (studies, tests).

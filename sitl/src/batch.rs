@@ -35,7 +35,9 @@ pub struct Dispersion {
 }
 
 /// One seeded variation of `base`. Dispersed (uniform): wind x0.5-1.5 with seeded
-/// turbulence; absorptivity and the convection coefficient x0.7-1.3 each; atmosphere
+/// turbulence; absorptivity and the convection coefficient x0.7-1.3 each (the constant
+/// sun's `absorptivity` / `external_coefficient_wm2k`, the radiation balance's
+/// `film_solar_absorptivity` / `external_convection_scale`, by the same factors); atmosphere
 /// temperature offset +-5 K; dp transducer noise 0.5-1.0 Pa and offset +-2 Pa (within the
 /// specification the autopilot's ceiling budget assumes: 1 Pa, 2 Pa); static pressure
 /// offset +-20 Pa; blower rate x0.9-1.1 and lag 1-3 s; launch fill (ballonet air)
@@ -57,8 +59,14 @@ pub fn vary(base: &Config, seed: u64) -> Dispersion {
     }
     cfg.wind.turbulence.enabled = true;
     cfg.wind.turbulence.seed = seed;
-    cfg.thermal.absorptivity *= rng.random_range(0.7..1.3);
-    cfg.thermal.external_coefficient_wm2k *= rng.random_range(0.7..1.3);
+    // One draw each for both thermal models (each reads only its own keys): the constant
+    // sun's rows are what they were before the radiation balance came in.
+    let absorptivity_scale: f64 = rng.random_range(0.7..1.3);
+    cfg.thermal.absorptivity *= absorptivity_scale;
+    cfg.thermal.radiation.film_solar_absorptivity *= absorptivity_scale;
+    let convection_scale: f64 = rng.random_range(0.7..1.3);
+    cfg.thermal.external_coefficient_wm2k *= convection_scale;
+    cfg.thermal.radiation.external_convection_scale *= convection_scale;
     cfg.sensors.seed = seed.wrapping_mul(31).wrapping_add(7);
     cfg.atmosphere =
         balloon_sim::atmosphere::Atmosphere::non_standard(rng.random_range(-5.0..5.0), 1.0);

@@ -36,6 +36,11 @@ use balloon_flight::flight_record::{AUTOPILOT_COLUMNS, autopilot_values};
 use balloon_flight::mission::MissionItem;
 use balloon_flight::vehicle::VehicleParams;
 
+/// `summary.min_dp_pa` is measured from this long after the first target is reached, s: a
+/// balloon arriving at its float fills its envelope on the way in, and dp rises from 0 over
+/// the first minutes (about 30 s to 200 Pa at 20 km), which is the arrival, not the float.
+pub const MIN_DP_SETTLE_S: f64 = 600.0;
+
 /// Options of one in-process run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunOptions {
@@ -100,9 +105,17 @@ pub const TRUTH_COLUMNS: &[(&str, &str)] = &[
     ("air_superheat", "k"),
     ("ambient_temp", "k"),
     ("blower_flow", "kgs"),
+    ("utc", "unix_s"),
+    ("sun_elevation", "deg"),
+    ("battery", "soc"),
+    ("battery_voltage", "v"),
+    ("battery_current", "a"),
+    ("solar_power", "w"),
+    ("blower_power", "w"),
+    ("blower_energy", "kwh"),
 ];
 
-const TRUTH_COLUMN_COUNT: usize = 27;
+const TRUTH_COLUMN_COUNT: usize = 35;
 const _: () = assert!(TRUTH_COLUMNS.len() == TRUTH_COLUMN_COUNT);
 
 /// Where each of [`TRUTH_COLUMNS`] is in `balloon-sim`'s CSV (`run` and `link`), in the
@@ -135,6 +148,14 @@ const SIM_CSV_TRUTH: [&str; TRUTH_COLUMN_COUNT] = [
     "air_superheat_k",
     "ambient_temp_k",
     "blower_flow_kgs",
+    "utc_unix_s",
+    "sun_elevation_deg",
+    "battery_soc",
+    "battery_voltage_v",
+    "battery_current_a",
+    "solar_power_w",
+    "blower_power_w",
+    "blower_energy_kwh",
 ];
 
 /// All columns of a run's time series: `time`, the truth, then the autopilot's.
@@ -185,6 +206,14 @@ pub fn truth_values(out: &Outputs) -> [f64; TRUTH_COLUMN_COUNT] {
         out.air_temperature_k - t_amb,
         t_amb,
         out.blower_flow_kgs,
+        out.utc_unix_s,
+        out.sun_elevation_deg,
+        out.battery_soc,
+        out.battery_voltage_v,
+        out.battery_current_a,
+        out.solar_power_w,
+        out.blower_power_w,
+        out.blower_energy_j / 3.6e6,
     ]
 }
 
@@ -278,6 +307,9 @@ pub fn summarise(series: &TimeSeries, controller: ControllerKind, mission_name: 
     };
     summary.record_maxima(series);
     summary.targets = target_summaries_of(series, &TargetCriteria::default()).unwrap_or_default();
+    if let Some(t) = summary.targets.iter().find_map(|t| t.reached_at_s) {
+        summary.record_min_dp_from(series, t + MIN_DP_SETTLE_S);
+    }
     summary
 }
 
@@ -472,6 +504,8 @@ pub fn run_in_process_believing(
         let out = sim.outputs();
         max_dp_every_step_pa = max_dp_every_step_pa.max(out.dp_pa);
         let readings = sensors.measure(&out);
+        // The battery monitor, as the HIL link's BATTERY_STATUS carries it to the vehicle.
+        ap.set_battery_soc(Some(out.battery_soc));
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
             sim.release();

@@ -3,6 +3,11 @@
 //! dp under the envelope limit, none bursts, and every target is either reached or
 //! reported out of reach with the altitude held and why; a target the physics allows
 //! under the working ceiling is reached.
+//!
+//! Under the paper's constant sun (`thermal.model = "constant"`, as
+//! `sim/configs/constant_sun.toml`), the sky the batch figures of `docs/control.md` were
+//! measured in: the default radiation sky launches at dawn and its event profile needs
+//! ~67 000 s, beyond the batch's 40 000 s `--max-time`.
 
 use balloon_sim::config::Config;
 use balloon_sitl::batch::{self, Physics};
@@ -17,9 +22,16 @@ const SEED: u64 = 7001;
 /// it, the last metres take longer than the run (the heaviness left is a few grams).
 const REACHABLE_MARGIN_PA: f64 = 5.0;
 
+/// The default vehicle under the constant sun (see the module doc).
+fn constant_sun() -> Config {
+    let mut cfg = Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
+    cfg
+}
+
 #[test]
 fn a_dispersed_batch_never_exceeds_the_limit_and_accounts_for_every_target() {
-    let base = Config::default();
+    let base = constant_sun();
     let items = balloon_flight::mission::load_file(std::path::Path::new(
         "../mission/profile_event.waypoints",
     ))
@@ -111,7 +123,7 @@ fn regression_the_seeds_that_exceeded_the_limit_at_the_end_of_the_climb() {
     const SEEDS: [u64; 15] = [
         7601, 7336, 7159, 7125, 7155, 7846, 7799, 7316, 7274, 7838, 7744, 7685, 7493, 7393, 7270,
     ];
-    let base = Config::default();
+    let base = constant_sun();
     let items = balloon_flight::mission::load_file(std::path::Path::new(
         "../mission/profile_event.waypoints",
     ))

@@ -154,6 +154,11 @@ impl Hil {
             ap.set_link_lost(false);
         }
         self.last_readings = Some(m);
+        // The simulator's battery monitor for protection's low-battery rule (kept as it was
+        // when a set carries no BATTERY_STATUS).
+        if let Some(b) = self.assembler.latest().battery {
+            ap.set_battery_soc(Some(b.remaining));
+        }
         let cmd = ap.on_measurements(&m);
         let reply = balloon_hil::actuator_message(
             &ActuatorCommand {
@@ -196,6 +201,17 @@ impl Hil {
             gyro: health(&self.imu[1]),
             mag: health(&self.imu[2]),
         }
+    }
+
+    /// Simulated UTC minus the vehicle's clock (sim time), us, once the simulator has sent
+    /// `SYSTEM_TIME`: the vehicle's UTC is `time_s * 1e6 + offset`.
+    pub fn utc_offset_us(&self) -> Option<i64> {
+        self.assembler.latest().utc_offset_us
+    }
+
+    /// The simulator's latest battery reading (`BATTERY_STATUS`), once it has sent one.
+    pub fn battery(&self) -> Option<balloon_hil::BatteryReading> {
+        self.assembler.latest().battery
     }
 
     /// The latest display values.

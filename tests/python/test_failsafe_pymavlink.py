@@ -14,7 +14,7 @@ import pytest
 
 from pymavlink import mavutil
 
-from mission_client import start_autopilot
+from mission_client import sim_config_args, start_autopilot
 
 ML = mavutil.mavlink
 GPS = ML.MAV_SYS_STATUS_SENSOR_GPS
@@ -28,6 +28,7 @@ MISSION = (4 << 16) | (4 << 24)
 
 def start_sim(spawn, balloon_bin, sim_port, tmp_path, speed, *faults):
     args = [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim_port}", "--speed", str(speed), "--out", tmp_path / "sim-truth.csv"]
+    args += sim_config_args()
     for f in faults:
         args += ["--fault", f]
     return spawn(args, name="sim")

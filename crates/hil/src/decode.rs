@@ -213,6 +213,35 @@ impl ImuFields {
     }
 }
 
+/// The battery monitor's reading (`BATTERY_STATUS`), SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatteryReading {
+    /// Terminal voltage, V (`voltages[0]` mV).
+    pub voltage_v: f64,
+    /// Current, A, positive discharging (`current_battery` cA).
+    pub current_a: f64,
+    /// State of charge, [0, 1] (`battery_remaining` %).
+    pub remaining: f64,
+}
+
+impl BatteryReading {
+    /// From the wire; `None` when the message says the voltage or the charge is unknown.
+    pub fn from_wire(d: &crate::dialect::BATTERY_STATUS_DATA) -> Option<Self> {
+        if d.voltages[0] == u16::MAX || d.battery_remaining < 0 {
+            return None;
+        }
+        Some(Self {
+            voltage_v: f64::from(d.voltages[0]) / 1000.0,
+            current_a: if d.current_battery == -1 {
+                f64::NAN
+            } else {
+                f64::from(d.current_battery) / 100.0
+            },
+            remaining: f64::from(d.battery_remaining) / 100.0,
+        })
+    }
+}
+
 /// The latest value of every message of a set that is not `HIL_SENSOR`, `None` until the
 /// first one arrives. Values are kept until a newer one replaces them (never cleared).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -235,6 +264,11 @@ pub struct LatestReadings {
     pub gps_fix_type: Option<u8>,
     /// `HIL_STATE_QUATERNION`.
     pub truth: Option<TruthReading>,
+    /// `SYSTEM_TIME.time_unix_usec` minus the `HIL_SENSOR.time_usec` that followed it, us:
+    /// add it to a sim time in us for the simulated UTC.
+    pub utc_offset_us: Option<i64>,
+    /// The latest `BATTERY_STATUS` with a known voltage and charge.
+    pub battery: Option<BatteryReading>,
 }
 
 /// One complete set as the vehicle uses it: the `HIL_SENSOR` that completed it, in SI
@@ -275,6 +309,9 @@ pub struct ReceivedSet {
     pub truth: Option<TruthReading>,
     /// The IMU groups of this `HIL_SENSOR` (optional: reported, not flown on).
     pub imu: ImuFields,
+    /// Simulated UTC at this set, us since the Unix epoch: `time_usec` plus the latest
+    /// `SYSTEM_TIME` offset; `None` before any `SYSTEM_TIME`.
+    pub utc_unix_us: Option<u64>,
 }
 
 /// The vehicle's receiver of sets: feed it every message from the simulator link in
@@ -287,6 +324,8 @@ pub struct ReceivedSet {
 #[derive(Debug, Clone, Default)]
 pub struct SetAssembler {
     latest: LatestReadings,
+    /// `SYSTEM_TIME.time_unix_usec` waiting for the `HIL_SENSOR` of its set.
+    pending_utc_us: Option<u64>,
 }
 
 impl SetAssembler {
@@ -324,7 +363,22 @@ impl SetAssembler {
                 x.truth = Some(TruthReading::from_wire(d));
                 None
             }
-            MavMessage::HIL_SENSOR(d) => self.complete(d),
+            MavMessage::SYSTEM_TIME(d) => {
+                self.pending_utc_us = Some(d.time_unix_usec);
+                None
+            }
+            MavMessage::BATTERY_STATUS(d) => {
+                if let Some(b) = BatteryReading::from_wire(d) {
+                    x.battery = Some(b);
+                }
+                None
+            }
+            MavMessage::HIL_SENSOR(d) => {
+                if let Some(utc) = self.pending_utc_us.take() {
+                    self.latest.utc_offset_us = Some(utc as i64 - d.time_usec as i64);
+                }
+                self.complete(d)
+            }
             _ => None,
         }
     }
@@ -360,6 +414,9 @@ impl SetAssembler {
             },
             truth: x.truth,
             imu: ImuFields::from_wire(d),
+            utc_unix_us: x
+                .utc_offset_us
+                .map(|o| (d.time_usec as i64).saturating_add(o).max(0) as u64),
         })
     }
 
@@ -532,6 +589,33 @@ mod tests {
             Some(f64::from(r.cable_tension_n as f32))
         );
         assert!(got.truth.is_some());
+    }
+
+    #[test]
+    fn system_time_gives_every_later_set_its_utc() {
+        let (r, truth) = fixture::instant();
+        let mut a = SetAssembler::new();
+        // Before any SYSTEM_TIME: no UTC.
+        let got = feed(&mut a, &sensor_messages(&r, &truth));
+        assert_eq!(got[0].utc_unix_us, None);
+        let utc0 = 1_781_992_812_300_000;
+        let with_utc = SensorSet {
+            utc_unix_us: Some(utc0),
+            ..r
+        };
+        let got = feed(&mut a, &sensor_messages(&with_utc, &truth));
+        assert_eq!(got[0].utc_unix_us, Some(utc0));
+        assert_eq!(
+            a.latest().utc_offset_us,
+            Some(utc0 as i64 - r.time_us as i64)
+        );
+        // A later set without SYSTEM_TIME keeps the clock running from the offset.
+        let later = SensorSet {
+            time_us: r.time_us + 2_500_000,
+            ..r
+        };
+        let got = feed(&mut a, &sensor_messages(&later, &truth));
+        assert_eq!(got[0].utc_unix_us, Some(utc0 + 2_500_000));
     }
 
     #[test]

@@ -38,13 +38,27 @@
 //! simulator sends one *set*, all its frames back to back in ONE datagram (a receiver must
 //! parse every frame of a datagram, as MAVLink over UDP allows), in this order
 //! ([`sensor_messages`]):
+//! 0. `SYSTEM_TIME` (id 2), when the simulator knows the UTC (it always does since the
+//!    launch time is configured): `time_unix_usec` = simulated UTC, us since the Unix epoch
+//!    (leap seconds not counted), at this set's instant; `time_boot_ms` = sim time in ms
+//!    (wrapping at 2^32). Optional for the vehicle: without it the vehicle has no UTC.
+//! 0b. `BATTERY_STATUS` (id 147), when the simulator models the battery (it does since its
+//!    `[power]` model came in): `id` 0, `battery_function` ALL, `type` LION, `voltages[0]`
+//!    = terminal voltage mV (the other cells `UINT16_MAX`: not sent), `current_battery` =
+//!    current cA, positive discharging (charging is negative), `battery_remaining` = state
+//!    of charge % (0-100), `current_consumed` / `energy_consumed` / `temperature` /
+//!    `time_remaining` unknown (-1, -1, `INT16_MAX`, 0), `charge_state` EMERGENCY at 0 %,
+//!    CHARGING while charging, OK otherwise ([`battery_status`]).
+//!    Optional for the vehicle: without it the vehicle has no battery readings. The battery
+//!    monitor reads the simulated battery exactly (no noise).
 //! 1. `NAMED_VALUE_FLOAT` (id 251) x6, `time_boot_ms` = sim time in ms (wrapping at 2^32),
 //!    `value` f32, in the order of [`NAMED_VALUES`]: `SIM_THE` = helium temperature, K;
 //!    `SIM_TAIR` = ballonet air temperature, K; `SIM_FLOW` = blower flow meter, kg/s,
 //!    positive into the ballonet; `SIM_TENS` = load cell, cable tension, N; `SIM_PODT` /
 //!    `SIM_PODP` = pod inclinometer, the cable angles theta / phi, rad. (What `HIL_SENSOR`
 //!    has no field for.)
-//! 2. `HIL_GPS` (id 113): `time_usec`, `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
+//! 2. `HIL_GPS` (id 113): `time_usec` = sim time in us (time since boot, which MAVLink
+//!    allows; the UTC is `SYSTEM_TIME`'s), `fix_type` 3, `lat`/`lon` degE7, `alt` mm AMSL,
 //!    `vel` = ground speed cm/s (at most 65534), `vn`/`ve`/`vd` cm/s, `eph`/`epv` 100, `cog`
 //!    cdeg in [0, 36000) (65535 below 0.1 m/s ground speed: unknown), `satellites_visible`
 //!    12, `id` 0, `yaw` 0 (not available). A receiver without a fix (an injected GNSS loss)
@@ -89,6 +103,11 @@
 //! = LOCKSTEP (1; not used by the simulator either). MAVLink 1 answers are accepted too;
 //! anything else (other messages, garbage, bad CRCs) is ignored ([`parse_actuators`]).
 //!
+//! The vehicle's UTC: a `SYSTEM_TIME` followed by a `HIL_SENSOR` fixes the offset
+//! `time_unix_usec - HIL_SENSOR.time_usec`; every later set's UTC is its `time_usec` plus
+//! the latest offset ([`ReceivedSet::utc_unix_us`]), so a set without `SYSTEM_TIME` keeps
+//! the clock.
+//!
 //! The autopilot acts on a set only when it is complete ([`SetAssembler`]): a
 //! `HIL_SENSOR` counts once `SIM_THE`, `SIM_TAIR`, `SIM_FLOW` and a `HIL_GPS` with a 3-D fix
 //! have arrived
@@ -113,11 +132,11 @@ pub mod encode;
 pub mod wire;
 
 pub use decode::{
-    FrameBuffer, GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler, TruthReading,
-    decode_datagram, parse_actuators,
+    BatteryReading, FrameBuffer, GpsReading, ImuFields, LatestReadings, ReceivedSet, SetAssembler,
+    TruthReading, decode_datagram, parse_actuators,
 };
-pub use encode::{actuator_message, encode_frame, encode_set, sensor_messages};
-pub use wire::{euler_rpy_rad, time_usec};
+pub use encode::{actuator_message, battery_status, encode_frame, encode_set, sensor_messages};
+pub use wire::{battery_fields, euler_rpy_rad, time_usec};
 
 /// The dialect both ends speak (ardupilotmega, a superset of common), re-exported so the
 /// message types in this API need no second `mavlink` import.
@@ -214,6 +233,11 @@ pub struct SensorSet {
     /// The GNSS receiver has a 3-D fix. Without one, `HIL_GPS` says `fix_type` 1 (NO_FIX)
     /// and the vehicle ignores its position and velocity.
     pub gnss_fix: bool,
+    /// Simulated UTC at this instant, us since the Unix epoch (`SYSTEM_TIME`); `None`
+    /// sends no `SYSTEM_TIME`.
+    pub utc_unix_us: Option<u64>,
+    /// The battery monitor (`BATTERY_STATUS`); `None` sends no `BATTERY_STATUS`.
+    pub battery: Option<BatteryReading>,
     /// The pod's IMU, `None` when it does not report (no IMU, or a failed one).
     pub imu: Option<ImuReading>,
 }
@@ -289,6 +313,10 @@ pub(crate) mod fixture {
             ],
             gnss_fix: true,
             imu: None,
+            // No SYSTEM_TIME and no BATTERY_STATUS: the set of the golden tests (their
+            // indices); the tests of the time and the battery add them.
+            utc_unix_us: None,
+            battery: None,
         };
         let truth = TruthState {
             attitude_quaternion_wxyz: [

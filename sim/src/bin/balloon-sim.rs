@@ -5,6 +5,8 @@
 //! - `--fault KIND@START_S[..END_S][:FLOW_KGS]` (repeatable, on `run` and `link`): stage a
 //!   hardware fault (`balloon_sim::faults`).
 //! - `table1`: the paper's Table 1 recomputed (markdown).
+//! - `sun --lat DEG --lon DEG --utc TIME [--altitude M]`: the sun seen from a point, as one
+//!   JSON object (`balloon_physics::sun`; standard atmosphere for the air mass above).
 //! - `link [--connect HOST:PORT|URL] [--speed X|max] [--duration T] [--out FILE.csv]`: the
 //!   vehicle for a real autopilot, over the MAVLink 2 HIL link in lockstep (see
 //!   `balloon_hil` for the wire contract, `balloon_sim::hil` for the lockstep). `--connect`
@@ -75,6 +77,24 @@ enum Command {
         /// the `[wind]` table.
         #[arg(long)]
         weather: Option<PathBuf>,
+    },
+    /// Print the sun seen from a point at a UTC instant as one JSON object: topocentric
+    /// elevation (no refraction) and azimuth (clockwise from north), the direct flux after
+    /// the air mass above (standard atmosphere), the horizon's dip and whether the sun is
+    /// above that horizon.
+    Sun {
+        /// Latitude, deg north, [-90, 90].
+        #[arg(long, allow_negative_numbers = true)]
+        lat: f64,
+        /// Longitude, deg east, [-180, 180].
+        #[arg(long, allow_negative_numbers = true)]
+        lon: f64,
+        /// UTC, RFC 3339 with Z, e.g. 2026-06-21T12:00:00Z.
+        #[arg(long)]
+        utc: String,
+        /// Altitude above sea level, m, [-400, 100000].
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        altitude: f64,
     },
     /// Print the paper's Table 1 next to the values recomputed from first principles.
     Table1 {
@@ -208,6 +228,12 @@ fn main() {
             duration,
             out.as_deref(),
         ),
+        Command::Sun {
+            lat,
+            lon,
+            utc,
+            altitude,
+        } => sun(lat, lon, &utc, altitude),
         Command::Table1 { config } => load_config(config.as_deref()).map(|cfg| {
             print!(
                 "{}",
@@ -218,6 +244,42 @@ fn main() {
     if let Err(e) = result {
         exit_with("balloon-sim", &e);
     }
+}
+
+fn sun(lat_deg: f64, lon_deg: f64, utc: &str, altitude_m: f64) -> Result<()> {
+    use balloon_physics::sun;
+    use balloon_physics::utc::Utc;
+    for (name, v, lo, hi) in [
+        ("--lat", lat_deg, -90.0, 90.0),
+        ("--lon", lon_deg, -180.0, 180.0),
+        ("--altitude", altitude_m, -400.0, 100_000.0),
+    ] {
+        if !v.is_finite() || !(lo..=hi).contains(&v) {
+            return Err(usage(format!(
+                "{name} {v} is out of range: allowed [{lo}, {hi}]"
+            )));
+        }
+    }
+    let t = Utc::parse(utc).map_err(|e| usage(format!("--utc: {e}")))?;
+    let p = sun::position(t, lat_deg, lon_deg, altitude_m).map_err(|e| usage(e.to_string()))?;
+    let pressure_pa = Atmosphere::standard().at(altitude_m).pressure_pa;
+    let json = serde_json::json!({
+        "utc": t.to_string(),
+        "latitude_deg": lat_deg,
+        "longitude_deg": lon_deg,
+        "altitude_m": altitude_m,
+        "elevation_deg": p.elevation_deg,
+        "zenith_deg": 90.0 - p.elevation_deg,
+        "azimuth_deg": p.azimuth_deg,
+        "distance_au": p.distance_au,
+        "horizon_dip_deg": sun::horizon_dip_deg(altitude_m),
+        "above_horizon": sun::above_horizon(p.elevation_deg, altitude_m),
+        "air_mass": sun::air_mass(p.elevation_deg, pressure_pa),
+        "direct_flux_wm2": sun::direct_flux_wm2(&p, altitude_m, pressure_pa),
+        "delta_t_s": sun::delta_t_s(t),
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(())
 }
 
 fn inspect(config: Option<&Path>, altitude_m: f64) -> Result<()> {
@@ -300,7 +362,8 @@ accel_down_mps2,roll_deg,pitch_deg,yaw_deg,ambient_pressure_pa,ambient_temp_k,de
 wind_n_mps,wind_e_mps,internal_pressure_pa,dp_pa,helium_volume_m3,ballonet_volume_m3,\
 helium_temp_k,air_temp_k,helium_superheat_k,air_superheat_k,ballonet_air_kg,blower_cmd_kgs,\
 blower_flow_kgs,relief_flow_kgs,buoyancy_n,weight_n,drag_up_n,net_lift_n,cable_tension_n,\
-pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m";
+pod_theta_deg,pod_phi_deg,pod_x_m,pod_y_m,pod_z_m,utc_unix_s,sun_elevation_deg,battery_soc,\
+battery_voltage_v,battery_current_a,solar_power_w,blower_power_w,blower_energy_kwh";
 
 fn run(
     config: Option<&Path>,
@@ -620,6 +683,14 @@ fn write_row(w: &mut impl Write, sim: &Simulator) -> Result<()> {
         o.pod_body_m[0],
         o.pod_body_m[1],
         o.pod_body_m[2],
+        o.utc_unix_s,
+        o.sun_elevation_deg,
+        o.battery_soc,
+        o.battery_voltage_v,
+        o.battery_current_a,
+        o.solar_power_w,
+        o.blower_power_w,
+        o.blower_energy_j / 3.6e6,
     ];
     let line: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
     writeln!(w, "{}", line.join(","))?;
