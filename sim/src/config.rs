@@ -330,11 +330,40 @@ impl Config {
             time_s: self.weather.start_offset_s,
         };
         let max_altitude_m = self.masses().max_altitude_m(&self.atmosphere);
-        w.check(&launch, max_altitude_m, &origin)
-            .map_err(|e| ConfigError::Invalid {
-                field: "weather.file",
-                reason: e.to_string(),
-            })
+        let mut warnings =
+            w.check(&launch, max_altitude_m, &origin)
+                .map_err(|e| ConfigError::Invalid {
+                    field: "weather.file",
+                    reason: e.to_string(),
+                })?;
+        warnings.extend(self.forecast_clock_warning(w, &origin));
+        Ok(warnings)
+    }
+
+    /// A forecast's clock (its reference time + `weather.start_offset_s` at t = 0) and the
+    /// sky's (`launch.utc` at t = 0) are separate settings; a warning when they disagree by
+    /// more than a minute, so that a flight under a December forecast and a June sun is
+    /// never silent.
+    fn forecast_clock_warning(
+        &self,
+        w: &crate::weather::WeatherData,
+        origin: &str,
+    ) -> Option<String> {
+        let crate::weather::WeatherData::Field(f) = w else {
+            return None;
+        };
+        let reference = balloon_physics::utc::Utc::parse(&f.reference_time).ok()?;
+        let forecast_t0 = reference.plus_s(self.weather.start_offset_s);
+        let gap_s = self.launch.utc.unix_s() - forecast_t0.unix_s();
+        (gap_s.abs() > 60.0).then(|| {
+            format!(
+                "{origin}: the forecast's t = 0 ({reference} + weather.start_offset_s {:.0} s = {forecast_t0}) is not launch.utc ({}), {:.2} h apart: the weather follows the forecast's clock, the sun and the UTC outputs follow launch.utc (set weather.start_offset_s = {:.0} or launch.utc = \"{forecast_t0}\" to fly them together)",
+                self.weather.start_offset_s,
+                self.launch.utc,
+                gap_s / 3600.0,
+                self.weather.start_offset_s + gap_s
+            )
+        })
     }
 
     /// Reads `weather.file` (if set); `base` is the directory of the config file.

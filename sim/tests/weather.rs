@@ -192,6 +192,29 @@ fn a_launch_outside_the_forecast_is_refused_before_the_flight() {
 }
 
 #[test]
+fn a_forecast_whose_clock_is_not_the_launch_utc_is_warned_about() {
+    let clock_warning = |cfg: &Config| {
+        cfg.check_weather()
+            .unwrap()
+            .into_iter()
+            .find(|w| w.contains("is not launch.utc"))
+    };
+    let mut cfg = Config::default();
+    cfg.set_weather_file(&fixture("gfs_simple.grib2")).unwrap();
+    // The default sky launches on 2026-06-20T22:00Z; the forecast runs from 2026-12-18T00Z.
+    cfg.launch.utc = balloon_physics::utc::Utc::parse("2026-06-20T22:00:00Z").unwrap();
+    let w = clock_warning(&cfg).expect("a June launch under a December forecast is warned");
+    assert!(
+        w.contains("2026-12-18T00:00:00Z") && w.contains("2026-06-20T22:00:00Z"),
+        "{w}"
+    );
+    // Two hours into the forecast, launched at that UTC: one clock, no warning.
+    cfg.launch.utc = balloon_physics::utc::Utc::parse("2026-12-18T02:00:00Z").unwrap();
+    cfg.weather.start_offset_s = 7200.0;
+    assert_eq!(clock_warning(&cfg), None);
+}
+
+#[test]
 fn a_sounding_file_is_recognised_and_read() {
     let w = load(&fixture("sounding_east20.txt")).unwrap();
     assert_eq!(w.kind(), "sounding");
@@ -216,8 +239,14 @@ fn a_sounding_file_is_recognised_and_read() {
 
 /// Flies the default vehicle open-loop (no blower) through a sounding for `duration_s`;
 /// returns the simulator.
+/// An open-loop flight through `sounding` under the paper's constant sun (the gas follows
+/// the ambient air by a fixed superheat), so that only the weather's statics move the
+/// float. Under the default radiation sky the same 4 h flight shifts by 465.5 m instead of
+/// the statics' 493.1 m (measured at the sky merge; the radiation balance's part in that
+/// is not separated here).
 fn fly(sounding: &str, duration_s: f64) -> Simulator {
     let mut cfg = Config::default();
+    cfg.thermal.model = balloon_sim::config::ThermalModel::Constant;
     cfg.sensors.enabled = false;
     cfg.set_weather_file(&fixture(sounding)).unwrap();
     let mut sim = Simulator::new(&cfg);

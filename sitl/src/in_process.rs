@@ -59,7 +59,7 @@ impl Default for RunOptions {
     fn default() -> Self {
         Self {
             controller: ControllerKind::Cascade,
-            max_time_s: 40_000.0,
+            max_time_s: 100_000.0,
             tail_s: 0.0,
             sample_period_s: 1.0,
             fence_action: FenceAction::default(),

@@ -7,7 +7,7 @@
 //! Under the paper's constant sun (`thermal.model = "constant"`, as
 //! `sim/configs/constant_sun.toml`), the sky the batch figures of `docs/control.md` were
 //! measured in: the default radiation sky launches at dawn and its event profile needs
-//! ~67 000 s, beyond the batch's 40 000 s `--max-time`.
+//! ~67 000 s, and the batch figures were measured with `--max-time` 40 000 s.
 
 use balloon_sim::config::Config;
 use balloon_sitl::batch::{self, Physics};

@@ -73,7 +73,7 @@ struct Cli {
     #[arg(long)]
     out: PathBuf,
     /// Give up after this much simulated time, s.
-    #[arg(long, default_value_t = 40_000.0)]
+    #[arg(long, default_value_t = 100_000.0)]
     max_time: f64,
     /// Keep flying this long after the mission completes, s.
     #[arg(long, default_value_t = 0.0)]
