@@ -104,6 +104,9 @@ fn paper_config_time_series_is_unchanged_by_the_sky() {
             "--in-process",
             "--config",
             "sim/configs/paper.toml",
+            // The reference was flown with the then default 40 000 s.
+            "--max-time",
+            "40000",
             "--no-plots",
             "--out",
         ])

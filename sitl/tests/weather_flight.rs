@@ -1,5 +1,5 @@
-//! `balloon-sitl mission/profile_event.waypoints --in-process --weather FILE --out DIR`
-//! as the README shows it, through the GRIB2 forecast fixture and a sounding fixture
+//! `balloon-sitl mission/profile_event.waypoints --in-process --config
+//! sim/configs/constant_sun.toml --weather FILE --out DIR` as the README shows it, through the GRIB2 forecast fixture and a sounding fixture
 //! (tests/fixtures/weather, written by ecCodes / make_weather.py): the flight completes,
 //! the summary names the weather, and the track files and the map are written and agree
 //! with the series.
@@ -15,8 +15,16 @@ fn sitl() -> Command {
 
 fn fly(weather: Option<&str>, dir: &Path) -> (serde_json::Value, String) {
     let mut c = sitl();
-    c.args(["mission/profile_event.waypoints", "--in-process", "--out"])
-        .arg(dir);
+    // The constant sun (18 365 s of event profile): the fixture forecast covers 9 h, and the
+    // default sky's dawn launch flies 67 320 s, most of it past the forecast.
+    c.args([
+        "mission/profile_event.waypoints",
+        "--in-process",
+        "--config",
+        "sim/configs/constant_sun.toml",
+        "--out",
+    ])
+    .arg(dir);
     if let Some(w) = weather {
         c.arg("--weather").arg(w);
     }
