@@ -35,9 +35,23 @@ pub struct HilExtras {
     pub lon_e7: i32,
     pub vn_cms: i16,
     pub ve_cms: i16,
+    /// The receiver's quality fields of that fix (`HIL_GPS`: HDOP / VDOP x 100, ground speed
+    /// cm/s, course cdeg, satellites), `None` before the first fix.
+    pub gps_quality: Option<GpsQuality>,
     /// Roll, pitch, yaw (rad) and body rates (rad/s) of the truth state.
     pub attitude: [f32; 3],
     pub rates: [f32; 3],
+}
+
+/// What the GNSS receiver says of its fix, as `HIL_GPS` carried it (wire units, which
+/// `GPS_RAW_INT` shares; 65535 / 255 unknown).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GpsQuality {
+    pub eph: u16,
+    pub epv: u16,
+    pub vel_cms: u16,
+    pub cog_cdeg: u16,
+    pub satellites_visible: u8,
 }
 
 /// The pod's three IMU sensors.
@@ -225,6 +239,13 @@ impl Hil {
             lon_e7: x.gps.map_or(0, |g| g.lon_e7),
             vn_cms: x.gps.map_or(0, |g| g.vn_cms),
             ve_cms: x.gps.map_or(0, |g| g.ve_cms),
+            gps_quality: x.gps.map(|g| GpsQuality {
+                eph: g.eph,
+                epv: g.epv,
+                vel_cms: g.vel_cms,
+                cog_cdeg: g.cog_cdeg,
+                satellites_visible: g.satellites_visible,
+            }),
             attitude: x.truth.map_or([0.0; 3], |t| t.attitude_rpy_rad),
             rates: x.truth.map_or([0.0; 3], |t| t.body_rates_rps),
         }

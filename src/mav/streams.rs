@@ -54,7 +54,7 @@
 //!   ([`Telemetry::named_values`]), requested and scheduled under that message's id.
 //!
 //! Known limitations: controllers (`Z_ALTITUDE_CONTROL`) and the logs are not reported in
-//! `SYS_STATUS`; `GPS_RAW_INT` gives no accuracies (eph/epv unknown); `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
+//! `SYS_STATUS`; `GPS_RAW_INT` carries the receiver's HDOP / VDOP, speed, course and satellites from `HIL_GPS` while the vehicle flies on its fix (unknown otherwise); `VFR_HUD.heading` and `GLOBAL_POSITION_INT.hdg` are unknown.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -535,6 +535,16 @@ impl Telemetry<'_> {
             }
             GPS_RAW_INT_DATA::ID => {
                 let r = self.hil.last_readings;
+                let fix_type = match est {
+                    None => GpsFixType::GPS_FIX_TYPE_NO_GPS,
+                    Some(e) if !e.gnss_used => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+                    Some(_) => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                };
+                // The receiver's accuracies, speed, course and satellites of its last fix,
+                // while the vehicle flies on that fix (unknown otherwise).
+                let quality = x
+                    .gps_quality
+                    .filter(|_| fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX);
                 MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
                     time_usec: self.utc_unix_us().unwrap_or((ap.time_s() * 1e6) as u64),
                     lat,
@@ -542,16 +552,16 @@ impl Telemetry<'_> {
                     alt: r.map_or((home * 1000.0) as i32, |r| {
                         (r.gps_altitude_m * 1000.0) as i32
                     }),
-                    eph: u16::MAX,
-                    epv: u16::MAX,
-                    vel: u16::MAX,
-                    cog: u16::MAX,
-                    fix_type: match est {
-                        None => GpsFixType::GPS_FIX_TYPE_NO_GPS,
-                        Some(e) if !e.gnss_used => GpsFixType::GPS_FIX_TYPE_NO_FIX,
-                        Some(_) => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    fix_type,
+                    eph: quality.map_or(u16::MAX, |q| q.eph),
+                    epv: quality.map_or(u16::MAX, |q| q.epv),
+                    vel: quality.map_or(u16::MAX, |q| q.vel_cms),
+                    cog: quality.map_or(u16::MAX, |q| q.cog_cdeg),
+                    satellites_visible: match fix_type {
+                        GpsFixType::GPS_FIX_TYPE_NO_GPS => u8::MAX,
+                        GpsFixType::GPS_FIX_TYPE_NO_FIX => 0,
+                        _ => quality.map_or(u8::MAX, |q| q.satellites_visible),
                     },
-                    satellites_visible: u8::MAX,
                     ..Default::default()
                 })
             }
@@ -1337,6 +1347,81 @@ mod tests {
             panic!()
         };
         assert_eq!(h.battery, 62);
+    }
+
+    #[test]
+    fn gps_raw_int_carries_the_receivers_accuracy_speed_course_and_satellites() {
+        let (mut ap, mut hil) = (autopilot(), Hil::default());
+        let gps_raw = |t: &Telemetry| match t.message(GPS_RAW_INT_DATA::ID) {
+            Some(MavMessage::GPS_RAW_INT(g)) => g,
+            other => panic!("{other:?}"),
+        };
+        // Before any data: no GPS, everything unknown.
+        let g = gps_raw(&view(&ap, &hil, true, false));
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_NO_GPS);
+        assert_eq!(
+            (g.eph, g.epv, g.vel, g.cog),
+            (u16::MAX, u16::MAX, u16::MAX, u16::MAX)
+        );
+        assert_eq!(g.satellites_visible, u8::MAX);
+        let sensors = balloon_hil::SensorSet {
+            time_us: 1_000_000,
+            static_pressure_pa: 101_000.0,
+            dp_pa: 50.0,
+            ambient_temperature_k: 288.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            blower_flow_kgs: 0.0,
+            cable_tension_n: 297.0,
+            pod_theta_rad: 0.0,
+            pod_phi_rad: 0.0,
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+            gps_altitude_m: 10.0,
+            // 3 m/s north, 4 m/s east: 5 m/s over ground, course 53.13 deg.
+            gps_velocity_ned_mps: [3.0, 4.0, 0.0],
+            gnss_fix: true,
+            imu: None,
+            utc_unix_us: None,
+            battery: None,
+        };
+        let truth = balloon_hil::TruthState {
+            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            body_rates_rps: [0.0; 3],
+            altitude_m: 10.0,
+            velocity_ned_mps: [3.0, 4.0, 0.0],
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+        };
+        let sent = balloon_hil::sensor_messages(&sensors, &truth);
+        let Some(MavMessage::HIL_GPS(wire)) =
+            sent.iter().find(|m| matches!(m, MavMessage::HIL_GPS(_)))
+        else {
+            panic!("no HIL_GPS in the set")
+        };
+        let now = Instant::now();
+        let answered = sent
+            .iter()
+            .filter_map(|m| hil.on_message(m, &mut ap, now))
+            .count();
+        assert_eq!(answered, 1);
+        let g = gps_raw(&view(&ap, &hil, true, true));
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
+        // What the receiver said, field for field (the same units on both messages).
+        assert_eq!(
+            (g.eph, g.epv, g.vel, g.cog, g.satellites_visible),
+            (
+                wire.eph,
+                wire.epv,
+                wire.vel,
+                wire.cog,
+                wire.satellites_visible
+            )
+        );
+        assert_eq!(g.vel, 500);
+        assert_eq!(g.cog, 5313);
+        assert!(g.satellites_visible > 0 && g.satellites_visible != u8::MAX);
+        assert!(g.eph != u16::MAX && g.epv != u16::MAX);
     }
 
     #[test]

@@ -33,6 +33,8 @@ def test_wind_cov_and_wind_report_the_drift_wind(balloon_bin, spawn, free_udp_po
     w, _ = wait_for(m, lambda w, _: True, ["WIND_COV"], 20, keep)
     assert math.isnan(w.wind_x) and math.isnan(w.wind_y), w
     g, _ = wait_for(m, lambda g, _: g.fix_type == ML.GPS_FIX_TYPE_3D_FIX, ["GPS_RAW_INT"], 20, keep)
+    # The simulator's receiver (HIL_GPS: HDOP / VDOP 1.0, 12 satellites) comes through.
+    assert (g.eph, g.epv, g.satellites_visible) == (100, 100, 12), g
     # REQUEST_MESSAGE GPS_RAW_INT is answered.
     assert command(m, ML.MAV_CMD_REQUEST_MESSAGE, 24) == ML.MAV_RESULT_ACCEPTED
     # Released: the balloon takes up the wind's speed within a minute of sim time.

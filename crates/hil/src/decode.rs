@@ -127,6 +127,15 @@ pub struct GpsReading {
     pub ve_cms: i16,
     /// Down velocity, cm/s, as on the wire.
     pub vd_cms: i16,
+    /// The receiver's quality fields, as on the wire (`HIL_GPS` and `GPS_RAW_INT` share
+    /// their units): `eph` / `epv` HDOP / VDOP x 100, `vel` ground speed cm/s, `cog`
+    /// course over ground cdeg; 65535 unknown.
+    pub eph: u16,
+    pub epv: u16,
+    pub vel_cms: u16,
+    pub cog_cdeg: u16,
+    /// Satellites visible (255 unknown).
+    pub satellites_visible: u8,
 }
 
 impl GpsReading {
@@ -141,6 +150,11 @@ impl GpsReading {
             vn_cms: d.vn,
             ve_cms: d.ve,
             vd_cms: d.vd,
+            eph: d.eph,
+            epv: d.epv,
+            vel_cms: d.vel,
+            cog_cdeg: d.cog,
+            satellites_visible: d.satellites_visible,
         }
     }
 
