@@ -41,6 +41,13 @@ def collect(m, seconds: float) -> dict[str, int]:
     return seen
 
 
+def drain(m) -> None:
+    """Discards what the link has already received: a peer that was not read while the mode
+    changed still holds the messages sent before the change in its socket."""
+    while m.recv_match(blocking=False) is not None:
+        pass
+
+
 def hl_link(port: int, source_system=255):
     """A pymavlink link to a high-latency udpin port: it hears only HIGH_LATENCY2."""
     from pymavlink import mavutil
@@ -138,6 +145,9 @@ def test_mavproxy_link_hl_off_and_on(balloon_bin, spawn, free_udp_port, tmp_path
     printed("High latency mode OFF")
     printed("CONTROL_HIGH_LATENCY: ACCEPTED")
     time.sleep(0.5)
+    # The observer was not read meanwhile: its socket still holds the HIGH_LATENCY2s sent
+    # before the switch.
+    drain(observer)
     assert collect(observer, 3.0).get("HIGH_LATENCY2", 0) == 0
     say("link hl on")
     printed("High latency mode ON")

@@ -3,6 +3,8 @@ wind display reads) and ArduPilot's WIND, streamed at 1 Hz; unknown (NaN) while 
 held at the launch site, then the wind it drifts with. The simulator flies through a sounding
 with a uniform 10 kt wind from 270 deg (tests/fixtures/weather/sounding_east5.txt), so the
 truth is known: 5.14 m/s towards the east. GPS_RAW_INT is streamed and answered on request.
+Under the constant sun (sim/configs/constant_sun.toml) of the other MAVLink tests: the default
+sky's dawn launch climbs slower, and the test reads the wind once the balloon is aloft.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import time
 import pytest
 
 from test_failsafe_pymavlink import ML, command, connect, heartbeat, wait_for
-from mission_client import start_autopilot
+from mission_client import sim_config_args, start_autopilot
 
 EAST_MPS = 10 * 1852 / 3600
 
@@ -26,7 +28,7 @@ def test_wind_cov_and_wind_report_the_drift_wind(balloon_bin, spawn, free_udp_po
     keep = lambda: heartbeat(m)
     sm = spawn(
         [balloon_bin("balloon-sim"), "link", "--connect", f"127.0.0.1:{sim}", "--speed", "50", "--out", tmp_path / "sim-truth.csv",
-         "--weather", fixtures_dir / "weather" / "sounding_east5.txt"],
+         "--weather", fixtures_dir / "weather" / "sounding_east5.txt", *sim_config_args()],
         name="sim",
     )
     # Held: the wind is unknown.
