@@ -963,6 +963,43 @@ mod tests {
     }
 
     /// A plausible sensor set at the ground, fed to the core.
+    /// A simulator sensor set at the launch site, held still, with no IMU, UTC or battery:
+    /// each test sets what it checks.
+    fn launch_site_set(time_us: u64) -> balloon_hil::SensorSet {
+        balloon_hil::SensorSet {
+            time_us,
+            static_pressure_pa: 101_000.0,
+            dp_pa: 50.0,
+            ambient_temperature_k: 288.0,
+            helium_temperature_k: 288.0,
+            air_temperature_k: 288.0,
+            blower_flow_kgs: 0.0,
+            cable_tension_n: 297.0,
+            pod_theta_rad: 0.0,
+            pod_phi_rad: 0.0,
+            latitude_deg: 40.0,
+            longitude_deg: 116.0,
+            gps_altitude_m: 10.0,
+            gps_velocity_ned_mps: [0.0; 3],
+            gnss_fix: true,
+            imu: None,
+            utc_unix_us: None,
+            battery: None,
+        }
+    }
+
+    /// The truth state that goes with `s`: level, at its place, moving with its GNSS velocity.
+    fn truth_of(s: &balloon_hil::SensorSet) -> balloon_hil::TruthState {
+        balloon_hil::TruthState {
+            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            body_rates_rps: [0.0; 3],
+            altitude_m: s.gps_altitude_m,
+            velocity_ned_mps: s.gps_velocity_ned_mps,
+            latitude_deg: s.latitude_deg,
+            longitude_deg: s.longitude_deg,
+        }
+    }
+
     fn fly_one_sample(ap: &mut Autopilot, hil: &mut Hil) {
         let m = Measurements {
             time_s: 1.0,
@@ -1286,37 +1323,14 @@ mod tests {
         let battery = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
         assert!(!d.onboard_control_sensors_present.contains(battery));
         let sensors = balloon_hil::SensorSet {
-            time_us: 12_300_000,
-            static_pressure_pa: 101_000.0,
-            dp_pa: 50.0,
-            ambient_temperature_k: 288.0,
-            helium_temperature_k: 288.0,
-            air_temperature_k: 288.0,
-            blower_flow_kgs: 0.0,
-            cable_tension_n: 297.0,
-            pod_theta_rad: 0.0,
-            pod_phi_rad: 0.0,
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-            gps_altitude_m: 10.0,
-            gps_velocity_ned_mps: [0.0; 3],
-            gnss_fix: true,
-            imu: None,
-            utc_unix_us: None,
             battery: Some(balloon_hil::BatteryReading {
                 voltage_v: 26.5,
                 current_a: 1.37,
                 remaining: 0.62,
             }),
+            ..launch_site_set(12_300_000)
         };
-        let truth = balloon_hil::TruthState {
-            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-            body_rates_rps: [0.0; 3],
-            altitude_m: 10.0,
-            velocity_ned_mps: [0.0; 3],
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-        };
+        let truth = truth_of(&sensors);
         let now = Instant::now();
         let answered = balloon_hil::sensor_messages(&sensors, &truth)
             .iter()
@@ -1365,34 +1379,11 @@ mod tests {
         );
         assert_eq!(g.satellites_visible, u8::MAX);
         let sensors = balloon_hil::SensorSet {
-            time_us: 1_000_000,
-            static_pressure_pa: 101_000.0,
-            dp_pa: 50.0,
-            ambient_temperature_k: 288.0,
-            helium_temperature_k: 288.0,
-            air_temperature_k: 288.0,
-            blower_flow_kgs: 0.0,
-            cable_tension_n: 297.0,
-            pod_theta_rad: 0.0,
-            pod_phi_rad: 0.0,
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-            gps_altitude_m: 10.0,
             // 3 m/s north, 4 m/s east: 5 m/s over ground, course 53.13 deg.
             gps_velocity_ned_mps: [3.0, 4.0, 0.0],
-            gnss_fix: true,
-            imu: None,
-            utc_unix_us: None,
-            battery: None,
+            ..launch_site_set(1_000_000)
         };
-        let truth = balloon_hil::TruthState {
-            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-            body_rates_rps: [0.0; 3],
-            altitude_m: 10.0,
-            velocity_ned_mps: [3.0, 4.0, 0.0],
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-        };
+        let truth = truth_of(&sensors);
         let sent = balloon_hil::sensor_messages(&sensors, &truth);
         let Some(MavMessage::HIL_GPS(wire)) =
             sent.iter().find(|m| matches!(m, MavMessage::HIL_GPS(_)))
@@ -1435,33 +1426,10 @@ mod tests {
         assert_eq!(system_time(&view(&ap, &hil, true, false)).time_unix_usec, 0);
         let utc_us = 1_781_992_812_300_000;
         let sensors = balloon_hil::SensorSet {
-            time_us: 12_300_000,
-            static_pressure_pa: 101_000.0,
-            dp_pa: 50.0,
-            ambient_temperature_k: 288.0,
-            helium_temperature_k: 288.0,
-            air_temperature_k: 288.0,
-            blower_flow_kgs: 0.0,
-            cable_tension_n: 297.0,
-            pod_theta_rad: 0.0,
-            pod_phi_rad: 0.0,
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-            gps_altitude_m: 10.0,
-            gps_velocity_ned_mps: [0.0; 3],
-            gnss_fix: true,
-            imu: None,
             utc_unix_us: Some(utc_us),
-            battery: None,
+            ..launch_site_set(12_300_000)
         };
-        let truth = balloon_hil::TruthState {
-            attitude_quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-            body_rates_rps: [0.0; 3],
-            altitude_m: 10.0,
-            velocity_ned_mps: [0.0; 3],
-            latitude_deg: 40.0,
-            longitude_deg: 116.0,
-        };
+        let truth = truth_of(&sensors);
         let now = Instant::now();
         let answered = balloon_hil::sensor_messages(&sensors, &truth)
             .iter()
