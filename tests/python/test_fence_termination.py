@@ -14,15 +14,13 @@ in lockstep:
 from __future__ import annotations
 
 import math
-import os
 import re
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from mavproxy_client import MavProxy
 from mission_client import MAV, command, connect, download, recv, start_autopilot, start_sim
 
 EARTH_RADIUS_M = 6_371_008.8
@@ -185,52 +183,12 @@ def test_pymavlink_flight_termination_cuts_the_pod_and_reports_the_landing(ballo
     assert pos is not None and pos.alt / 1000.0 < 500.0, pos
 
 
-class MavProxy:
-    """MAVProxy fed through a pipe, with its fence module; MAVLink 2 (the fence needs it)."""
-
-    def __init__(self, spawn, gcs_port: int, tmp_path: Path, repo_root: Path):
-        home = tmp_path / "home"
-        home.mkdir()
-        self.proc = spawn(
-            [
-                sys.executable,
-                Path(sys.executable).parent / "mavproxy.py",
-                f"--master=udpout:127.0.0.1:{gcs_port}",
-                "--default-modules=log,wp,fence,param,arm,mode,cmdlong,misc",
-                f"--state-basedir={tmp_path / 'mavproxy'}",
-                "--source-system=255",
-            ],
-            name="mavproxy",
-            env={"HOME": str(home), "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"},
-            cwd=repo_root,
-            stdin=subprocess.PIPE,
-        )
-        self.read_to = 0
-
-    def send(self, line: str):
-        self.proc.popen.stdin.write((line + "\n").encode())
-        self.proc.popen.stdin.flush()
-
-    def wait_for(self, pattern: str, timeout_s: float = 30.0) -> str:
-        deadline = time.time() + timeout_s
-        while time.time() < deadline:
-            text = self.proc.log()
-            found = re.search(pattern, text[self.read_to :])
-            if found:
-                chunk = text[self.read_to : self.read_to + found.end()]
-                self.read_to += found.end()
-                return chunk
-            assert self.proc.alive(), f"MAVProxy exited:\n{text[-3000:]}"
-            time.sleep(0.1)
-        raise AssertionError(f"MAVProxy never printed {pattern!r}; output since:\n{self.proc.log()[self.read_to:][-3000:]}")
-
-
 @pytest.mark.timeout(900)
 def test_mavproxy_fence_load_list_and_a_breach_ending_in_termination(balloon_bin, spawn, free_udp_port, tmp_path, repo_root):
     gcs, sim = free_udp_port(), free_udp_port()
     store = tmp_path / "mission.store"
     start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path, "--mission-store", store)
-    mp = MavProxy(spawn, gcs, tmp_path, repo_root)
+    mp = MavProxy(spawn, gcs, tmp_path, "log,wp,fence,param,arm,mode,cmdlong,misc", mavlink2=True)
     observer = connect(gcs, source_system=254)
     mp.wait_for(r"Received \d+ parameters", 60)
 

@@ -6,13 +6,11 @@ usual telemetry and no HIGH_LATENCY2; MAV_CMD_CONTROL_HIGH_LATENCY (MAVProxy `li
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from mavproxy_client import MavProxy
 from mission_client import MAV, connect, keepalive, start_sim
 
 
@@ -110,46 +108,20 @@ def test_mavproxy_link_hl_off_and_on(balloon_bin, spawn, free_udp_port, tmp_path
     hl, normal, sim = free_udp_port(), free_udp_port(), free_udp_port()
     ap = start(spawn, balloon_bin, tmp_path, hl, normal, sim)
     start_sim(spawn, balloon_bin, sim, tmp_path, speed=1)
-    home = tmp_path / "home"
-    home.mkdir()
-    mp = spawn(
-        [
-            sys.executable,
-            Path(sys.executable).parent / "mavproxy.py",
-            f"--master=udpout:127.0.0.1:{hl}",
-            "--default-modules=link,cmdlong",
-            f"--state-basedir={tmp_path / 'mavproxy'}",
-            "--source-system=255",
-        ],
-        name="mavproxy",
-        env={"HOME": str(home), "PYTHONUNBUFFERED": "1"},
-        stdin=subprocess.PIPE,
-    )
+    mp = MavProxy(spawn, hl, tmp_path, "link,cmdlong")
     observer = hl_link(hl, source_system=254)  # a second peer of the same port
 
-    def say(line):
-        mp.popen.stdin.write((line + "\n").encode())
-        mp.popen.stdin.flush()
-
-    def printed(text, timeout_s=15):
-        deadline = time.time() + timeout_s
-        while time.time() < deadline:
-            if text in mp.log():
-                return
-            time.sleep(0.1)
-        raise AssertionError(f"MAVProxy never printed {text!r}:\n{mp.log()[-2000:]}")
-
     # MAVProxy takes HIGH_LATENCY2 for a heartbeat and finds the vehicle on it.
-    printed("Detected vehicle 1:1")
-    say("link hl off")
-    printed("High latency mode OFF")
-    printed("CONTROL_HIGH_LATENCY: ACCEPTED")
+    mp.printed("Detected vehicle 1:1")
+    mp.send("link hl off")
+    mp.printed("High latency mode OFF")
+    mp.printed("CONTROL_HIGH_LATENCY: ACCEPTED")
     time.sleep(0.5)
     # The observer was not read meanwhile: its socket still holds the HIGH_LATENCY2s sent
     # before the switch.
     drain(observer)
     assert collect(observer, 3.0).get("HIGH_LATENCY2", 0) == 0
-    say("link hl on")
-    printed("High latency mode ON")
+    mp.send("link hl on")
+    mp.printed("High latency mode ON")
     assert collect(observer, 3.0).get("HIGH_LATENCY2", 0) >= 2
     assert ap.alive() and mp.alive()

@@ -19,71 +19,14 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from mavproxy_client import MavProxy
 from mission_client import MAV, connect, download, read_wpl, recv, start_autopilot, start_sim
 
 MODES = {"MANUAL": 1 << 16, "ALTHOLD": (4 << 16) | (3 << 24), "MISSION": (4 << 16) | (4 << 24)}
-
-
-class MavProxy:
-    """A MAVProxy process fed through a pipe; its output is read back from the spawn log."""
-
-    def __init__(self, spawn, gcs_port: int, tmp_path: Path, repo_root: Path):
-        home = tmp_path / "home"
-        home.mkdir(parents=True)
-        mavproxy = Path(sys.executable).parent / "mavproxy.py"
-        self.proc = spawn(
-            [
-                sys.executable,
-                mavproxy,
-                f"--master=udpout:127.0.0.1:{gcs_port}",
-                # No ftp module: parameters are fetched at once instead of after FTP attempts.
-                "--default-modules=log,wp,param,arm,mode,cmdlong,misc,fence",
-                "--load-module=balloon_modes",
-                f"--state-basedir={tmp_path / 'mavproxy'}",
-                "--source-system=255",
-            ],
-            name="mavproxy",
-            env={"HOME": str(home), "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(repo_root / "tools" / "mavproxy")},
-            cwd=repo_root,
-            stdin=subprocess.PIPE,
-        )
-        self.read_to = 0
-
-    def send(self, line: str):
-        self.proc.popen.stdin.write((line + "\n").encode())
-        self.proc.popen.stdin.flush()
-
-    def wait_for(self, pattern: str, timeout_s: float = 30.0) -> str:
-        """Waits until the output after the last match contains `pattern` (a regex); returns
-        the output up to the end of the match."""
-        deadline = time.time() + timeout_s
-        while time.time() < deadline:
-            text = self.proc.log()
-            m = re.search(pattern, text[self.read_to :])
-            if m:
-                chunk = text[self.read_to : self.read_to + m.end()]
-                self.read_to += m.end()
-                return chunk
-            assert self.proc.alive(), f"MAVProxy exited:\n{text[-3000:]}"
-            time.sleep(0.1)
-        raise AssertionError(f"MAVProxy never printed {pattern!r}; output since:\n{self.proc.log()[self.read_to:][-3000:]}")
-
-
-def seen_anywhere(mp: MavProxy, pattern: str, timeout_s: float = 30.0):
-    """Waits until MAVProxy's whole output contains `pattern` (printed at any time so far)."""
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        if re.search(pattern, mp.proc.log()):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"MAVProxy never printed {pattern!r}:\n{mp.proc.log()[-3000:]}")
 
 
 def observer_current(m, predicate, timeout_s=10.0):
@@ -109,7 +52,8 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     gcs, sim = free_udp_port(), free_udp_port()
     ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path, "--mission-store", tmp_path / "mission.store")
     sm = start_sim(spawn, balloon_bin, sim, tmp_path)
-    mp = MavProxy(spawn, gcs, tmp_path, repo_root)
+    # No ftp module: parameters are fetched at once instead of after FTP attempts.
+    mp = MavProxy(spawn, gcs, tmp_path, "log,wp,param,arm,mode,cmdlong,misc,fence", load=("balloon_modes",))
     observer = connect(gcs, source_system=254)
 
     mp.wait_for(r"Received \d+ parameters", 60)
@@ -118,7 +62,7 @@ def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(bal
     assert re.search(r"CTRL_DELTA\s+20\.0", shown) and re.search(r"CTRL_KIND\s+2\.0", shown), shown
 
     # Modes by name, learnt from the vehicle, confirmed by the vehicle's heartbeat.
-    seen_anywhere(mp, r"balloon_modes: 3 modes of system 1: MANUAL, ALTHOLD, MISSION")
+    mp.printed(r"balloon_modes: 3 modes of system 1: MANUAL, ALTHOLD, MISSION")
     for name in ("MANUAL", "ALTHOLD"):
         mp.send(f"mode {name}")
         mp.wait_for(rf"AP: Mode \w+ -> {name}")

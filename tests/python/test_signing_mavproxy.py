@@ -17,7 +17,7 @@ import time
 
 from pymavlink import mavutil
 
-from test_mission_mavproxy import MavProxy
+from mavproxy_client import MavProxy
 
 MAV = mavutil.mavlink
 ARM = MAV.MAV_CMD_COMPONENT_ARM_DISARM
@@ -64,7 +64,7 @@ def test_mavproxy_signing_setup_then_signed_commands_only(balloon_bin, spawn, fr
         ],
         name="autopilot",
     )
-    mp = MavProxy(spawn, gcs, tmp_path, repo_root)
+    mp = MavProxy(spawn, gcs, tmp_path, "log,wp,param,arm,mode,cmdlong,misc,fence", load=("balloon_modes",))
     mp.wait_for(r"Received \d+ parameters", 60)
     mp.send("module load signing")
     mp.wait_for(r"Loaded module signing")
