@@ -149,19 +149,75 @@ impl Atmosphere {
 
     /// Geometric altitude (m) at which the ambient pressure equals `pressure_pa`,
     /// by bisection between -500 m and 80 km. Used by the autopilot's barometric altitude.
+    ///
+    /// The result is defined by that bisection (60 halvings, [`Self::at`] compared at each
+    /// midpoint), bit for bit, but most midpoints are decided without evaluating the
+    /// atmosphere: the closed-form inverse of the layer equations
+    /// ([`Self::closed_form_altitude_m`]) puts the answer within ~6e-11 m, so a midpoint
+    /// more than [`BISECTION_SKIP_BAND_M`] away from it compares as the evaluation would.
+    /// Only the ~15 midpoints inside that band are evaluated, and the loop stops once the
+    /// bracket is two adjacent floats whose comparisons are known (the later halvings
+    /// could not move it). A NaN estimate (NaN input) evaluates every midpoint.
     pub fn altitude_for_pressure_m(&self, pressure_pa: f64) -> f64 {
+        let z0 = self.closed_form_altitude_m(pressure_pa);
         let (mut lo, mut hi) = (-500.0, 80_000.0);
+        // Whether `lo` / `hi` was set by a comparison (not the initial bracket): a midpoint
+        // equal to such a bound would only set it again.
+        let (mut lo_known, mut hi_known) = (false, false);
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
-            if self.at(mid).pressure_pa > pressure_pa {
+            if (mid == lo && lo_known) || (mid == hi && hi_known) {
+                break;
+            }
+            let above_target = if mid < z0 - BISECTION_SKIP_BAND_M {
+                true
+            } else if mid > z0 + BISECTION_SKIP_BAND_M {
+                false
+            } else {
+                self.at(mid).pressure_pa > pressure_pa
+            };
+            if above_target {
                 lo = mid;
+                lo_known = true;
             } else {
                 hi = mid;
+                hi_known = true;
             }
         }
         0.5 * (lo + hi)
     }
+
+    /// Geometric altitude (m) of `pressure_pa` from the layer equations solved for the
+    /// altitude (`dh = -(R T0 / g0) ln(p / p_b)` in an isothermal layer,
+    /// `dh = (T0 / L) ((p / p_b)^(-L R / g0) - 1)` in the others), extended past the
+    /// first and last layers like [`Self::at`]. Agrees with the bisection to ~6e-11 m
+    /// (rounding only); NaN for NaN input, +-inf or NaN for non-positive pressures.
+    pub fn closed_form_altitude_m(&self, pressure_pa: f64) -> f64 {
+        let p_std = pressure_pa / self.pressure_scale;
+        let i = self
+            .base_pressures_pa
+            .iter()
+            .rposition(|&p_base| p_std <= p_base)
+            .unwrap_or(0);
+        let (h0, t0, lapse) = LAYERS[i];
+        let k = G0_MPS2 / R_AIR_JKGK;
+        let ratio = p_std / self.base_pressures_pa[i];
+        let dh = if lapse == 0.0 {
+            -(t0 / k) * ratio.ln()
+        } else {
+            (t0 / lapse) * (ratio.powf(-lapse / k) - 1.0)
+        };
+        let h = h0 + dh;
+        EARTH_RADIUS_M * h / (EARTH_RADIUS_M - h)
+    }
 }
+
+/// Half-width of the band around the closed-form altitude inside which
+/// [`Atmosphere::altitude_for_pressure_m`] evaluates the atmosphere, m. The closed form
+/// and the evaluated profile differ by rounding only (largest difference seen over the
+/// -500 m to 80 km range: 6e-11 m, test `closed_form_agrees_with_bisection`, at ~1 ulp);
+/// 1e-7 m is over a thousand times that, and costs ~15 evaluations instead of 60.
+pub const BISECTION_SKIP_BAND_M: f64 = 1e-7;
 
 #[cfg(test)]
 mod tests {
@@ -232,6 +288,78 @@ mod tests {
             let p = atm.at(h).pressure_pa;
             assert!((atm.altitude_for_pressure_m(p) - h).abs() < 1e-3);
         }
+    }
+
+    /// The bisection as it was written before the closed-form band (60 evaluated
+    /// halvings): the definition that `altitude_for_pressure_m` must reproduce bit for bit.
+    fn reference_bisection_m(atm: &Atmosphere, pressure_pa: f64) -> f64 {
+        let (mut lo, mut hi) = (-500.0, 80_000.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if atm.at(mid).pressure_pa > pressure_pa {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Pressures spread log-uniformly from 0.5 Pa (above 80 km) to 120 kPa (below
+    /// -500 m), from a fixed xorshift sequence.
+    fn sample_pressures_pa(n: usize) -> Vec<f64> {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                0.5 * (240_000.0f64).powf(u)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fast_bisection_is_bit_identical_to_the_plain_one() {
+        let days = [
+            Atmosphere::standard(),
+            Atmosphere::non_standard(12.5, 0.97),
+            Atmosphere::non_standard(-20.0, 1.03),
+        ];
+        let mut pressures = sample_pressures_pa(200_000);
+        // Layer bases, the bracket's ends, the measured profile points, and inputs outside
+        // the range or not numbers at all.
+        for atm in &days {
+            pressures.extend(atm.base_pressures_pa.iter().flat_map(|&p| {
+                [p, p * (1.0 + f64::EPSILON), p * (1.0 - f64::EPSILON)]
+            }));
+            for z in [-500.0, 80_000.0, 0.0, 20_000.0] {
+                pressures.push(atm.at(z).pressure_pa);
+            }
+        }
+        pressures.extend([0.0, -1.0, 1e-300, 1e9, f64::INFINITY, f64::NEG_INFINITY, f64::NAN]);
+        for atm in &days {
+            for &p in &pressures {
+                let fast = atm.altitude_for_pressure_m(p);
+                let plain = reference_bisection_m(atm, p);
+                assert_eq!(fast.to_bits(), plain.to_bits(), "p = {p:e} Pa: {fast} vs {plain}");
+            }
+        }
+    }
+
+    #[test]
+    fn closed_form_agrees_with_bisection() {
+        let atm = Atmosphere::non_standard(3.0, 1.01);
+        let mut worst_m: f64 = 0.0;
+        for p in sample_pressures_pa(100_000) {
+            let z = reference_bisection_m(&atm, p);
+            if z > -499.0 && z < 79_999.0 {
+                worst_m = worst_m.max((atm.closed_form_altitude_m(p) - z).abs());
+            }
+        }
+        // Rounding only; the band of the fast bisection is 1000x this bound.
+        assert!(worst_m < BISECTION_SKIP_BAND_M / 1000.0, "worst {worst_m:e} m");
     }
 
     #[test]
