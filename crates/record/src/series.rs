@@ -338,13 +338,56 @@ impl CsvTable {
     }
 }
 
-/// One CSV field: empty for NaN, else the shortest round-trip text.
+/// One CSV field: empty for NaN, else the shortest round-trip text, exactly as `{:?}`
+/// writes it. Values that `{:?}` writes in decimal notation (zero and magnitudes in
+/// [`RYU_DECIMAL_RANGE`]) go through `ryu`, which finds the same shortest digits and
+/// writes them the same way in that range, about 3x faster than `core::fmt` (the 1 Hz
+/// rows of a long flight are millions of fields); the rest (exponent notation,
+/// infinities) and the rare exact ties ([`may_be_decimal_tie`]) through `{:?}` itself.
+/// Test: `ryu_fields_equal_debug_format`.
 fn write_value<W: Write>(out: &mut W, value: f64) -> io::Result<()> {
     if value.is_nan() {
         Ok(())
+    } else if value == 0.0
+        || (RYU_DECIMAL_RANGE.contains(&value.abs()) && !may_be_decimal_tie(value))
+    {
+        out.write_all(ryu::Buffer::new().format_finite(value).as_bytes())
     } else {
         write!(out, "{value:?}")
     }
+}
+
+/// Magnitudes that `{:?}` writes in decimal notation, `0.0001` to `9999999999999998.0`
+/// (outside it, `1e-5`, `1e16`); `ryu` uses decimal notation over a wider range
+/// (from 1e-5), so it is used only inside this one.
+const RYU_DECIMAL_RANGE: std::ops::Range<f64> = 1e-4..1e16;
+
+/// Whether `value` could lie exactly halfway between two shortest round-trip candidates,
+/// where `ryu` takes the even digit and `core::fmt` rounds half up (`1000000000000000.25`:
+/// `...0.2` against `...0.3`). A tie needs an exact decimal expansion of at most 18
+/// significant digits (one more than the at most 17 of the shortest form): with
+/// `value = m 2^-f`, `m` odd, `f >= 1`, that expansion is the digits of `m 5^f`. Such
+/// values are short binary fractions (`1 + 2^-17`) or above ~1e14; computed values
+/// almost never are, and those that are take the `{:?}` path.
+fn may_be_decimal_tie(value: f64) -> bool {
+    const MAX_TIE_DIGITS_VALUE: u64 = 1_000_000_000_000_000_000; // 10^18
+    let bits = value.to_bits();
+    let biased_exponent = ((bits >> 52) & 0x7ff) as i64;
+    let fraction = bits & ((1u64 << 52) - 1);
+    let (mantissa, exponent) = if biased_exponent == 0 {
+        (fraction, -1074)
+    } else {
+        (fraction | (1u64 << 52), biased_exponent - 1075)
+    };
+    if mantissa == 0 {
+        return false;
+    }
+    let trailing = i64::from(mantissa.trailing_zeros());
+    let odd = mantissa >> trailing;
+    let fraction_bits = -(exponent + trailing);
+    // 5^26 > 10^18: from 26 fractional bits on, no odd m gives 18 digits or fewer.
+    (1..=25).contains(&fraction_bits)
+        && odd < MAX_TIE_DIGITS_VALUE / 5u64.pow(fraction_bits as u32)
 }
 
 /// Writes CSV rows as they are produced, for a run that does not keep its samples: the
@@ -422,6 +465,52 @@ impl CsvStream {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The field text of one value through `write_value`.
+    fn field_of(value: f64) -> String {
+        let mut bytes = Vec::new();
+        write_value(&mut bytes, value).expect("write to Vec");
+        String::from_utf8(bytes).expect("ASCII")
+    }
+
+    #[test]
+    fn ryu_fields_equal_debug_format() {
+        // Every bit pattern class: random bits (all exponents, subnormals), random values
+        // spread over the decimal range, the range's ends and their neighbours, integers.
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut values = vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::MIN_POSITIVE];
+        for edge in [1e-4, 1e16, 1e-5, 1.0, 0.1, 1e15] {
+            let b = f64::to_bits(edge);
+            for v in [b - 2, b - 1, b, b + 1, b + 2] {
+                values.push(f64::from_bits(v));
+                values.push(-f64::from_bits(v));
+            }
+        }
+        // Exact ties and near-ties: short binary fractions and values above 1e14.
+        values.extend([1e15 + 0.25, 1.0 + 2f64.powi(-17), 524_288.0 + 2f64.powi(-11)]);
+        for _ in 0..100_000 {
+            let fraction_bits = (next() % 40) as i32;
+            let odd = (next() >> (11 + next() % 50)) | 1;
+            values.push(odd as f64 * 2f64.powi(-fraction_bits));
+        }
+        for _ in 0..300_000 {
+            values.push(f64::from_bits(next()));
+            let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            values.push(1e-5 * 10f64.powf(22.0 * u));
+            values.push(-((next() >> 20) as f64));
+            values.push((next() >> 11) as f64 / 1024.0);
+        }
+        for v in values.into_iter().filter(|v| !v.is_nan()) {
+            assert_eq!(field_of(v), format!("{v:?}"), "bits {:#x}", v.to_bits());
+        }
+        assert_eq!(field_of(f64::NAN), "");
+    }
 
     fn csv_of(ts: &TimeSeries) -> String {
         let mut bytes = Vec::new();
