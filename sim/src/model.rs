@@ -24,6 +24,7 @@
 //! two angles the only extra degrees of freedom. The accelerations and T solve one linear
 //! system (9x9 for the 8-DOF model, 6x6 for the point-mass reduction). See `docs/model.md`.
 
+use std::cell::Cell;
 use std::sync::Arc;
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector4};
@@ -414,7 +415,8 @@ impl Motion {
     }
 }
 
-/// The vehicle model: parameters plus the equations. Stateless; see [`State`].
+/// The vehicle model: parameters plus the equations. Stateless (but for the memo of
+/// [`Model::outputs`] for the next step, which changes no result); see [`State`].
 #[derive(Debug, Clone)]
 pub struct Model {
     pub cfg: Config,
@@ -439,6 +441,75 @@ pub struct Model {
     cloud_top_k: f64,
     /// Heat capacity of the envelope film, J/K (radiation model).
     film_capacity_jk: f64,
+    /// The evaluation made by the last [`Model::outputs`], kept for the next
+    /// [`Model::step`]: a closed loop asks for the outputs at the state that the step then
+    /// starts from, and when nothing that the equations read has changed in between (the
+    /// same [`EvaluationInputs`], bit for bit: no new command, no sky update) the step's
+    /// first RK4 stage is that evaluation. Taken (cleared) by every step. The only state
+    /// in the model, and it cannot change a result: a hit is the same pure function of the
+    /// same inputs. (Changing the public `cfg` between `outputs` and `step` is not
+    /// detected: build a new model instead.)
+    last_outputs_evaluation: Cell<Option<(EvaluationInputs, StateVector)>>,
+}
+
+/// What [`Model::evaluate`] reads besides the model itself, for the memo of
+/// [`Model::outputs`] → [`Model::step`]; compared bit for bit (NaN equals NaN, 0 is not -0).
+#[derive(Debug, Clone, Copy)]
+struct EvaluationInputs {
+    time_s: f64,
+    x: StateVector,
+    helium_mass_kg: f64,
+    phase: Phase,
+    gust_ned_mps: Vector3<f64>,
+    sky: Sky,
+    blower_cmd_kgs: f64,
+}
+
+impl EvaluationInputs {
+    fn of(state: &State, x: &StateVector, act: &Actuators) -> Self {
+        Self {
+            time_s: state.time_s,
+            x: *x,
+            helium_mass_kg: state.helium_mass_kg,
+            phase: state.phase,
+            gust_ned_mps: state.gust_ned_mps,
+            sky: state.sky,
+            blower_cmd_kgs: act.blower_cmd_kgs,
+        }
+    }
+
+    fn same_bits(&self, other: &Self) -> bool {
+        fn eq(a: &[f64], b: &[f64]) -> bool {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        }
+        let (s, o) = (&self.sky, &other.sky);
+        self.phase == other.phase
+            && s.above_horizon == o.above_horizon
+            && eq(
+                &[
+                    self.time_s,
+                    self.helium_mass_kg,
+                    self.blower_cmd_kgs,
+                    s.computed_at_s,
+                    s.sun_elevation_deg,
+                    s.sun_azimuth_deg,
+                    s.direct_flux_wm2,
+                    s.ground_direct_flux_wm2,
+                ],
+                &[
+                    other.time_s,
+                    other.helium_mass_kg,
+                    other.blower_cmd_kgs,
+                    o.computed_at_s,
+                    o.sun_elevation_deg,
+                    o.sun_azimuth_deg,
+                    o.direct_flux_wm2,
+                    o.ground_direct_flux_wm2,
+                ],
+            )
+            && eq(self.x.as_slice(), other.x.as_slice())
+            && eq(self.gust_ned_mps.as_slice(), other.gust_ned_mps.as_slice())
+    }
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -479,6 +550,7 @@ impl Model {
                     * r.film_areal_mass_kgm2
                     * r.film_specific_heat_jkgk
             },
+            last_outputs_evaluation: Cell::new(None),
         }
     }
 
@@ -1020,6 +1092,7 @@ impl Model {
     /// Advances the state by one RK4 step of `dt_s` with the actuators held.
     /// Returns the phase after the step (a burst ends integration for good).
     pub fn step(&self, state: &mut State, act: &Actuators, dt_s: f64) -> Phase {
+        let outputs_evaluation = self.last_outputs_evaluation.take();
         if state.sky.is_due(state.time_s) {
             state.sky = self.sky_of(state);
         }
@@ -1040,7 +1113,14 @@ impl Model {
             &unpowered
         };
         let x0 = state.x;
-        let k1 = self.evaluate(state, &x0, act).dx;
+        let k1 = match outputs_evaluation {
+            Some((inputs, dx))
+                if inputs.same_bits(&EvaluationInputs::of(state, &x0, act)) =>
+            {
+                dx
+            }
+            _ => self.evaluate(state, &x0, act).dx,
+        };
         let k2 = self.evaluate(state, &(x0 + k1 * (0.5 * dt_s)), act).dx;
         let k3 = self.evaluate(state, &(x0 + k2 * (0.5 * dt_s)), act).dx;
         let k4 = self.evaluate(state, &(x0 + k3 * dt_s), act).dx;
@@ -1120,6 +1200,8 @@ impl Model {
     /// All observable quantities at the current state.
     pub fn outputs(&self, state: &State, act: &Actuators) -> Outputs {
         let ev = self.evaluate(state, &state.x, act);
+        self.last_outputs_evaluation
+            .set(Some((EvaluationInputs::of(state, &state.x, act), ev.dx)));
         let q = state.attitude();
         let (roll, pitch, yaw) = q.euler_angles();
         let pos = state.position_ned_m();

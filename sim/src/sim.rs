@@ -299,3 +299,48 @@ impl Simulator {
         o
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Flies `steps` steps, changing the blower command every 7th; asks for the outputs
+    /// before each step when `with_outputs` (as a closed loop does).
+    fn fly(cfg: &Config, steps: usize, with_outputs: bool) -> State {
+        let mut sim = Simulator::new(cfg);
+        sim.release();
+        for i in 0..steps {
+            if with_outputs {
+                let _ = sim.outputs();
+            }
+            if i % 7 == 0 {
+                let cmd = 0.02 * ((i / 7) % 3) as f64 - 0.02;
+                sim.set_actuators(Actuators {
+                    blower_cmd_kgs: cmd,
+                });
+            }
+            sim.step();
+        }
+        sim.state
+    }
+
+    /// Regression test of the memo that lets a step reuse the evaluation made by
+    /// `outputs` (model.rs, `last_outputs_evaluation`): asking for the outputs changes no
+    /// bit of the flight, with the command changing between outputs and step, sky updates,
+    /// gusts and both thermal models.
+    #[test]
+    fn outputs_before_a_step_change_no_bit_of_the_flight() {
+        let mut gusty = Config::default();
+        gusty.wind.turbulence.enabled = true;
+        let mut constant_sun = Config::default();
+        constant_sun.thermal.model = crate::config::ThermalModel::Constant;
+        for cfg in [Config::default(), gusty, constant_sun] {
+            let plain = fly(&cfg, 300, false);
+            let observed = fly(&cfg, 300, true);
+            assert!(plain.time_s > 29.0);
+            let bits = |s: &State| s.x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&plain), bits(&observed));
+            assert_eq!(plain, observed);
+        }
+    }
+}

@@ -32,9 +32,16 @@ const LAYERS: [(f64, f64, f64); 7] = [
 /// Sea-level standard pressure, Pa.
 pub const P0_PA: f64 = 101_325.0;
 
-/// Base pressures of the layers, Pa, computed once from the hydrostatic equation so that
-/// the profile is continuous to machine precision.
+/// Base pressures of the layers, Pa, computed once per process from the hydrostatic
+/// equation so that the profile is continuous to machine precision. They depend on no
+/// parameter of the day, and [`Atmosphere::standard`] is built at every barometer sample
+/// (the estimator's), so the table is kept rather than recomputed (six `powf`/`exp`).
 fn layer_base_pressures() -> [f64; 7] {
+    static TABLE: std::sync::OnceLock<[f64; 7]> = std::sync::OnceLock::new();
+    *TABLE.get_or_init(compute_layer_base_pressures)
+}
+
+fn compute_layer_base_pressures() -> [f64; 7] {
     let mut p = [0.0; 7];
     p[0] = P0_PA;
     for i in 1..7 {
