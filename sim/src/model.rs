@@ -34,7 +34,7 @@ use crate::atmosphere::{AmbientState, Atmosphere, R_AIR_JKGK};
 use crate::config::ThermalModel;
 use crate::config::{Config, Fidelity};
 use crate::power::{self, Battery, PowerInputs};
-use crate::radiation::{FilmFlows, FilmInputs};
+use crate::radiation::{AmbientAirProperties, FilmFlows, FilmInputs};
 use crate::sky::Sky;
 use crate::weather::perturbation::WindPerturbation;
 use crate::weather::{AirPoint, Sample, WeatherData};
@@ -415,8 +415,9 @@ impl Motion {
     }
 }
 
-/// The vehicle model: parameters plus the equations. Stateless (but for the memo of
-/// [`Model::outputs`] for the next step, which changes no result); see [`State`].
+/// The vehicle model: parameters plus the equations. Stateless (but for two memos, of
+/// [`Model::outputs`] for the next step and of the ambient air properties, which change
+/// no result); see [`State`].
 #[derive(Debug, Clone)]
 pub struct Model {
     pub cfg: Config,
@@ -450,6 +451,9 @@ pub struct Model {
     /// same inputs. (Changing the public `cfg` between `outputs` and `step` is not
     /// detected: build a new model instead.)
     last_outputs_evaluation: Cell<Option<(EvaluationInputs, StateVector)>>,
+    /// The last [`AmbientAirProperties`] computed ([`Model::ambient_air_properties`]): a
+    /// memo of a pure function of the ambient temperature, which changes no result.
+    last_ambient_air: Cell<Option<AmbientAirProperties>>,
 }
 
 /// What [`Model::evaluate`] reads besides the model itself, for the memo of
@@ -551,6 +555,7 @@ impl Model {
                     * r.film_specific_heat_jkgk
             },
             last_outputs_evaluation: Cell::new(None),
+            last_ambient_air: Cell::new(None),
         }
     }
 
@@ -672,6 +677,20 @@ impl Model {
             self.atm.at(h).pressure_pa,
             self.atm.at(l.ground_altitude_m).pressure_pa,
         )
+    }
+
+    /// The air properties of the forced-convection term at the ambient temperature
+    /// `t_amb_k`: the last ones computed if they are for the same temperature (bit for
+    /// bit), else computed now and kept.
+    fn ambient_air_properties(&self, t_amb_k: f64) -> AmbientAirProperties {
+        match self.last_ambient_air.get() {
+            Some(p) if p.is_for(t_amb_k, self.cp_air) => p,
+            _ => {
+                let p = AmbientAirProperties::at(t_amb_k, self.cp_air);
+                self.last_ambient_air.set(Some(p));
+                p
+            }
+        }
     }
 
     /// Gas state from temperatures and masses: (regime, P_in, V_He, V_air).
@@ -810,6 +829,7 @@ impl Model {
                         cp_air: self.cp_air,
                         r_he: self.r_he,
                         cp_he: self.cp_he,
+                        ambient_air: self.ambient_air_properties(t_amb),
                     },
                 );
                 (film.to_gas_w, film, film.net_w() / self.film_capacity_jk)

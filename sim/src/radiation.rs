@@ -146,6 +146,61 @@ pub fn external_h_wm2k(
     air_speed_mps: f64,
     cp_air: f64,
 ) -> f64 {
+    external_h_with(
+        amb,
+        &AmbientAirProperties::at(amb.temperature_k, cp_air),
+        t_film_k,
+        d_m,
+        air_speed_mps,
+        cp_air,
+    )
+}
+
+/// The ambient-temperature air properties of the forced-convection term of
+/// [`external_h_wm2k`]: functions of the ambient temperature alone, which is the same at
+/// every RK4 stage in the isothermal layers where the balloon floats (11-20 km), so the
+/// model keeps the last set ([`crate::model::Model`]) instead of three `powf`/`cbrt`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AmbientAirProperties {
+    /// The ambient temperature they are for, K.
+    pub temperature_k: f64,
+    /// Air specific heat they are for, J/(kg K).
+    pub cp_air: f64,
+    /// Viscosity at that temperature, Pa s.
+    pub viscosity_pas: f64,
+    /// Cube root of the Prandtl number there.
+    pub prandtl_cbrt: f64,
+}
+
+impl AmbientAirProperties {
+    pub fn at(temperature_k: f64, cp_air: f64) -> Self {
+        let mu_a = air_viscosity_pas(temperature_k);
+        let pr_a = mu_a * cp_air / air_conductivity_wmk(temperature_k);
+        Self {
+            temperature_k,
+            cp_air,
+            viscosity_pas: mu_a,
+            prandtl_cbrt: pr_a.cbrt(),
+        }
+    }
+
+    /// Whether these are the properties at exactly this temperature and specific heat.
+    pub fn is_for(&self, temperature_k: f64, cp_air: f64) -> bool {
+        self.temperature_k.to_bits() == temperature_k.to_bits()
+            && self.cp_air.to_bits() == cp_air.to_bits()
+    }
+}
+
+/// [`external_h_wm2k`] with the ambient air properties given (`forced.is_for` the
+/// ambient temperature and `cp_air`).
+fn external_h_with(
+    amb: &AmbientState,
+    forced: &AmbientAirProperties,
+    t_film_k: f64,
+    d_m: f64,
+    air_speed_mps: f64,
+    cp_air: f64,
+) -> f64 {
     let t_a = amb.temperature_k;
     let t_avg = 0.5 * (t_a + t_film_k);
     let mu_avg = air_viscosity_pas(t_avg);
@@ -160,13 +215,11 @@ pub fn external_h_wm2k(
     } else {
         0.1 * ra.powf(0.34)
     };
-    let mu_a = air_viscosity_pas(t_a);
-    let pr_a = mu_a * cp_air / air_conductivity_wmk(t_a);
-    let re = amb.density_kgm3 * air_speed_mps.abs() * d_m / mu_a;
+    let re = amb.density_kgm3 * air_speed_mps.abs() * d_m / forced.viscosity_pas;
     let nu_forced = if re < 5e4 {
-        2.0 + 0.47 * re.sqrt() * pr_a.cbrt()
+        2.0 + 0.47 * re.sqrt() * forced.prandtl_cbrt
     } else {
-        (0.0262 * re.powf(0.8) - 615.0) * pr_a.cbrt()
+        (0.0262 * re.powf(0.8) - 615.0) * forced.prandtl_cbrt
     };
     nu_free.max(nu_forced) * k_avg / d_m
 }
@@ -210,6 +263,9 @@ pub struct FilmInputs<'a> {
     pub cp_air: f64,
     pub r_he: f64,
     pub cp_he: f64,
+    /// [`AmbientAirProperties::at`] the ambient temperature and `cp_air` (kept by the
+    /// caller across evaluations at the same temperature).
+    pub ambient_air: AmbientAirProperties,
 }
 
 /// The film's heat flows (module doc).
@@ -227,7 +283,14 @@ pub fn film_flows(cfg: &RadiationConfig, i: &FilmInputs) -> FilmFlows {
         * a_s;
     let eps = cfg.film_ir_emissivity;
     let h_ext = cfg.external_convection_scale
-        * external_h_wm2k(i.ambient, i.t_film_k, 2.0 * r, i.air_speed_mps, i.cp_air);
+        * external_h_with(
+            i.ambient,
+            &i.ambient_air,
+            i.t_film_k,
+            2.0 * r,
+            i.air_speed_mps,
+            i.cp_air,
+        );
     let h_int = cfg.internal_convection_scale
         * internal_h_wm2k(
             i.p_in_pa,
