@@ -22,7 +22,6 @@
 //! - [`descent`]: after a cut-down (flight termination): the pod under its parachute and
 //!   the freed balloon as point masses, and the landing point.
 //! - [`sky`]: the simulated UTC's sun seen from the balloon (held between updates).
-//! - [`small_lu`]: the motion's small linear solves, nalgebra's LU arithmetic unrolled.
 //! - [`sim`]: a simulator = model + state + turbulence + clock, stepping at its rate with
 //!   commands held between control instants.
 //! - [`hil`]: the hardware-in-the-loop link to the autopilot (MAVLink 2 over UDP, TCP or
@@ -43,7 +42,6 @@ pub mod radiation;
 pub mod sensors;
 pub mod sim;
 pub mod sky;
-pub mod small_lu;
 pub mod table1;
 pub mod weather;
 pub mod wind;

@@ -1002,7 +1002,7 @@ impl Model {
             let b = rot_t * f_pod
                 - m_pod
                     * (omega.cross(&omega.cross(&p_body)) + 2.0 * omega.cross(&pdot_body) + b_l);
-            let z = crate::small_lu::solve(&a, &b).unwrap_or_else(Vector3::zeros);
+            let z = a.lu().solve(&b).unwrap_or_else(Vector3::zeros);
             accel = Vector3::zeros();
             tension = z[2];
             alpha = Vector3::zeros();
@@ -1051,7 +1051,9 @@ impl Model {
                             + b_l)),
             );
             let inv_m = 1.0 / (m_body + m_added);
-            let z = crate::small_lu::solve(&(d - l * u * inv_m), &(b_z - l * b_a * inv_m))
+            let z = (d - l * u * inv_m)
+                .lu()
+                .solve(&(b_z - l * b_a * inv_m))
                 .unwrap_or_else(SVector::zeros);
             accel = (b_a - u * z) * inv_m;
             tension = z[5];
@@ -1069,7 +1071,7 @@ impl Model {
             k.fixed_view_mut::<3, 2>(0, 0).copy_from(&(m_pod * a_l));
             k.set_column(2, &(e_body + m_pod * inv_m * (rot_t * e_world)));
             let rhs = rot_t * f_pod - m_pod * b_l - m_pod * inv_m * (rot_t * f_balloon);
-            let z = crate::small_lu::solve(&k, &rhs).unwrap_or_else(Vector3::zeros);
+            let z = k.lu().solve(&rhs).unwrap_or_else(Vector3::zeros);
             tension = z[2];
             accel = (f_balloon + tension * e_world) * inv_m;
             alpha = Vector3::zeros();
