@@ -154,44 +154,23 @@ impl Atmosphere {
         -a.density_kgm3 * a.gravity_mps2
     }
 
-    /// Geometric altitude (m) at which the ambient pressure equals `pressure_pa`,
-    /// by bisection between -500 m and 80 km. Used by the autopilot's barometric altitude.
-    ///
-    /// The result is defined by that bisection (60 halvings, [`Self::at`] compared at each
-    /// midpoint), bit for bit, but most midpoints are decided without evaluating the
-    /// atmosphere: the closed-form inverse of the layer equations
-    /// ([`Self::closed_form_altitude_m`]) puts the answer within ~6e-11 m, so a midpoint
-    /// more than [`BISECTION_SKIP_BAND_M`] away from it compares as the evaluation would.
-    /// Only the ~15 midpoints inside that band are evaluated, and the loop stops once the
-    /// bracket is two adjacent floats whose comparisons are known (the later halvings
-    /// could not move it). A NaN estimate (NaN input) evaluates every midpoint.
+    /// Geometric altitude (m) at which the ambient pressure equals `pressure_pa`, within
+    /// -500 m to 80 km (clamped there; NaN for NaN). Used by the autopilot's barometric
+    /// altitude. The closed-form inverse of the layer equations
+    /// ([`Self::closed_form_altitude_m`]); until issue 15 this was a 60-halving bisection
+    /// on [`Self::at`], which it matches to 6e-11 m (test `closed_form_agrees_with_bisection`;
+    /// docs/performance.md says what that changed: nothing in a flight with GNSS).
     pub fn altitude_for_pressure_m(&self, pressure_pa: f64) -> f64 {
-        let z0 = self.closed_form_altitude_m(pressure_pa);
-        let (mut lo, mut hi) = (-500.0, 80_000.0);
-        // Whether `lo` / `hi` was set by a comparison (not the initial bracket): a midpoint
-        // equal to such a bound would only set it again.
-        let (mut lo_known, mut hi_known) = (false, false);
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if (mid == lo && lo_known) || (mid == hi && hi_known) {
-                break;
-            }
-            let above_target = if mid < z0 - BISECTION_SKIP_BAND_M {
-                true
-            } else if mid > z0 + BISECTION_SKIP_BAND_M {
-                false
-            } else {
-                self.at(mid).pressure_pa > pressure_pa
-            };
-            if above_target {
-                lo = mid;
-                lo_known = true;
-            } else {
-                hi = mid;
-                hi_known = true;
-            }
+        let (lowest_m, highest_m) = BAROMETRIC_RANGE_M;
+        if pressure_pa.is_nan() {
+            return f64::NAN;
         }
-        0.5 * (lo + hi)
+        let z = self.closed_form_altitude_m(pressure_pa);
+        if z.is_nan() {
+            // An infinite pressure (below everything) or a negative one (above).
+            return if pressure_pa > 0.0 { lowest_m } else { highest_m };
+        }
+        z.clamp(lowest_m, highest_m)
     }
 
     /// Geometric altitude (m) of `pressure_pa` from the layer equations solved for the
@@ -219,12 +198,9 @@ impl Atmosphere {
     }
 }
 
-/// Half-width of the band around the closed-form altitude inside which
-/// [`Atmosphere::altitude_for_pressure_m`] evaluates the atmosphere, m. The closed form
-/// and the evaluated profile differ by rounding only (largest difference seen over the
-/// -500 m to 80 km range: 6e-11 m, test `closed_form_agrees_with_bisection`, at ~1 ulp);
-/// 1e-7 m is over a thousand times that, and costs ~15 evaluations instead of 60.
-pub const BISECTION_SKIP_BAND_M: f64 = 1e-7;
+/// The altitudes that [`Atmosphere::altitude_for_pressure_m`] answers in, m: from below
+/// any launch site to above any balloon (the bracket of the bisection it replaced).
+pub const BAROMETRIC_RANGE_M: (f64, f64) = (-500.0, 80_000.0);
 
 #[cfg(test)]
 mod tests {
@@ -297,8 +273,7 @@ mod tests {
         }
     }
 
-    /// The bisection as it was written before the closed-form band (60 evaluated
-    /// halvings): the definition that `altitude_for_pressure_m` must reproduce bit for bit.
+    /// The bisection that `altitude_for_pressure_m` was until issue 15 (60 halvings).
     fn reference_bisection_m(atm: &Atmosphere, pressure_pa: f64) -> f64 {
         let (mut lo, mut hi) = (-500.0, 80_000.0);
         for _ in 0..60 {
@@ -328,31 +303,14 @@ mod tests {
     }
 
     #[test]
-    fn fast_bisection_is_bit_identical_to_the_plain_one() {
-        let days = [
-            Atmosphere::standard(),
-            Atmosphere::non_standard(12.5, 0.97),
-            Atmosphere::non_standard(-20.0, 1.03),
-        ];
-        let mut pressures = sample_pressures_pa(200_000);
-        // Layer bases, the bracket's ends, the measured profile points, and inputs outside
-        // the range or not numbers at all.
-        for atm in &days {
-            pressures.extend(atm.base_pressures_pa.iter().flat_map(|&p| {
-                [p, p * (1.0 + f64::EPSILON), p * (1.0 - f64::EPSILON)]
-            }));
-            for z in [-500.0, 80_000.0, 0.0, 20_000.0] {
-                pressures.push(atm.at(z).pressure_pa);
-            }
+    fn altitude_for_pressure_is_clamped_to_its_range() {
+        let atm = Atmosphere::standard();
+        for (p, z) in [(1e9, -500.0), (f64::INFINITY, -500.0), (0.0, 80_000.0), (1e-3, 80_000.0)] {
+            assert_eq!(atm.altitude_for_pressure_m(p), z, "p = {p}");
         }
-        pressures.extend([0.0, -1.0, 1e-300, 1e9, f64::INFINITY, f64::NEG_INFINITY, f64::NAN]);
-        for atm in &days {
-            for &p in &pressures {
-                let fast = atm.altitude_for_pressure_m(p);
-                let plain = reference_bisection_m(atm, p);
-                assert_eq!(fast.to_bits(), plain.to_bits(), "p = {p:e} Pa: {fast} vs {plain}");
-            }
-        }
+        assert!(atm.altitude_for_pressure_m(f64::NAN).is_nan());
+        // Negative pressures are not in the profile: the top of the range.
+        assert_eq!(atm.altitude_for_pressure_m(-1.0), 80_000.0);
     }
 
     #[test]
@@ -365,8 +323,13 @@ mod tests {
                 worst_m = worst_m.max((atm.closed_form_altitude_m(p) - z).abs());
             }
         }
-        // Rounding only; the band of the fast bisection is 1000x this bound.
-        assert!(worst_m < BISECTION_SKIP_BAND_M / 1000.0, "worst {worst_m:e} m");
+        // Rounding only (~4 ulp at 80 km).
+        assert!(worst_m < 1e-10, "worst {worst_m:e} m");
+        for p in sample_pressures_pa(100_000) {
+            let fast = Atmosphere::standard().altitude_for_pressure_m(p);
+            let plain = reference_bisection_m(&Atmosphere::standard(), p);
+            assert!((fast - plain).abs() < 1e-10, "p = {p:e} Pa: {fast} vs {plain}");
+        }
     }
 
     #[test]
