@@ -1134,11 +1134,7 @@ impl Model {
         };
         let x0 = state.x;
         let k1 = match outputs_evaluation {
-            Some((inputs, dx))
-                if inputs.same_bits(&EvaluationInputs::of(state, &x0, act)) =>
-            {
-                dx
-            }
+            Some((inputs, dx)) if inputs.same_bits(&EvaluationInputs::of(state, &x0, act)) => dx,
             _ => self.evaluate(state, &x0, act).dx,
         };
         let k2 = self.evaluate(state, &(x0 + k1 * (0.5 * dt_s)), act).dx;

@@ -168,7 +168,11 @@ impl Atmosphere {
         let z = self.closed_form_altitude_m(pressure_pa);
         if z.is_nan() {
             // An infinite pressure (below everything) or a negative one (above).
-            return if pressure_pa > 0.0 { lowest_m } else { highest_m };
+            return if pressure_pa > 0.0 {
+                lowest_m
+            } else {
+                highest_m
+            };
         }
         z.clamp(lowest_m, highest_m)
     }
@@ -305,7 +309,12 @@ mod tests {
     #[test]
     fn altitude_for_pressure_is_clamped_to_its_range() {
         let atm = Atmosphere::standard();
-        for (p, z) in [(1e9, -500.0), (f64::INFINITY, -500.0), (0.0, 80_000.0), (1e-3, 80_000.0)] {
+        for (p, z) in [
+            (1e9, -500.0),
+            (f64::INFINITY, -500.0),
+            (0.0, 80_000.0),
+            (1e-3, 80_000.0),
+        ] {
             assert_eq!(atm.altitude_for_pressure_m(p), z, "p = {p}");
         }
         assert!(atm.altitude_for_pressure_m(f64::NAN).is_nan());
@@ -328,7 +337,10 @@ mod tests {
         for p in sample_pressures_pa(100_000) {
             let fast = Atmosphere::standard().altitude_for_pressure_m(p);
             let plain = reference_bisection_m(&Atmosphere::standard(), p);
-            assert!((fast - plain).abs() < 1e-10, "p = {p:e} Pa: {fast} vs {plain}");
+            assert!(
+                (fast - plain).abs() < 1e-10,
+                "p = {p:e} Pa: {fast} vs {plain}"
+            );
         }
     }
 

@@ -386,8 +386,7 @@ fn may_be_decimal_tie(value: f64) -> bool {
     let odd = mantissa >> trailing;
     let fraction_bits = -(exponent + trailing);
     // 5^26 > 10^18: from 26 fractional bits on, no odd m gives 18 digits or fewer.
-    (1..=25).contains(&fraction_bits)
-        && odd < MAX_TIE_DIGITS_VALUE / 5u64.pow(fraction_bits as u32)
+    (1..=25).contains(&fraction_bits) && odd < MAX_TIE_DIGITS_VALUE / 5u64.pow(fraction_bits as u32)
 }
 
 /// Writes CSV rows as they are produced, for a run that does not keep its samples: the
@@ -484,7 +483,13 @@ mod tests {
             x ^= x << 17;
             x
         };
-        let mut values = vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::MIN_POSITIVE];
+        let mut values = vec![
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+        ];
         for edge in [1e-4, 1e16, 1e-5, 1.0, 0.1, 1e15] {
             let b = f64::to_bits(edge);
             for v in [b - 2, b - 1, b, b + 1, b + 2] {
@@ -493,7 +498,11 @@ mod tests {
             }
         }
         // Exact ties and near-ties: short binary fractions and values above 1e14.
-        values.extend([1e15 + 0.25, 1.0 + 2f64.powi(-17), 524_288.0 + 2f64.powi(-11)]);
+        values.extend([
+            1e15 + 0.25,
+            1.0 + 2f64.powi(-17),
+            524_288.0 + 2f64.powi(-11),
+        ]);
         for _ in 0..100_000 {
             let fraction_bits = (next() % 40) as i32;
             let odd = (next() >> (11 + next() % 50)) | 1;
