@@ -446,10 +446,10 @@ pub struct Model {
     /// [`Model::step`]: a closed loop asks for the outputs at the state that the step then
     /// starts from, and when nothing that the equations read has changed in between (the
     /// same [`EvaluationInputs`], bit for bit: no new command, no sky update) the step's
-    /// first RK4 stage is that evaluation. Taken (cleared) by every step. The only state
-    /// in the model, and it cannot change a result: a hit is the same pure function of the
-    /// same inputs. (Changing the public `cfg` between `outputs` and `step` is not
-    /// detected: build a new model instead.)
+    /// first RK4 stage is that evaluation. Taken (cleared) by every step. It cannot change
+    /// a result: a hit is the same pure function of the same inputs. (Changing the public
+    /// `cfg` between `outputs` and `step` is not detected: build a new model instead. The
+    /// `Cell`s make a model `Send` but not `Sync`: each run, batch runs too, has its own.)
     last_outputs_evaluation: Cell<Option<(EvaluationInputs, StateVector)>>,
     /// The last [`AmbientAirProperties`] computed ([`Model::ambient_air_properties`]): a
     /// memo of a pure function of the ambient temperature, which changes no result.
