@@ -32,9 +32,16 @@ const LAYERS: [(f64, f64, f64); 7] = [
 /// Sea-level standard pressure, Pa.
 pub const P0_PA: f64 = 101_325.0;
 
-/// Base pressures of the layers, Pa, computed once from the hydrostatic equation so that
-/// the profile is continuous to machine precision.
+/// Base pressures of the layers, Pa, computed once per process from the hydrostatic
+/// equation so that the profile is continuous to machine precision. They depend on no
+/// parameter of the day, and [`Atmosphere::standard`] is built at every barometer sample
+/// (the estimator's), so the table is kept rather than recomputed (six `powf`/`exp`).
 fn layer_base_pressures() -> [f64; 7] {
+    static TABLE: std::sync::OnceLock<[f64; 7]> = std::sync::OnceLock::new();
+    *TABLE.get_or_init(compute_layer_base_pressures)
+}
+
+fn compute_layer_base_pressures() -> [f64; 7] {
     let mut p = [0.0; 7];
     p[0] = P0_PA;
     for i in 1..7 {
@@ -147,21 +154,57 @@ impl Atmosphere {
         -a.density_kgm3 * a.gravity_mps2
     }
 
-    /// Geometric altitude (m) at which the ambient pressure equals `pressure_pa`,
-    /// by bisection between -500 m and 80 km. Used by the autopilot's barometric altitude.
+    /// Geometric altitude (m) at which the ambient pressure equals `pressure_pa`, within
+    /// -500 m to 80 km (clamped there; NaN for NaN). Used by the autopilot's barometric
+    /// altitude. The closed-form inverse of the layer equations
+    /// ([`Self::closed_form_altitude_m`]); until issue 15 this was a 60-halving bisection
+    /// on [`Self::at`], which it matches to 6e-11 m (test `closed_form_agrees_with_bisection`;
+    /// docs/performance.md says what that changed: nothing in a flight with GNSS).
     pub fn altitude_for_pressure_m(&self, pressure_pa: f64) -> f64 {
-        let (mut lo, mut hi) = (-500.0, 80_000.0);
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if self.at(mid).pressure_pa > pressure_pa {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
+        let (lowest_m, highest_m) = BAROMETRIC_RANGE_M;
+        if pressure_pa.is_nan() {
+            return f64::NAN;
         }
-        0.5 * (lo + hi)
+        let z = self.closed_form_altitude_m(pressure_pa);
+        if z.is_nan() {
+            // An infinite pressure (below everything) or a negative one (above).
+            return if pressure_pa > 0.0 {
+                lowest_m
+            } else {
+                highest_m
+            };
+        }
+        z.clamp(lowest_m, highest_m)
+    }
+
+    /// Geometric altitude (m) of `pressure_pa` from the layer equations solved for the
+    /// altitude (`dh = -(R T0 / g0) ln(p / p_b)` in an isothermal layer,
+    /// `dh = (T0 / L) ((p / p_b)^(-L R / g0) - 1)` in the others), extended past the
+    /// first and last layers like [`Self::at`]. Agrees with the bisection to ~6e-11 m
+    /// (rounding only); NaN for NaN input, +-inf or NaN for non-positive pressures.
+    pub fn closed_form_altitude_m(&self, pressure_pa: f64) -> f64 {
+        let p_std = pressure_pa / self.pressure_scale;
+        let i = self
+            .base_pressures_pa
+            .iter()
+            .rposition(|&p_base| p_std <= p_base)
+            .unwrap_or(0);
+        let (h0, t0, lapse) = LAYERS[i];
+        let k = G0_MPS2 / R_AIR_JKGK;
+        let ratio = p_std / self.base_pressures_pa[i];
+        let dh = if lapse == 0.0 {
+            -(t0 / k) * ratio.ln()
+        } else {
+            (t0 / lapse) * (ratio.powf(-lapse / k) - 1.0)
+        };
+        let h = h0 + dh;
+        EARTH_RADIUS_M * h / (EARTH_RADIUS_M - h)
     }
 }
+
+/// The altitudes that [`Atmosphere::altitude_for_pressure_m`] answers in, m: from below
+/// any launch site to above any balloon (the bracket of the bisection it replaced).
+pub const BAROMETRIC_RANGE_M: (f64, f64) = (-500.0, 80_000.0);
 
 #[cfg(test)]
 mod tests {
@@ -231,6 +274,73 @@ mod tests {
         for h in [10.0, 9_000.0, 15_000.0, 20_000.0, 31_000.0] {
             let p = atm.at(h).pressure_pa;
             assert!((atm.altitude_for_pressure_m(p) - h).abs() < 1e-3);
+        }
+    }
+
+    /// The bisection that `altitude_for_pressure_m` was until issue 15 (60 halvings).
+    fn reference_bisection_m(atm: &Atmosphere, pressure_pa: f64) -> f64 {
+        let (mut lo, mut hi) = (-500.0, 80_000.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if atm.at(mid).pressure_pa > pressure_pa {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Pressures spread log-uniformly from 0.5 Pa (above 80 km) to 120 kPa (below
+    /// -500 m), from a fixed xorshift sequence.
+    fn sample_pressures_pa(n: usize) -> Vec<f64> {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                0.5 * (240_000.0f64).powf(u)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn altitude_for_pressure_is_clamped_to_its_range() {
+        let atm = Atmosphere::standard();
+        for (p, z) in [
+            (1e9, -500.0),
+            (f64::INFINITY, -500.0),
+            (0.0, 80_000.0),
+            (1e-3, 80_000.0),
+        ] {
+            assert_eq!(atm.altitude_for_pressure_m(p), z, "p = {p}");
+        }
+        assert!(atm.altitude_for_pressure_m(f64::NAN).is_nan());
+        // Negative pressures are not in the profile: the top of the range.
+        assert_eq!(atm.altitude_for_pressure_m(-1.0), 80_000.0);
+    }
+
+    #[test]
+    fn closed_form_agrees_with_bisection() {
+        let atm = Atmosphere::non_standard(3.0, 1.01);
+        let mut worst_m: f64 = 0.0;
+        for p in sample_pressures_pa(100_000) {
+            let z = reference_bisection_m(&atm, p);
+            if z > -499.0 && z < 79_999.0 {
+                worst_m = worst_m.max((atm.closed_form_altitude_m(p) - z).abs());
+            }
+        }
+        // Rounding only (~4 ulp at 80 km).
+        assert!(worst_m < 1e-10, "worst {worst_m:e} m");
+        for p in sample_pressures_pa(100_000) {
+            let fast = Atmosphere::standard().altitude_for_pressure_m(p);
+            let plain = reference_bisection_m(&Atmosphere::standard(), p);
+            assert!(
+                (fast - plain).abs() < 1e-10,
+                "p = {p:e} Pa: {fast} vs {plain}"
+            );
         }
     }
 
