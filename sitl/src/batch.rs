@@ -1,8 +1,20 @@
 //! Dispersed batches: many in-process flights of one mission, each on a seeded variation
 //! of the vehicle and its sky ([`vary`]), and what they leave on disk: one row per run in
-//! `batch.csv` ([`write_csv`]) and histograms of the maximum dp and of each target's
-//! arrival time ([`write_histograms`]). `balloon-sitl --in-process --batch N` is the
-//! command; the figures of `docs/control.md` come from it.
+//! `batch.csv` ([`write_csv`]) and `batch.parquet` ([`table`]), histograms of the maximum
+//! dp and of each target's arrival time ([`write_histograms`]) and the batch report
+//! ([`report`]). `balloon-sitl --in-process --batch N` is the command; the figures of
+//! `docs/control.md` come from it.
+//!
+//! # Layout
+//! - this file: the variation of a run, its row ([`BatchRow`], [`run_one`]), the CSV and
+//!   the histograms.
+//! - [`run`]: flying a batch on a thread pool (`--jobs`), writing a batch directory, and
+//!   merging shard directories (`balloon-sitl merge`).
+//! - [`shard`]: `--shard I/C` (0-based), the seed of run `k` ([`shard::seed_of`]), the
+//!   manifest `batch.json` and the merge's checks.
+//! - [`table`]: `batch.parquet`.
+//! - [`report`]: `batch_report.json` / `.md`: quantiles per metric, exceedances per limit
+//!   with their exact upper bounds ([`stats`]).
 //!
 //! Each row says, per target, whether it was reached and when, and for a target that was
 //! not: whether the autopilot reported it out of reach (with the altitude it held and
@@ -23,6 +35,12 @@ use rand::{Rng, SeedableRng};
 
 use crate::in_process::{Run, RunOptions, run_in_process_believing};
 use crate::report::ReportError;
+
+pub mod report;
+pub mod run;
+pub mod shard;
+pub mod stats;
+pub mod table;
 
 /// Targets per row in `batch.csv` (the event profile has three).
 pub const MAX_TARGETS: usize = 3;
@@ -111,6 +129,13 @@ impl Physics {
             Self::BeyondLimit => "beyond_limit",
         }
     }
+
+    /// The class of a [`Physics::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::UnderCeiling, Self::AboveCeiling, Self::BeyondLimit]
+            .into_iter()
+            .find(|p| p.name() == name)
+    }
 }
 
 /// What became of one target.
@@ -127,6 +152,9 @@ pub struct TargetOutcome {
     /// Neutral dp at the target with the final superheats, Pa.
     pub neutral_dp_pa: f64,
     pub physics: Physics,
+    /// RMS altitude error over the hold window, m (`TargetSummary::hold_error_m`); `None`
+    /// if the target was never reached.
+    pub hold_error_m: Option<f64>,
 }
 
 impl TargetOutcome {
@@ -154,6 +182,13 @@ pub struct BatchRow {
     pub max_overshoot_m: f64,
     pub dp_bias_pa: f64,
     pub helium_superheat_k: f64,
+    /// Smallest truth dp from 600 s after the first target was reached, Pa
+    /// (`summary.json` `min_dp_pa`); NaN when no target was reached.
+    pub min_dp_pa: f64,
+    /// Energy the blower took, kWh; NaN without a power model.
+    pub blower_energy_kwh: f64,
+    /// Lowest battery state of charge, [0, 1]; NaN without a battery.
+    pub min_battery_soc: f64,
     pub targets: Vec<TargetOutcome>,
 }
 
@@ -246,6 +281,7 @@ fn row_of(index: usize, seed: u64, d: &Dispersion, run: &Run) -> BatchRow {
                 closest_m,
                 neutral_dp_pa,
                 physics,
+                hold_error_m: t.hold_error_m,
             }
         })
         .collect();
@@ -261,6 +297,9 @@ fn row_of(index: usize, seed: u64, d: &Dispersion, run: &Run) -> BatchRow {
         max_overshoot_m: m.targets.iter().map(|t| t.overshoot_m).fold(0.0, f64::max),
         dp_bias_pa: d.truth.sensors.dp_bias_pa,
         helium_superheat_k: s_he,
+        min_dp_pa: m.min_dp_pa,
+        blower_energy_kwh: m.blower_energy_kwh,
+        min_battery_soc: m.min_battery_soc,
         targets,
     }
 }
@@ -276,6 +315,11 @@ max_vertical_speed_ms,max_overshoot_m,dp_bias_pa,final_helium_superheat_k",
             ",target{k}_m,target{k}_status,target{k}_reached_s,target{k}_closest_m,\
 target{k}_neutral_dp_pa,target{k}_physics,target{k}_why"
         ));
+    }
+    // Added after the target groups, so that the columns before keep their positions.
+    h.push_str(",min_dp_pa,blower_energy_kwh,min_battery_soc");
+    for k in 1..=MAX_TARGETS {
+        h.push_str(&format!(",target{k}_hold_rms_m"));
     }
     h
 }
@@ -310,6 +354,24 @@ pub fn csv_line(r: &BatchRow) -> String {
             )),
             None => l.push_str(",,not_commanded,,,,,\"\""),
         }
+    }
+    // NaN (no power model, no target reached) as an empty field, like the time series.
+    let num = |v: f64, digits: usize| {
+        if v.is_finite() {
+            format!("{v:.digits$}")
+        } else {
+            String::new()
+        }
+    };
+    l.push_str(&format!(
+        ",{},{},{}",
+        num(r.min_dp_pa, 2),
+        num(r.blower_energy_kwh, 4),
+        num(r.min_battery_soc, 4)
+    ));
+    for k in 0..MAX_TARGETS {
+        let hold = r.targets.get(k).and_then(|t| t.hold_error_m);
+        l.push_str(&format!(",{}", hold.map_or(String::new(), |h| num(h, 3))));
     }
     l
 }

@@ -12,10 +12,16 @@
 //! (`sim.csv`, `autopilot.csv`) and logs.
 //!
 //! `--batch N` runs N seeded variations (wind, thermal, sensors, atmosphere, blower,
-//! launch fill: `balloon_sitl::batch`) in parallel and writes one row per run to
-//! `DIR/batch.csv` (each target reached, or out of reach with the altitude held and why)
-//! and histograms of the maximum dp and the arrival times. `--vary SEED` flies one of those
-//! variations alone and writes its full outputs.
+//! launch fill: `balloon_sitl::batch`) on every core (`--jobs J` to limit the threads) and
+//! writes one row per run to `DIR/batch.csv` and `DIR/batch.parquet` (each target reached,
+//! or out of reach with the altitude held and why), `DIR/batch.json` (what batch this is),
+//! the report `DIR/batch_report.{json,md}` (quantiles, exceedances with their upper
+//! bounds; also printed) and histograms of the maximum dp and the arrival times.
+//! `--shard I/C` (0-based) flies only the I-th of C shares of the runs, with the seeds they
+//! have in the whole batch; `balloon-sitl merge DIR... --out DIR` joins the shards'
+//! directories into the whole batch's files (`docs/performance.md`, "Batches on a
+//! cluster"). `--vary SEED` flies one of those variations alone and writes its full
+//! outputs.
 //!
 //! Exit codes: 0 flown (completed or not, see summary.json), 2 bad input, 1 failure.
 
@@ -31,7 +37,6 @@ use balloon_sitl::in_process::{Run, RunOptions, run_in_process_fenced, write_out
 use balloon_sitl::orchestrate::{Speed, TwoProcessOptions, run_two_process};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 
 #[derive(Parser)]
 #[command(
@@ -85,9 +90,17 @@ struct Cli {
     /// (the vehicle's default), 4 flight termination.
     #[arg(long)]
     fence_action: Option<u8>,
-    /// Run this many seeded variations in parallel and write DIR/batch.csv.
+    /// Run this many seeded variations in parallel and write DIR/batch.csv, batch.parquet,
+    /// batch.json and batch_report.{json,md}.
     #[arg(long)]
     batch: Option<usize>,
+    /// With --batch: fly only shard I of C (0-based, I in [0, C)), the same seeds as in the
+    /// whole batch; join the shards with `balloon-sitl merge`.
+    #[arg(long, requires = "batch")]
+    shard: Option<String>,
+    /// With --batch: threads to fly the runs on, [1, 1024]. Default: every core.
+    #[arg(long, requires = "batch")]
+    jobs: Option<usize>,
     /// Seed of the batch variations.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -107,9 +120,36 @@ struct Cli {
     weather: Option<PathBuf>,
 }
 
+/// `balloon-sitl merge DIR... --out DIR`.
+#[derive(Parser)]
+#[command(
+    name = "balloon-sitl merge",
+    about = "Joins the directories of a batch's shards (--batch N --shard I/C) into the whole batch's batch.csv, batch.parquet, batch.json, report and histograms"
+)]
+struct MergeCli {
+    /// The shards' output directories (each with batch.json and batch.parquet).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Skip the PNG histograms.
+    #[arg(long)]
+    no_plots: bool,
+}
+
 fn main() {
-    let cli = Cli::parse();
-    if let Err(e) = run(&cli) {
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    // `merge` as the first argument is the subcommand (a mission file is a path with an
+    // extension, `merge.plan`, never the bare word).
+    let result = if args.get(1).is_some_and(|a| a == "merge") {
+        let mut merge_args = vec![std::ffi::OsString::from("balloon-sitl merge")];
+        merge_args.extend(args[2..].iter().cloned());
+        merge(&MergeCli::parse_from(merge_args))
+    } else {
+        run(&Cli::parse())
+    };
+    if let Err(e) = result {
         exit_with("balloon-sitl", &e);
     }
 }
@@ -172,7 +212,32 @@ fn run(cli: &Cli) -> Result<()> {
         ..RunOptions::default()
     };
     if let Some(n) = cli.batch {
-        return batch(&cfg, &items, &name, &opts, n, cli.seed, &cli.out);
+        if n == 0 || n > balloon_sitl::batch::run::MAX_RUNS {
+            return Err(usage(format!(
+                "--batch {n} is out of range: allowed [1, {}]",
+                balloon_sitl::batch::run::MAX_RUNS
+            )));
+        }
+        let shard = cli
+            .shard
+            .as_deref()
+            .map(|s| balloon_sitl::batch::shard::Shard::parse(s, n))
+            .transpose()
+            .map_err(|e| usage_of(&e))?;
+        let jobs = match cli.jobs {
+            Some(j) => balloon_sitl::batch::run::check_jobs(j).map_err(|e| usage_of(&e))?,
+            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        };
+        let spec = balloon_sitl::batch::run::BatchSpec {
+            base: &cfg,
+            items: &items,
+            name: &name,
+            opts: &opts,
+            runs: n,
+            seed: cli.seed,
+            shard,
+        };
+        return batch(&spec, jobs, &cli.out, !cli.no_plots);
     }
     if let Some(seed) = cli.vary {
         let d = balloon_sitl::batch::vary(&cfg, seed);
@@ -276,59 +341,76 @@ fn two_process(
     Ok(())
 }
 
-/// `--batch N`: N seeded variations ([`balloon_sitl::batch::vary`]) in parallel; writes
-/// `DIR/batch.csv` and the histograms, prints the tally.
+/// `--batch N [--shard I/C]`: the runs of the spec on `jobs` threads; writes the batch
+/// directory and prints the tally and the report.
 fn batch(
-    base: &Config,
-    items: &[balloon_flight::mission::MissionItem],
-    name: &str,
-    opts: &RunOptions,
-    n: usize,
-    seed: u64,
+    spec: &balloon_sitl::batch::run::BatchSpec<'_>,
+    jobs: usize,
     out: &Path,
+    plots: bool,
+) -> Result<()> {
+    use std::io::IsTerminal;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let runs = spec.run_range();
+    // A bar with an ETA on a terminal only: a log file (stderr not a tty) stays clean.
+    let bar = if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(runs.len() as u64);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} runs, {elapsed_precise} elapsed, eta {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let started = std::time::Instant::now();
+    let (manifest, rows, times) = balloon_sitl::batch::run::fly(spec, jobs, &|| bar.inc(1))
+        .map_err(|e| usage_of(&e))?;
+    let wall_s = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    for f in &manifest.failed {
+        eprintln!("balloon-sitl: run {}: {}", f.run, f.error);
+    }
+    let files = balloon_sitl::batch::run::write_batch(out, &manifest, &rows, plots)?;
+    let sim_s: f64 = rows.iter().map(|r| r.sim_time_s).sum();
+    println!(
+        "{} runs {}..{} of {} (shard {}) on {jobs} threads in {wall_s:.1} s wall ({:.0} s simulated, {:.0}x)",
+        runs.len(),
+        runs.start,
+        runs.end,
+        spec.runs,
+        manifest.shard_name(),
+        sim_s,
+        sim_s / wall_s.max(1e-9)
+    );
+    let cpu_s: f64 = times.run_cpu_s.iter().sum();
+    let per_thread: Vec<String> = times.thread_cpu_s.iter().map(|t| format!("{t:.1}")).collect();
+    println!(
+        "  CPU in runs {cpu_s:.1} s ({:.2} s a run; per thread {} s): balance {:.1} %, wall efficiency {:.1} % (CPU / (threads x wall); below the balance when the threads waited for a core)",
+        cpu_s / times.run_cpu_s.len().max(1) as f64,
+        per_thread.join(" / "),
+        100.0 * times.balance(),
+        100.0 * cpu_s / (jobs as f64 * wall_s.max(1e-9))
+    );
+    print_batch(&files, &rows, manifest.failed.len())
+}
+
+/// The tally, the report and the files of a written batch directory.
+fn print_batch(
+    files: &balloon_sitl::batch::run::BatchFiles,
+    rows: &[balloon_sitl::batch::BatchRow],
+    failures: usize,
 ) -> Result<()> {
     use balloon_sitl::batch;
-    if n == 0 || n > 10_000 {
-        return Err(usage(format!(
-            "--batch {n} is out of range: allowed [1, 10000]"
-        )));
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let bar = ProgressBar::new(n as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let results: Vec<Result<batch::BatchRow>> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let s = seed.wrapping_add(i as u64);
-            let row = batch::run_one(base, items, name, opts, i, s)
-                .map_err(|e| anyhow::anyhow!("run {i}: {e}"))?;
-            bar.inc(1);
-            Ok(row)
-        })
-        .collect();
-    bar.finish_and_clear();
-    let mut rows = Vec::with_capacity(n);
-    let mut failures = 0;
-    for r in results {
-        match r {
-            Ok(row) => rows.push(row),
-            Err(e) => {
-                failures += 1;
-                eprintln!("balloon-sitl: {e:#}");
-            }
-        }
-    }
-    let path = batch::write_csv(out, &rows)?;
-    let plots = batch::write_histograms(out, &rows)?;
-    let over = rows.iter().filter(|r| r.max_dp_pa > 500.0).count();
+    let over = rows.iter().filter(|r| r.max_dp_pa > files.report.dp_limit_pa).count();
     let max_dp = rows.iter().map(|r| r.max_dp_pa).fold(f64::MIN, f64::max);
     println!(
-        "wrote {} ({} runs, {failures} failed): max truth dp {max_dp:.1} Pa, {over} runs above 500 Pa, {} burst, {} completed",
-        path.display(),
-        n,
+        "wrote {} ({} runs, {failures} failed): max truth dp {max_dp:.1} Pa, {over} runs above {:.0} Pa, {} burst, {} completed",
+        files.csv.display(),
+        rows.len(),
+        files.report.dp_limit_pa,
         rows.iter().filter(|r| r.burst).count(),
         rows.iter().filter(|r| r.completed).count()
     );
@@ -347,8 +429,27 @@ fn batch(
             );
         }
     }
-    for p in plots {
+    println!("\n{}", files.report.markdown());
+    for p in [&files.parquet, &files.manifest, &files.report_json, &files.report_md]
+        .into_iter()
+        .chain(&files.histograms)
+    {
         println!("  wrote {}", p.display());
     }
     Ok(())
+}
+
+/// `balloon-sitl merge DIR... --out DIR`.
+fn merge(cli: &MergeCli) -> Result<()> {
+    let (manifest, rows) =
+        balloon_sitl::batch::run::merge(&cli.dirs).map_err(|e| usage_of(&e))?;
+    let files = balloon_sitl::batch::run::write_batch(&cli.out, &manifest, &rows, !cli.no_plots)?;
+    println!(
+        "merged {} shard directories: {} runs of {} from seed {}",
+        cli.dirs.len(),
+        rows.len(),
+        manifest.runs,
+        manifest.seed
+    );
+    print_batch(&files, &rows, manifest.failed.len())
 }
