@@ -12,7 +12,7 @@
 //!   merging shard directories (`balloon-sitl merge`).
 //! - [`shard`]: `--shard I/C` (0-based), the seed of run `k` ([`shard::seed_of`]), the
 //!   manifest `batch.json` and the merge's checks.
-//! - [`table`]: `batch.parquet`.
+//! - [`table`]: `batch.parquet`, the rows as an Apache Parquet table.
 //! - [`report`]: `batch_report.json` / `.md`: quantiles per metric, exceedances per limit
 //!   with their exact upper bounds ([`stats`]).
 //!

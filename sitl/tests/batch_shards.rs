@@ -62,7 +62,18 @@ fn four_shards_merged_equal_the_whole_batch_and_bad_merges_are_refused() {
     let shards: Vec<PathBuf> = (0..4).map(|i| d(&format!("shard{i}"))).collect();
     for (i, dir) in shards.iter().enumerate() {
         let spec = format!("{i}/4");
-        fly(&["--seed", "7001", "--jobs", "1", "--shard", &spec, "--no-plots"], dir);
+        fly(
+            &[
+                "--seed",
+                "7001",
+                "--jobs",
+                "1",
+                "--shard",
+                &spec,
+                "--no-plots",
+            ],
+            dir,
+        );
     }
 
     // Each shard holds its block of the runs, with the seeds of the whole batch.
@@ -107,7 +118,10 @@ fn four_shards_merged_equal_the_whole_batch_and_bad_merges_are_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("2 of 8 runs missing (runs 4..=5)"), "{err}");
     // A shard twice.
-    let o = merge(&[&shards[0], &shards[1], &shards[1], &shards[2], &shards[3]], &d("m2"));
+    let o = merge(
+        &[&shards[0], &shards[1], &shards[1], &shards[2], &shards[3]],
+        &d("m2"),
+    );
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("run 2 (seed 7003) is in both"), "{err}");
@@ -133,7 +147,10 @@ fn bad_shard_and_jobs_values_exit_2_naming_the_allowed_range() {
         (["--shard", "4/4"], "allowed [0, 3] (0-based)"),
         (["--shard", "0/9"], "allowed [1, 8]"),
         (["--shard", "x"], "expected I/C"),
-        (["--jobs", "0"], "--jobs 0 is out of range: allowed [1, 1024]"),
+        (
+            ["--jobs", "0"],
+            "--jobs 0 is out of range: allowed [1, 1024]",
+        ),
     ] {
         let o = sitl()
             .args(FLIGHT)
@@ -149,7 +166,13 @@ fn bad_shard_and_jobs_values_exit_2_naming_the_allowed_range() {
     }
     // --shard without --batch is refused by the parser.
     let o = sitl()
-        .args(["mission/profile_event.waypoints", "--in-process", "--shard", "0/2", "--out"])
+        .args([
+            "mission/profile_event.waypoints",
+            "--in-process",
+            "--shard",
+            "0/2",
+            "--out",
+        ])
         .arg(tmp.path())
         .output()
         .unwrap();

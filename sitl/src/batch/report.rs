@@ -96,10 +96,22 @@ fn limit(name: String, description: String, exceedances: usize, of: usize) -> Li
 pub fn batch_report(m: &Manifest, rows: &[BatchRow]) -> BatchReport {
     let mut metrics = Vec::new();
     let mut push = |x: Option<Metric>| metrics.extend(x);
-    push(metric("max_dp".into(), "Pa", rows.iter().map(|r| r.max_dp_pa)));
-    push(metric("min_dp_at_float".into(), "Pa", rows.iter().map(|r| r.min_dp_pa)));
+    push(metric(
+        "max_dp".into(),
+        "Pa",
+        rows.iter().map(|r| r.max_dp_pa),
+    ));
+    push(metric(
+        "min_dp_at_float".into(),
+        "Pa",
+        rows.iter().map(|r| r.min_dp_pa),
+    ));
     for k in 0..MAX_TARGETS {
-        let Some(alt) = rows.iter().find_map(|r| r.targets.get(k)).map(|t| t.altitude_m) else {
+        let Some(alt) = rows
+            .iter()
+            .find_map(|r| r.targets.get(k))
+            .map(|t| t.altitude_m)
+        else {
             continue;
         };
         let ts = || rows.iter().filter_map(move |r| r.targets.get(k));
@@ -114,21 +126,35 @@ pub fn batch_report(m: &Manifest, rows: &[BatchRow]) -> BatchReport {
             ts().filter_map(|t| t.hold_error_m),
         ));
     }
-    push(metric("blower_energy".into(), "kWh", rows.iter().map(|r| r.blower_energy_kwh)));
-    push(metric("min_battery_soc".into(), "1", rows.iter().map(|r| r.min_battery_soc)));
+    push(metric(
+        "blower_energy".into(),
+        "kWh",
+        rows.iter().map(|r| r.blower_energy_kwh),
+    ));
+    push(metric(
+        "min_battery_soc".into(),
+        "1",
+        rows.iter().map(|r| r.min_battery_soc),
+    ));
 
     let n = rows.len();
     let count = |f: &dyn Fn(&BatchRow) -> bool| rows.iter().filter(|r| f(r)).count();
     let mut limits = vec![
         limit(
             "max_dp_above_working_ceiling".into(),
-            format!("max truth dp above the working ceiling ({:.1} Pa)", m.working_ceiling_pa),
+            format!(
+                "max truth dp above the working ceiling ({:.1} Pa)",
+                m.working_ceiling_pa
+            ),
             count(&|r| r.max_dp_pa > m.working_ceiling_pa),
             n,
         ),
         limit(
             "max_dp_above_design_limit".into(),
-            format!("max truth dp above the design limit ({:.1} Pa)", m.dp_limit_pa),
+            format!(
+                "max truth dp above the design limit ({:.1} Pa)",
+                m.dp_limit_pa
+            ),
             count(&|r| r.max_dp_pa > m.dp_limit_pa),
             n,
         ),
@@ -154,13 +180,21 @@ pub fn batch_report(m: &Manifest, rows: &[BatchRow]) -> BatchReport {
         let is = |s: &str| ts.iter().filter(|t| t.status() == s).count();
         limits.push(limit(
             format!("target{}_out_of_reach", k + 1),
-            format!("target {} ({:.0} m) reported out of reach (of the runs commanding it)", k + 1, t0.altitude_m),
+            format!(
+                "target {} ({:.0} m) reported out of reach (of the runs commanding it)",
+                k + 1,
+                t0.altitude_m
+            ),
             is("out_of_reach"),
             of,
         ));
         limits.push(limit(
             format!("target{}_not_reached", k + 1),
-            format!("target {} ({:.0} m) not reached, reported or not", k + 1, t0.altitude_m),
+            format!(
+                "target {} ({:.0} m) not reached, reported or not",
+                k + 1,
+                t0.altitude_m
+            ),
             of - is("reached"),
             of,
         ));
@@ -286,7 +320,11 @@ mod tests {
             max_overshoot_m: 0.0,
             dp_bias_pa: 0.0,
             helium_superheat_k: 0.0,
-            min_dp_pa: if reached { 100.0 - run as f64 } else { f64::NAN },
+            min_dp_pa: if reached {
+                100.0 - run as f64
+            } else {
+                f64::NAN
+            },
             blower_energy_kwh: f64::NAN,
             min_battery_soc: f64::NAN,
             targets: vec![TargetOutcome {
@@ -306,25 +344,57 @@ mod tests {
         // 100 runs, max dp 401..500 Pa; runs 91..99 above the 490 Pa ceiling (491-500),
         // none above 500; the last 3 runs out of reach; min dp 100 - run, <= 0 from run 100
         // on: never.
-        let rows: Vec<BatchRow> = (0..100)
-            .map(|i| row(i, 401.0 + i as f64, i < 97))
-            .collect();
+        let rows: Vec<BatchRow> = (0..100).map(|i| row(i, 401.0 + i as f64, i < 97)).collect();
         let r = batch_report(&manifest(100), &rows);
         let max_dp = &r.metrics[0];
-        assert_eq!((max_dp.min, max_dp.median, max_dp.p95, max_dp.p99, max_dp.max), (401.0, 450.0, 495.0, 499.0, 500.0));
-        let arrival = r.metrics.iter().find(|m| m.name.contains("arrival")).unwrap();
-        assert_eq!((arrival.count, arrival.min, arrival.max), (97, 7_000.0, 7_096.0));
-        assert!(!r.metrics.iter().any(|m| m.name == "blower_energy"), "no finite value: no row");
+        assert_eq!(
+            (
+                max_dp.min,
+                max_dp.median,
+                max_dp.p95,
+                max_dp.p99,
+                max_dp.max
+            ),
+            (401.0, 450.0, 495.0, 499.0, 500.0)
+        );
+        let arrival = r
+            .metrics
+            .iter()
+            .find(|m| m.name.contains("arrival"))
+            .unwrap();
+        assert_eq!(
+            (arrival.count, arrival.min, arrival.max),
+            (97, 7_000.0, 7_096.0)
+        );
+        assert!(
+            !r.metrics.iter().any(|m| m.name == "blower_energy"),
+            "no finite value: no row"
+        );
         let by = |n: &str| r.limits.iter().find(|l| l.name == n).unwrap();
-        assert_eq!((by("max_dp_above_working_ceiling").exceedances, by("max_dp_above_working_ceiling").of), (10, 100));
+        assert_eq!(
+            (
+                by("max_dp_above_working_ceiling").exceedances,
+                by("max_dp_above_working_ceiling").of
+            ),
+            (10, 100)
+        );
         let design = by("max_dp_above_design_limit");
         assert_eq!(design.exceedances, 0);
         assert!((design.upper_bound_95.unwrap() - (1.0 - 0.05f64.powf(0.01))).abs() < 1e-12);
-        assert_eq!((by("dp_at_or_below_zero").exceedances, by("dp_at_or_below_zero").of), (0, 97));
+        assert_eq!(
+            (
+                by("dp_at_or_below_zero").exceedances,
+                by("dp_at_or_below_zero").of
+            ),
+            (0, 97)
+        );
         assert_eq!(by("target1_out_of_reach").exceedances, 3);
         assert_eq!(by("target1_not_reached").exceedances, 3);
         let md = r.markdown();
-        assert!(md.contains("| max_dp | Pa | 100 | 401.0 | 450.0 | 495.0 | 499.0 | 500.0 |"), "{md}");
+        assert!(
+            md.contains("| max_dp | Pa | 100 | 401.0 | 450.0 | 495.0 | 499.0 | 500.0 |"),
+            "{md}"
+        );
         assert!(md.contains("| 0 | 100 | 2.951 % |"), "{md}");
     }
 
@@ -332,7 +402,11 @@ mod tests {
     fn an_empty_batch_reports_no_metric_and_no_bound() {
         let r = batch_report(&manifest(3), &[]);
         assert!(r.metrics.is_empty());
-        assert!(r.limits.iter().all(|l| l.of == 0 && l.upper_bound_95.is_none()));
+        assert!(
+            r.limits
+                .iter()
+                .all(|l| l.of == 0 && l.upper_bound_95.is_none())
+        );
         let _ = r.markdown();
     }
 }

@@ -242,8 +242,12 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Manifest, Vec<BatchRow>), BatchError> 
                 path.display()
             ))
         })?;
-        let m: Manifest = serde_json::from_str(&text)
-            .map_err(|e| BatchError(format!("merge: {} is not a batch manifest: {e}", path.display())))?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+            BatchError(format!(
+                "merge: {} is not a batch manifest: {e}",
+                path.display()
+            ))
+        })?;
         let rows = table::read_parquet(dir).map_err(|e| BatchError(format!("merge: {e}")))?;
         let runs: Vec<usize> = rows.iter().map(|r| r.run).collect();
         for r in &rows {

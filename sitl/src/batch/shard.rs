@@ -175,9 +175,21 @@ pub fn check_merge(parts: &[(String, Manifest, Vec<usize>)]) -> Result<Manifest,
             )));
         }
         let differs = [
-            ("mission", m.mission != first.mission, format!("{} vs {}", first.mission, m.mission)),
-            ("runs (--batch)", m.runs != first.runs, format!("{} vs {}", first.runs, m.runs)),
-            ("first seed (--seed)", m.seed != first.seed, format!("{} vs {}", first.seed, m.seed)),
+            (
+                "mission",
+                m.mission != first.mission,
+                format!("{} vs {}", first.mission, m.mission),
+            ),
+            (
+                "runs (--batch)",
+                m.runs != first.runs,
+                format!("{} vs {}", first.runs, m.runs),
+            ),
+            (
+                "first seed (--seed)",
+                m.seed != first.seed,
+                format!("{} vs {}", first.seed, m.seed),
+            ),
             (
                 "controller",
                 m.controller != first.controller,
@@ -293,7 +305,11 @@ mod tests {
             .map(|index| {
                 let s = Shard { index, count };
                 let r = s.runs(8);
-                (format!("s{index}"), manifest(Some(s), r.clone()), r.collect())
+                (
+                    format!("s{index}"),
+                    manifest(Some(s), r.clone()),
+                    r.collect(),
+                )
             })
             .collect()
     }
@@ -390,7 +406,8 @@ mod tests {
 
     #[test]
     fn shards_of_different_batches_are_refused_naming_the_field() {
-        let cases: [(&str, fn(&mut Manifest)); 5] = [
+        type Change = fn(&mut Manifest);
+        let cases: [(&str, Change); 5] = [
             ("first seed (--seed) 7001 vs 7002", |m| m.seed = 7002),
             ("runs (--batch) 8 vs 9", |m| m.runs = 9),
             ("--max-time 40000 vs 30000", |m| m.max_time_s = 30_000.0),
@@ -405,7 +422,10 @@ mod tests {
             let mut p = parts(2);
             change(&mut p[1].1);
             let e = check_merge(&p).unwrap_err().0;
-            assert!(e.contains("s1 is a shard of a different batch than s0"), "{e}");
+            assert!(
+                e.contains("s1 is a shard of a different batch than s0"),
+                "{e}"
+            );
             assert!(e.contains(needle), "{needle}: {e}");
         }
         let mut p = parts(2);
@@ -431,6 +451,10 @@ mod tests {
         assert_ne!(a, identity(&cfg, &[], &opts));
         let mut c3 = cfg.clone();
         c3.weather.file = Some("/elsewhere/sounding.txt".into());
-        assert_eq!(a, identity(&c3, &items, &opts), "the path alone is not the data");
+        assert_eq!(
+            a,
+            identity(&c3, &items, &opts),
+            "the path alone is not the data"
+        );
     }
 }

@@ -154,11 +154,7 @@ pub fn cells_of(r: &BatchRow) -> Vec<Cell> {
 pub fn row_of_cells(c: &[Cell]) -> Result<BatchRow, String> {
     let names = columns();
     if c.len() != names.len() {
-        return Err(format!(
-            "{} columns, expected {}",
-            c.len(),
-            names.len()
-        ));
+        return Err(format!("{} columns, expected {}", c.len(), names.len()));
     }
     let wrong = |i: usize| format!("column {} has the wrong type", names[i].0);
     let u = |i: usize| match &c[i] {
@@ -252,7 +248,9 @@ fn schema() -> Result<Type, parquet::errors::ParquetError> {
             t.build().map(Arc::new)
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Type::group_type_builder("batch").with_fields(fields).build()
+    Type::group_type_builder("batch")
+        .with_fields(fields)
+        .build()
 }
 
 /// Writes `rows` to `dir/batch.parquet`.
@@ -265,8 +263,8 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
     let e = |err: parquet::errors::ParquetError| parquet_err(&path, err);
     let cells: Vec<Vec<Cell>> = rows.iter().map(cells_of).collect();
     let props = Arc::new(WriterProperties::builder().build());
-    let mut writer = SerializedFileWriter::new(file, Arc::new(schema().map_err(e)?), props)
-        .map_err(e)?;
+    let mut writer =
+        SerializedFileWriter::new(file, Arc::new(schema().map_err(e)?), props).map_err(e)?;
     if !rows.is_empty() {
         let mut group = writer.next_row_group().map_err(e)?;
         let mut i = 0;
@@ -278,7 +276,8 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
                     _ => 1,
                 })
                 .collect();
-            let defs = matches!(columns()[i].1, Kind::OptF64 | Kind::OptStr).then_some(&present[..]);
+            let defs =
+                matches!(columns()[i].1, Kind::OptF64 | Kind::OptStr).then_some(&present[..]);
             match columns()[i].1 {
                 Kind::U64 => {
                     let v: Vec<i64> = cells
@@ -289,7 +288,9 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
                             _ => None,
                         })
                         .collect();
-                    col.typed::<Int64Type>().write_batch(&v, None, None).map_err(e)?;
+                    col.typed::<Int64Type>()
+                        .write_batch(&v, None, None)
+                        .map_err(e)?;
                 }
                 Kind::Bool => {
                     let v: Vec<bool> = cells
@@ -299,7 +300,9 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
                             _ => None,
                         })
                         .collect();
-                    col.typed::<BoolType>().write_batch(&v, None, None).map_err(e)?;
+                    col.typed::<BoolType>()
+                        .write_batch(&v, None, None)
+                        .map_err(e)?;
                 }
                 Kind::F64 | Kind::OptF64 => {
                     let v: Vec<f64> = cells
@@ -309,7 +312,9 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
                             _ => None,
                         })
                         .collect();
-                    col.typed::<DoubleType>().write_batch(&v, defs, None).map_err(e)?;
+                    col.typed::<DoubleType>()
+                        .write_batch(&v, defs, None)
+                        .map_err(e)?;
                 }
                 Kind::Str | Kind::OptStr => {
                     let v: Vec<ByteArray> = cells
@@ -319,7 +324,9 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
                             _ => None,
                         })
                         .collect();
-                    col.typed::<ByteArrayType>().write_batch(&v, defs, None).map_err(e)?;
+                    col.typed::<ByteArrayType>()
+                        .write_batch(&v, defs, None)
+                        .map_err(e)?;
                 }
             }
             col.close().map_err(e)?;
@@ -381,7 +388,7 @@ mod tests {
         BatchRow {
             run,
             seed: u64::MAX - run as u64,
-            completed: run % 2 == 0,
+            completed: run.is_multiple_of(2),
             burst: false,
             sim_time_s: 18_365.1 + run as f64 / 3.0,
             max_dp_pa: 494.812_345_678_9,

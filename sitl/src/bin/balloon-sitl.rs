@@ -366,8 +366,8 @@ fn batch(
         ProgressBar::hidden()
     };
     let started = std::time::Instant::now();
-    let (manifest, rows, times) = balloon_sitl::batch::run::fly(spec, jobs, &|| bar.inc(1))
-        .map_err(|e| usage_of(&e))?;
+    let (manifest, rows, times) =
+        balloon_sitl::batch::run::fly(spec, jobs, &|| bar.inc(1)).map_err(|e| usage_of(&e))?;
     let wall_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
     for f in &manifest.failed {
@@ -386,7 +386,11 @@ fn batch(
         sim_s / wall_s.max(1e-9)
     );
     let cpu_s: f64 = times.run_cpu_s.iter().sum();
-    let per_thread: Vec<String> = times.thread_cpu_s.iter().map(|t| format!("{t:.1}")).collect();
+    let per_thread: Vec<String> = times
+        .thread_cpu_s
+        .iter()
+        .map(|t| format!("{t:.1}"))
+        .collect();
     println!(
         "  CPU in runs {cpu_s:.1} s ({:.2} s a run; per thread {} s): balance {:.1} %, wall efficiency {:.1} % (CPU / (threads x wall); below the balance when the threads waited for a core)",
         cpu_s / times.run_cpu_s.len().max(1) as f64,
@@ -404,7 +408,10 @@ fn print_batch(
     failures: usize,
 ) -> Result<()> {
     use balloon_sitl::batch;
-    let over = rows.iter().filter(|r| r.max_dp_pa > files.report.dp_limit_pa).count();
+    let over = rows
+        .iter()
+        .filter(|r| r.max_dp_pa > files.report.dp_limit_pa)
+        .count();
     let max_dp = rows.iter().map(|r| r.max_dp_pa).fold(f64::MIN, f64::max);
     println!(
         "wrote {} ({} runs, {failures} failed): max truth dp {max_dp:.1} Pa, {over} runs above {:.0} Pa, {} burst, {} completed",
@@ -430,9 +437,14 @@ fn print_batch(
         }
     }
     println!("\n{}", files.report.markdown());
-    for p in [&files.parquet, &files.manifest, &files.report_json, &files.report_md]
-        .into_iter()
-        .chain(&files.histograms)
+    for p in [
+        &files.parquet,
+        &files.manifest,
+        &files.report_json,
+        &files.report_md,
+    ]
+    .into_iter()
+    .chain(&files.histograms)
     {
         println!("  wrote {}", p.display());
     }
@@ -441,8 +453,7 @@ fn print_batch(
 
 /// `balloon-sitl merge DIR... --out DIR`.
 fn merge(cli: &MergeCli) -> Result<()> {
-    let (manifest, rows) =
-        balloon_sitl::batch::run::merge(&cli.dirs).map_err(|e| usage_of(&e))?;
+    let (manifest, rows) = balloon_sitl::batch::run::merge(&cli.dirs).map_err(|e| usage_of(&e))?;
     let files = balloon_sitl::batch::run::write_batch(&cli.out, &manifest, &rows, !cli.no_plots)?;
     println!(
         "merged {} shard directories: {} runs of {} from seed {}",
