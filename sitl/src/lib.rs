@@ -8,7 +8,8 @@
 //! - [`in_process`]: the in-process closed loop (model + sensors + flight core) behind
 //!   `balloon-sitl --in-process` and the batch mode.
 //! - [`batch`]: dispersed batches (`--batch N`): the variations, one row per run with
-//!   each target's outcome, `batch.csv` and the histograms.
+//!   each target's outcome, `batch.csv`, `batch.parquet`, the histograms and the batch
+//!   report; the thread pool (`--jobs`), the shards (`--shard I/C`) and their merge.
 //! - [`orchestrate`]: the two-process run (`balloon-autopilot` and `balloon-sim link` as
 //!   children, the ground-station control link, the join of their records).
 //! - [`report`]: what a closed-loop run writes: time-series CSV, `summary.json`, PNG plots.
