@@ -3,11 +3,13 @@
 //!
 //! Per metric the min / median / p95 / p99 / max over the runs that have it (quantiles
 //! are order statistics, [`stats::quantile_sorted`]): the maximum truth dp, the smallest
-//! dp at float, each target's arrival time and hold error, the blower energy and the
+//! dp from 600 s after the first arrival on (`summary.json` `min_dp_pa`: the climbs and
+//! descents between targets are in it, and a climb that lets air out may go slack, dp 0,
+//! by design), each target's arrival time and hold error, the blower energy and the
 //! lowest battery state of charge. Per limit the number of runs that crossed it and the
 //! exact upper 95 % bound on the per-run probability ([`stats::clopper_pearson_upper`]):
-//! max dp above the working ceiling, above the design limit, burst, dp at or below 0 at
-//! float, each target reported out of reach and not reached.
+//! max dp above the working ceiling, above the design limit, burst, dp at or below 0 (as
+//! the metric), each target reported out of reach and not reached.
 //!
 //! The bound assumes independent runs of the sampled dispersion; it says nothing about
 //! what the dispersion does not sample (`docs/control.md` section 5).
@@ -102,7 +104,7 @@ pub fn batch_report(m: &Manifest, rows: &[BatchRow]) -> BatchReport {
         rows.iter().map(|r| r.max_dp_pa),
     ));
     push(metric(
-        "min_dp_at_float".into(),
+        "min_dp_after_first_arrival".into(),
         "Pa",
         rows.iter().map(|r| r.min_dp_pa),
     ));
@@ -166,7 +168,7 @@ pub fn batch_report(m: &Manifest, rows: &[BatchRow]) -> BatchReport {
         ),
         limit(
             "dp_at_or_below_zero".into(),
-            "min truth dp at float <= 0 Pa (runs that reached a target)".into(),
+            "min truth dp <= 0 Pa (slack envelope) from 600 s after the first arrival on, transitions between targets included (runs that reached a target)".into(),
             count(&|r| r.min_dp_pa <= 0.0),
             count(&|r| r.min_dp_pa.is_finite()),
         ),
