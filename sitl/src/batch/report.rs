@@ -362,7 +362,7 @@ mod tests {
         let arrival = r
             .metrics
             .iter()
-            .find(|m| m.name.contains("arrival"))
+            .find(|m| m.name == "target1 (20000 m) arrival")
             .unwrap();
         assert_eq!(
             (arrival.count, arrival.min, arrival.max),

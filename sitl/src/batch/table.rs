@@ -216,6 +216,21 @@ pub fn row_of_cells(c: &[Cell]) -> Result<BatchRow, String> {
     })
 }
 
+/// `batch.parquet` could not be read back (missing, not Parquet, or not a batch table).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot read {}: {message}", path.display())]
+pub struct ReadError {
+    pub path: std::path::PathBuf,
+    pub message: String,
+}
+
+fn read_err(path: &Path, e: impl std::fmt::Display) -> ReadError {
+    ReadError {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
 fn parquet_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
     ReportError::Io {
         path: path.to_path_buf(),
@@ -339,13 +354,10 @@ pub fn write_parquet(dir: &Path, rows: &[BatchRow]) -> Result<std::path::PathBuf
 }
 
 /// Reads the rows of `dir/batch.parquet`, in the file's order.
-pub fn read_parquet(dir: &Path) -> Result<Vec<BatchRow>, ReportError> {
+pub fn read_parquet(dir: &Path) -> Result<Vec<BatchRow>, ReadError> {
     let path = dir.join(FILE_NAME);
-    let file = File::open(&path).map_err(|source| ReportError::Io {
-        path: path.clone(),
-        source,
-    })?;
-    let e = |err: parquet::errors::ParquetError| parquet_err(&path, err);
+    let file = File::open(&path).map_err(|err| read_err(&path, err))?;
+    let e = |err: parquet::errors::ParquetError| read_err(&path, err);
     let reader = SerializedFileReader::new(file).map_err(e)?;
     let names = columns();
     let mut rows = Vec::new();
@@ -358,7 +370,7 @@ pub fn read_parquet(dir: &Path) -> Result<Vec<BatchRow>, ReportError> {
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, f)| *f)
-                .ok_or_else(|| parquet_err(&path, format!("column {name} missing")))?;
+                .ok_or_else(|| read_err(&path, format!("column {name} missing")))?;
             let cell = match (kind, field) {
                 (Kind::U64, Field::ULong(v)) => Cell::U64(*v),
                 (Kind::Bool, Field::Bool(v)) => Cell::Bool(*v),
@@ -367,7 +379,7 @@ pub fn read_parquet(dir: &Path) -> Result<Vec<BatchRow>, ReportError> {
                 (Kind::Str | Kind::OptStr, Field::Str(v)) => Cell::Str(Some(v.clone())),
                 (Kind::OptStr, Field::Null) => Cell::Str(None),
                 _ => {
-                    return Err(parquet_err(
+                    return Err(read_err(
                         &path,
                         format!("column {name}: unexpected value {field:?}"),
                     ));
@@ -375,7 +387,7 @@ pub fn read_parquet(dir: &Path) -> Result<Vec<BatchRow>, ReportError> {
             };
             cells.push(cell);
         }
-        rows.push(row_of_cells(&cells).map_err(|m| parquet_err(&path, m))?);
+        rows.push(row_of_cells(&cells).map_err(|m| read_err(&path, m))?);
     }
     Ok(rows)
 }
@@ -458,6 +470,25 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         write_parquet(dir.path(), &[]).unwrap();
         assert!(read_parquet(dir.path()).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_batch_table_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = read_parquet(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.starts_with("cannot read ") && e.contains("batch.parquet"),
+            "{e}"
+        );
+        write_parquet(dir.path(), &[row(0, 1)]).unwrap();
+        let bytes = std::fs::read(dir.path().join(FILE_NAME)).unwrap();
+        for cut in [bytes.len() / 2, 3] {
+            std::fs::write(dir.path().join(FILE_NAME), &bytes[..cut]).unwrap();
+            let e = read_parquet(dir.path()).unwrap_err().to_string();
+            assert!(e.contains("batch.parquet: "), "{e}");
+        }
+        std::fs::write(dir.path().join(FILE_NAME), vec![7u8; 4096]).unwrap();
+        assert!(read_parquet(dir.path()).is_err());
     }
 
     #[test]
