@@ -506,6 +506,8 @@ pub fn run_in_process_believing(
         let readings = sensors.measure(&out);
         // The battery monitor, as the HIL link's BATTERY_STATUS carries it to the vehicle.
         ap.set_battery_soc(Some(out.battery_soc));
+        // The simulated UTC, as SYSTEM_TIME carries it (the sun feed-forward's clock).
+        ap.set_utc(Some(out.utc_unix_s));
         let cmd = ap.on_measurements(&crate::measurements(&readings));
         if cmd.release && sim.state.phase == Phase::Held {
             sim.release();

@@ -173,6 +173,11 @@ impl Hil {
         if let Some(b) = self.assembler.latest().battery {
             ap.set_battery_soc(Some(b.remaining));
         }
+        // The simulated UTC (SYSTEM_TIME's offset on the sensor clock) for the sun
+        // feed-forward; kept as it was when the simulator sends none.
+        if let Some(us) = set.utc_unix_us {
+            ap.set_utc(Some(us as f64 * 1e-6));
+        }
         let cmd = ap.on_measurements(&m);
         let reply = balloon_hil::actuator_message(
             &ActuatorCommand {

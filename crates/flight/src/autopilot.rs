@@ -246,6 +246,9 @@ pub struct Settings {
     /// Battery state of charge below which inflation is refused (`BAT_LOW_SOC`, protection
     /// rule 3); 0 turns the rule off.
     pub battery_low_soc: f64,
+    /// Sun feed-forward gain (`CTL_SUN_FF`, [`crate::control::sun`]): the gases' superheat
+    /// gained per degree of sun elevation through the horizon band, K/deg; 0 turns it off.
+    pub sun_ff_k_per_deg: f64,
 }
 
 impl Default for Settings {
@@ -258,6 +261,7 @@ impl Default for Settings {
             failsafe: FailsafeConfig::default(),
             fence_action: FenceAction::default(),
             battery_low_soc: 0.15,
+            sun_ff_k_per_deg: 0.0,
         }
     }
 }
@@ -306,6 +310,10 @@ pub struct Autopilot {
     last_protection_event_s: f64,
     /// The latest battery state of charge ([`Self::set_battery_soc`]).
     battery_soc: Option<f64>,
+    /// UTC of the latest sample, s since the Unix epoch ([`Self::set_utc`]).
+    utc_unix_s: Option<f64>,
+    /// The sun feed-forward's latest predicted heating rate, K/s.
+    sun_heating_rate_kps: f64,
     events: Vec<Event>,
     now_s: f64,
     link_lost: bool,
@@ -390,6 +398,8 @@ impl Autopilot {
             protection_action: ProtectionAction::None,
             last_protection_event_s: f64::NEG_INFINITY,
             battery_soc: None,
+            utc_unix_s: None,
+            sun_heating_rate_kps: 0.0,
             events: Vec::new(),
             now_s: 0.0,
             link_lost: false,
@@ -1325,6 +1335,9 @@ impl Autopilot {
             _ if !flying => (0.0, ControlOutput::default()),
             (FlightMode::Manual, _) => (self.manual_blower_kgs, ControlOutput::default()),
             (_, Some(target)) => {
+                self.sun_heating_rate_kps = self.predicted_sun_heating_kps(est);
+                self.controller
+                    .set_sun_heating_rate_kps(self.sun_heating_rate_kps);
                 let out = self.controller.step(est, target, dt);
                 (out.blower_cmd_kgs, out)
             }
@@ -1343,6 +1356,22 @@ impl Autopilot {
             {
                 self.event(Severity::Warning, msg);
             }
+        }
+    }
+
+    /// The sun feed-forward's rate for this period, K/s: needs the gain, UTC and a
+    /// horizontal fix.
+    fn predicted_sun_heating_kps(&self, est: &Estimate) -> f64 {
+        let gain = self.settings.sun_ff_k_per_deg;
+        match (self.utc_unix_s, est.horizontal) {
+            (Some(utc), Some(fix)) if gain > 0.0 => crate::control::sun::heating_rate_kps(
+                gain,
+                balloon_physics::utc::Utc::from_unix_s(utc),
+                fix.latitude_deg,
+                fix.longitude_deg,
+                est.altitude_m,
+            ),
+            _ => 0.0,
         }
     }
 
@@ -1375,6 +1404,19 @@ impl Autopilot {
                 );
             }
         }
+    }
+
+    /// UTC of the sample about to be given to [`Self::on_measurements`], s since the Unix
+    /// epoch (the simulator's `SYSTEM_TIME` on the HIL link, the GNSS receiver's time on
+    /// hardware; `None`: not known, and the sun feed-forward rests). Non-finite is `None`.
+    pub fn set_utc(&mut self, utc_unix_s: Option<f64>) {
+        self.utc_unix_s = utc_unix_s.filter(|t| t.is_finite());
+    }
+
+    /// The sun feed-forward's predicted heating rate of the gases at the last control
+    /// period, K/s (0: off, no UTC or position, or the sun outside the horizon band).
+    pub fn sun_heating_rate_kps(&self) -> f64 {
+        self.sun_heating_rate_kps
     }
 
     /// The latest battery state of charge given to [`Self::set_battery_soc`].

@@ -181,6 +181,14 @@ pub const PARAMS: &[ParamDef] = &[
         description: "battery state of charge below which inflation is refused (released 0.05 \
                       above it); 0 off",
     },
+    ParamDef {
+        name: "CTL_SUN_FF",
+        min: 0.0,
+        max: crate::control::sun::MAX_GAIN_K_PER_DEG,
+        unit: "K/deg",
+        description: "sun feed-forward: gas superheat gained per degree of sun elevation \
+                      through the horizon band (needs UTC and a GNSS fix); 0 off",
+    },
 ];
 
 /// Parameters whose values are codes (whole numbers): a PARAM_SET is rounded.
@@ -246,6 +254,7 @@ impl ParamStore {
                 "FS_BLOW_TIME" => s.failsafe.blower_time_s,
                 "GF_ACTION" => f64::from(s.fence_action.code()),
                 "BAT_LOW_SOC" => s.battery_low_soc,
+                "CTL_SUN_FF" => s.sun_ff_k_per_deg,
                 _ => f64::NAN,
             })
             .collect();
@@ -295,6 +304,7 @@ impl ParamStore {
                         FenceAction::from_code(x.round() as u8).unwrap_or(s.fence_action)
                 }
                 "BAT_LOW_SOC" => s.battery_low_soc = x,
+                "CTL_SUN_FF" => s.sun_ff_k_per_deg = x,
                 _ => {}
             }
         }

@@ -26,6 +26,15 @@
 //! - **Flow.** Air error over a time constant, plus the feed-forward that keeps the
 //!   pressure difference constant while the ambient pressure changes with altitude;
 //!   within the blower limit.
+//! - **Sun feed-forward** (`CTL_SUN_FF`, [`super::sun`]; off by default). While the
+//!   heaviness command is held at an envelope limit, the limit moves with the gases'
+//!   temperature: the pressure rate the sun is predicted to cause, `P_in / T_gas x dT/dt`,
+//!   is taken out of the flow (`k` kg per Pa), so the blower vents as a sunrise warms the
+//!   gases at the ceiling and fills as a sunset cools them at the taut floor, instead of
+//!   following the measured dp a loop time constant late. Away from the limits it does
+//!   nothing: a full envelope's buoyancy does not depend on the gases' temperature. The
+//!   working ceiling is not lowered for the sun (its tracking term keeps its
+//!   `sun_heating_rate_kps` at 0): with the lag fed forward there is no lag to leave room for.
 
 use balloon_physics::atmosphere::{Atmosphere, R_AIR_JKGK};
 use serde::{Deserialize, Serialize};
@@ -102,6 +111,9 @@ pub struct CascadeController {
     /// Target of the slack-climb refill decision, and whether the refill has started.
     refill_target_m: f64,
     refilling: bool,
+    /// The gases' heating rate the sun feed-forward predicts, K/s (0: off); set each
+    /// control period by the autopilot ([`super::sun`]).
+    pub sun_heating_rate_kps: f64,
 }
 
 impl CascadeController {
@@ -113,12 +125,26 @@ impl CascadeController {
             integral_kg: 0.0,
             refill_target_m: f64::NAN,
             refilling: false,
+            sun_heating_rate_kps: 0.0,
         }
     }
 
     /// Highest pressure difference the law commands in the state `est`, Pa.
     pub fn dp_max_pa(&self, est: &Estimate) -> f64 {
         self.cfg.working_ceiling_pa(&self.params, est)
+    }
+
+    /// Rate at which the sun is predicted to change a full envelope's pressure difference,
+    /// Pa/s (the feed-forward's `sun_heating_rate_kps` on the inner pressure; 0 when off).
+    pub fn sun_dp_rate_pa_s(&self, est: &Estimate) -> f64 {
+        let rate_kps = self.sun_heating_rate_kps;
+        if rate_kps == 0.0 {
+            return 0.0;
+        }
+        let p_in = est.ambient_pressure_pa + est.dp_pa.max(0.0);
+        let t_gas = 0.5 * (est.helium_temperature_k + est.air_temperature_k);
+        let r = p_in / t_gas.max(1.0) * rate_kps;
+        if r.is_finite() { r } else { 0.0 }
     }
 
     /// Ballonet air that makes the envelope full and neutral at `altitude_m` (displaced
@@ -167,8 +193,14 @@ impl CascadeController {
         let ff_kgs = -k_h * rho * g * est.vertical_speed_mps;
         let (flow, air_cmd, h_out, dp_cmd) = if est.full {
             let h = h_cmd.clamp(h_min.min(h_max), h_max);
+            let at_limit = h_cmd >= h_max || h_cmd <= h_min;
+            let sun_kgs = if at_limit {
+                -k_h * self.sun_dp_rate_pa_s(est)
+            } else {
+                0.0
+            };
             let air_cmd = (est.ballonet_air_kg + h - est.heaviness_kg).max(0.0);
-            let flow = (air_cmd - est.ballonet_air_kg) / c.air_time_constant_s + ff_kgs;
+            let flow = (air_cmd - est.ballonet_air_kg) / c.air_time_constant_s + ff_kgs + sun_kgs;
             let dp_cmd = est.dp_pa + (h - est.heaviness_kg) / k_h;
             (flow, air_cmd, h, dp_cmd)
         } else {
@@ -256,6 +288,45 @@ mod tests {
         // A new target above starts a new decision: vent again.
         let out = c.step(&slack(12_000.0, 2.5, 80.0), 16_000.0, 1.0);
         assert_eq!(out.blower_cmd_kgs, -p.blower_max_flow_kgs);
+    }
+
+    /// A full envelope at `altitude_m`, at rest, its dp `dp_pa`, neutral.
+    fn full(altitude_m: f64, dp_pa: f64) -> Estimate {
+        Estimate {
+            full: true,
+            dp_pa,
+            vertical_speed_mps: 0.0,
+            heaviness_kg: 0.0,
+            ballonet_air_kg: 200.0,
+            ..slack(altitude_m, 0.0, 200.0)
+        }
+    }
+
+    #[test]
+    fn the_sun_feed_forward_acts_only_at_an_envelope_limit() {
+        let p = VehicleParams::default();
+        let target = 10_000.0;
+        let flow = |rate_kps: f64, est: &Estimate, target_m: f64| {
+            let mut c = CascadeController::new(p, CascadeConfig::default());
+            c.sun_heating_rate_kps = rate_kps;
+            c.step(est, target_m, 1.0).blower_cmd_kgs
+        };
+        // At the target, dp mid-range: no limit binds, the sun changes nothing.
+        let mid = full(target, 250.0);
+        assert_eq!(flow(0.002, &mid, target), flow(0.0, &mid, target));
+        // Asked far down at the ceiling: a warming sun vents by k P_in / T x rate.
+        let c0 = CascadeController::new(p, CascadeConfig::default());
+        let ceiling = c0.dp_max_pa(&full(target, 480.0));
+        let top = full(target, ceiling);
+        let k = p.volume_m3 / (R_AIR_JKGK * top.air_temperature_k);
+        let expect = -k * (top.ambient_pressure_pa + ceiling) / top.helium_temperature_k * 0.002;
+        let got = flow(0.002, &top, 3_000.0) - flow(0.0, &top, 3_000.0);
+        assert!(expect < -0.004, "{expect}");
+        assert!((got - expect).abs() < 0.02 * expect.abs(), "{got} vs {expect}");
+        // Asked far up at the taut floor: a setting sun (cooling) fills.
+        let floor = full(target, 30.0);
+        let got = flow(-0.002, &floor, 20_000.0) - flow(0.0, &floor, 20_000.0);
+        assert!(got > 0.001, "{got}");
     }
 
     #[test]

@@ -29,8 +29,9 @@
 //! itself is fed forward by the law and is not a tracking error.)
 //!
 //! Known limitations: the noise and bias figures are the sensor's specification, not
-//! estimated in flight; the sun-heating rate is an input (0 while the simulator's sun does
-//! not rise or set); the compression heating of a descent shows as a near-constant extra
+//! estimated in flight; the sun-heating rate is a fixed input (0: the sun feed-forward,
+//! `super::sun`, removes the air loop's lag behind the sun by a flow term in the law
+//! instead of a lower ceiling); the compression heating of a descent shows as a near-constant extra
 //! superheat once the speed is steady, which the measured dp already contains.
 
 use balloon_physics::atmosphere::Atmosphere;

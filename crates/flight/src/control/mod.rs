@@ -8,6 +8,7 @@
 //! - [`ceiling`]: the working ceiling and protection's margins, from the uncertainty.
 //! - [`bound`]: the minimum-time bound for an altitude change under the pressure limit.
 //! - [`reach`]: says when the vehicle has stalled short of a target it cannot reach now.
+//! - [`sun`]: the gases' warming or cooling rate expected from the sun's elevation.
 //!
 //! Controllers are plain structs: `step(&mut self, estimate, target, dt) -> command`.
 //! No clocks, no I/O.
@@ -18,6 +19,7 @@ pub mod ceiling;
 pub mod paper;
 pub mod protection;
 pub mod reach;
+pub mod sun;
 
 use serde::{Deserialize, Serialize};
 
@@ -118,6 +120,14 @@ impl Controller {
         match self {
             Self::Paper(c) => c.step(est, target_altitude_m, dt_s),
             Self::Cascade(c) => c.step(est, target_altitude_m, dt_s),
+        }
+    }
+
+    /// The gases' heating rate the sun feed-forward predicts for this period, K/s
+    /// ([`sun`]); the paper's law does not use it.
+    pub fn set_sun_heating_rate_kps(&mut self, rate_kps: f64) {
+        if let Self::Cascade(c) = self {
+            c.sun_heating_rate_kps = if rate_kps.is_finite() { rate_kps } else { 0.0 };
         }
     }
 
