@@ -53,6 +53,8 @@ pub struct RunOptions {
     pub sample_period_s: f64,
     /// What a geofence breach does (`GF_ACTION`).
     pub fence_action: FenceAction,
+    /// The sun feed-forward's gain (`CTL_SUN_FF`), K/deg; 0 (the vehicle's default) is off.
+    pub sun_ff_k_per_deg: f64,
 }
 
 impl Default for RunOptions {
@@ -63,6 +65,7 @@ impl Default for RunOptions {
             tail_s: 0.0,
             sample_period_s: 1.0,
             fence_action: FenceAction::default(),
+            sun_ff_k_per_deg: 0.0,
         }
     }
 }
@@ -482,6 +485,7 @@ pub fn run_in_process_believing(
     let settings = Settings {
         controller: opts.controller,
         fence_action: opts.fence_action,
+        sun_ff_k_per_deg: opts.sun_ff_k_per_deg,
         ..Settings::default()
     };
     let mut ap = Autopilot::new(params, settings);

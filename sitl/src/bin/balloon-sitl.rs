@@ -85,6 +85,10 @@ struct Cli {
     /// (the vehicle's default), 4 flight termination.
     #[arg(long)]
     fence_action: Option<u8>,
+    /// In-process: the sun feed-forward's gain `CTL_SUN_FF`, K/deg (0 off, the vehicle's
+    /// default; docs/control.md section 7). Two-process: set the parameter instead.
+    #[arg(long)]
+    sun_ff: Option<f64>,
     /// Run this many seeded variations in parallel and write DIR/batch.csv.
     #[arg(long)]
     batch: Option<usize>,
@@ -151,11 +155,24 @@ fn run(cli: &Cli) -> Result<()> {
             })
         })
         .transpose()?;
+    let max_ff = balloon_flight::control::sun::MAX_GAIN_K_PER_DEG;
+    if let Some(g) = cli.sun_ff
+        && !(g.is_finite() && (0.0..=max_ff).contains(&g))
+    {
+        return Err(usage(format!(
+            "--sun-ff {g} is out of range: allowed [0, {max_ff}] K/deg"
+        )));
+    }
     let file = read_file(&cli.mission).map_err(|e| usage_of(&e))?;
     let (items, fence) = (file.items, file.fence);
     if !cli.in_process {
         if cli.batch.is_some() || cli.vary.is_some() {
             return Err(usage("--batch and --vary run in-process: add --in-process"));
+        }
+        if cli.sun_ff.is_some() {
+            return Err(usage(
+                "--sun-ff runs in-process: two-process, set the vehicle's CTL_SUN_FF parameter",
+            ));
         }
         return two_process(cli, controller, fence_action);
     }
@@ -169,6 +186,7 @@ fn run(cli: &Cli) -> Result<()> {
         max_time_s: cli.max_time,
         tail_s: cli.tail.max(0.0),
         fence_action: fence_action.unwrap_or_default(),
+        sun_ff_k_per_deg: cli.sun_ff.unwrap_or(0.0),
         ..RunOptions::default()
     };
     if let Some(n) = cli.batch {
