@@ -32,6 +32,8 @@ struct Figures {
     band_mean_dp_pa: f64,
     band_mean_over_floor_pa: f64,
     band_hold_rms_m: f64,
+    /// Mean altitude error in the band, m (negative: below the target).
+    band_mean_err_m: f64,
     band_superheat_rate_kps: f64,
     band_predicted_per_gain_kps: f64,
     burst: bool,
@@ -86,6 +88,7 @@ fn fly(
         band_mean_dp_pa: 0.0,
         band_mean_over_floor_pa: 0.0,
         band_hold_rms_m: 0.0,
+        band_mean_err_m: 0.0,
         band_superheat_rate_kps: 0.0,
         band_predicted_per_gain_kps: 0.0,
         burst: false,
@@ -135,6 +138,7 @@ fn fly(
                 f.band_mean_dp_pa += out.dp_pa * dt;
                 f.band_mean_over_floor_pa += (out.dp_pa - c.dp_min_pa) * dt;
                 band_sq += e * e * dt;
+                f.band_mean_err_m += e * dt;
                 f.band_predicted_per_gain_kps += per_gain * dt;
             }
         }
@@ -148,6 +152,7 @@ fn fly(
         f.band_mean_dp_pa /= f.band_s;
         f.band_mean_over_floor_pa /= f.band_s;
         f.band_hold_rms_m = (band_sq / f.band_s).sqrt();
+        f.band_mean_err_m /= f.band_s;
         f.band_predicted_per_gain_kps /= f.band_s;
     }
     if let (Some((t0, s0)), Some((t1, s1))) = (band_first, band_last)
@@ -168,12 +173,31 @@ fn fly(
 fn away_from_the_limits_the_sun_feed_forward_changes_nothing() {
     // The sun's centre sets below the horizon seen from 20 km (dip 4.5 deg) at ~11:57 UTC.
     for (alt, slope_lo, slope_hi) in [(20_000.0, 0.2, 0.35), (12_000.0, 0.08, 0.2)] {
-        let off = fly("2026-06-21T10:45:00Z", alt, alt, 2.5 * 3600.0, 1800.0, 0.0, false);
-        let on = fly("2026-06-21T10:45:00Z", alt, alt, 2.5 * 3600.0, 1800.0, 0.3, false);
+        let off = fly(
+            "2026-06-21T10:45:00Z",
+            alt,
+            alt,
+            2.5 * 3600.0,
+            1800.0,
+            0.0,
+            false,
+        );
+        let on = fly(
+            "2026-06-21T10:45:00Z",
+            alt,
+            alt,
+            2.5 * 3600.0,
+            1800.0,
+            0.3,
+            false,
+        );
         println!("sunset {alt} m\n  off {off:?}\n  on  {on:?}");
         assert!(on.ff_active_s > 2400.0, "{}", on.ff_active_s);
         assert!(off.band_s > 2400.0, "{}", off.band_s);
-        assert!(off.min_dp_pa > 100.0 && off.max_over_ceiling_pa < -5.0, "{off:?}");
+        assert!(
+            off.min_dp_pa > 100.0 && off.max_over_ceiling_pa < -5.0,
+            "{off:?}"
+        );
         assert_eq!(off.max_dp_pa, on.max_dp_pa);
         assert_eq!(off.min_dp_pa, on.min_dp_pa);
         assert_eq!(off.hold_rms_m, on.hold_rms_m);
@@ -198,12 +222,24 @@ fn away_from_the_limits_the_sun_feed_forward_changes_nothing() {
 fn at_the_taut_floor_through_sunrise_the_feed_forward_vents_ahead() {
     // The sun's centre rises over the horizon seen from 10 km (dip 3.2 deg) at ~20:05 UTC.
     for noise in [false, true] {
-        let run = |g| fly("2026-06-20T19:00:00Z", 10_000.0, 10_000.0, 3.0 * 3600.0, 1800.0, g, noise);
+        let run = |g| {
+            fly(
+                "2026-06-20T19:00:00Z",
+                10_000.0,
+                10_000.0,
+                3.0 * 3600.0,
+                1800.0,
+                g,
+                noise,
+            )
+        };
         let (off, on) = (run(0.0), run(0.3));
         println!("sunrise 10 km, sensor noise {noise}\n  off {off:?}\n  on  {on:?}");
         assert!(!off.burst && !on.burst);
         assert_eq!(off.ff_active_s, 0.0);
         assert!(on.ff_active_s > 2400.0, "{}", on.ff_active_s);
+        // Below the target (heavy: the taut floor needs more air than the neutral mass).
+        assert!(off.band_mean_err_m < -1000.0, "{}", off.band_mean_err_m);
         // On the floor through the whole band, both.
         assert!(off.band_mean_over_floor_pa < 5.0 && on.band_mean_over_floor_pa < 5.0);
         // The lag taken out: k P_in / T x rate x 4 s ~ 0.5 Pa at 0.3 K/deg x 0.0028 deg/s.

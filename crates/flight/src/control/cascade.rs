@@ -322,7 +322,10 @@ mod tests {
         let expect = -k * (top.ambient_pressure_pa + ceiling) / top.helium_temperature_k * 0.002;
         let got = flow(0.002, &top, 3_000.0) - flow(0.0, &top, 3_000.0);
         assert!(expect < -0.004, "{expect}");
-        assert!((got - expect).abs() < 0.02 * expect.abs(), "{got} vs {expect}");
+        assert!(
+            (got - expect).abs() < 0.02 * expect.abs(),
+            "{got} vs {expect}"
+        );
         // Asked far up at the taut floor: a setting sun (cooling) fills.
         let floor = full(target, 30.0);
         let got = flow(-0.002, &floor, 20_000.0) - flow(0.0, &floor, 20_000.0);
