@@ -111,6 +111,27 @@ fn bad_inputs_exit_2_with_a_message() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--controller pid"));
+
+    // The sun feed-forward's gain: range named; two-process, the parameter instead.
+    for (args, needle) in [
+        (
+            vec!["--in-process", "--sun-ff", "5"],
+            "allowed [0, 3] K/deg",
+        ),
+        (vec!["--in-process", "--sun-ff=-0.1"], "--sun-ff -0.1"),
+        (vec!["--sun-ff", "0.3"], "CTL_SUN_FF"),
+    ] {
+        let out = sitl()
+            .arg("mission/profile_event.plan")
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
 }
 
 #[test]
