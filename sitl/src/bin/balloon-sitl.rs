@@ -143,6 +143,14 @@ struct MergeCli {
 }
 
 fn main() {
+    // A command-line tool: when the reader of stdout goes away (`balloon-sitl ... | head`),
+    // end quietly as other Unix tools do instead of panicking in `println!`. The files are
+    // written before the summary is printed. (Rust ignores SIGPIPE by default; the
+    // children of a two-process run get the default back from `Command` and set their own.)
+    // SAFETY: called first in main, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     // `merge` as the first argument is the subcommand (a mission file is a path with an
     // extension, `merge.plan`, never the bare word).
