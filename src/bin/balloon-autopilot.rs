@@ -305,7 +305,13 @@ async fn run(cli: Cli) -> Result<()> {
         v.notice(StatusSeverity::Warning, w);
     }
     eprintln!("balloon-autopilot: system {system_id}, GCS {gcs_text}, simulator {sim_url}");
-    v.run(shutdown_signal()).await
+    // On a worker thread, not in `block_on` on the main thread: the worker that sees the
+    // simulator's datagram in epoll then runs the loop itself, instead of waking the main
+    // thread for every lockstep exchange (a thread hand-off each way; docs/performance.md
+    // "Lockstep").
+    tokio::spawn(v.run(shutdown_signal()))
+        .await
+        .context("the vehicle's event loop panicked")?
 }
 
 /// The vehicle description, the parameters and the autopilot they make.

@@ -451,7 +451,9 @@ impl MavLink {
     /// Receives the next message. Cancel-safe. Returns an error only when the socket fails in a
     /// way classified [`Severity::Fatal`] or the tlog cannot be written.
     pub async fn recv(&self) -> Result<Received, LinkError> {
-        // Allocated only when the queue is empty and the socket must be read.
+        // Allocated only when the queue is empty and the socket must be read; never zeroed:
+        // `recv_buf_from` writes into its spare capacity (a 64 KiB memset per datagram was
+        // 4 % of the autopilot's time in lockstep, docs/performance.md "Lockstep").
         let mut buf: Vec<u8> = Vec::new();
         loop {
             {
@@ -477,10 +479,11 @@ impl MavLink {
                     continue;
                 }
             };
-            if buf.is_empty() {
-                buf = vec![0u8; RECV_BUFFER_LEN];
+            if buf.capacity() < RECV_BUFFER_LEN {
+                buf = Vec::with_capacity(RECV_BUFFER_LEN);
             }
-            match socket.recv_from(&mut buf).await {
+            buf.clear();
+            match socket.recv_buf_from(&mut buf).await {
                 Ok((n, peer)) => self.ingest(&buf[..n], peer),
                 Err(source) => {
                     let err = LinkError::Recv {
