@@ -500,6 +500,13 @@ impl MavLink {
         }
     }
 
+    /// The next message already received and queued, without touching the socket: the rest
+    /// of a datagram that [`Self::recv`] returned the first message of (a simulator set is
+    /// one datagram of several frames, handled in one pass of the event loop).
+    pub fn try_pending(&self) -> Option<Received> {
+        self.lock().pending.pop_front()
+    }
+
     /// One event of a stream link: bytes through the connection's decoder into the pending
     /// queue, a connection's coming or going into the notices. Synchronous, as `ingest`.
     fn on_stream_event(&self, event: StreamEvent) {

@@ -367,7 +367,16 @@ impl Vehicle {
                         None => std::future::pending().await,
                     }
                 } => match r {
-                    (link, Ok(received)) => self.handle(Incoming { link, received }).await,
+                    (link, Ok(received)) => {
+                        self.handle(Incoming { link, received }).await;
+                        // The rest of the set's datagram in the same pass (one select per
+                        // set, not per frame: the lockstep hot path).
+                        if let Some((_, l)) = &sim {
+                            while let Some(received) = l.try_pending() {
+                                self.handle(Incoming { link, received }).await;
+                            }
+                        }
+                    }
                     (link, Err(e)) => {
                         tracing::error!("link {link}: {e}");
                         tokio::time::sleep(RECV_ERROR_PAUSE).await;
