@@ -29,7 +29,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Bytes of a sensor set (9 MAVLink 2 frames, the size `balloon-sim link` sends; strace).
+/// Bytes of a sensor set (11 MAVLink 2 frames, the size `balloon-sim link` sends; strace).
 const SET_BYTES: usize = 429;
 /// Bytes of the answer (one `HIL_ACTUATOR_CONTROLS` frame).
 const ANSWER_BYTES: usize = 93;

@@ -27,7 +27,7 @@
 //!
 //! One task owns the core; every ground link has a receive task that forwards messages into
 //! one channel, so the core is never shared. The simulator link is read in the loop itself
-//! (the lockstep hot path). Heartbeat and telemetry run on the wall clock (tokio timers)
+//! (the lockstep hot path), a set's frames (one datagram) in one pass of the loop. Heartbeat and telemetry run on the wall clock (tokio timers)
 //! whatever the simulation speed; the core's clock is the simulator's (`HIL_SENSOR.time_usec`),
 //! so a lockstep run is deterministic.
 //!
