@@ -547,3 +547,39 @@ async fn bind_error_names_the_endpoint() {
         .unwrap_err();
     assert!(err.to_string().contains("udpin:127.0.0.1:"), "{err}");
 }
+
+/// A datagram of several frames (a simulator set) is read once: `recv` returns the first
+/// frame, `try_pending` the others in order without touching the socket, then `None`; the
+/// next datagram is read whole again by `recv` (the buffer is not zeroed between reads, so
+/// a shorter datagram after a long one must not show the long one's tail).
+#[tokio::test]
+async fn the_frames_of_one_datagram_are_pending_after_the_first() {
+    let vehicle = udpin_vehicle(LinkConfig::default()).await;
+    let gcs = client().await;
+    let to = vehicle.local_addr();
+    let mut set = Vec::new();
+    for (seq, tag) in (0u8..).zip(1..=5) {
+        set.extend(codec::encode(gcs_a(), seq, &ping(tag)));
+    }
+    gcs.send_to(&set, to).await.expect("send the set");
+    let tag = |r: &Received| match &r.message {
+        Inbound::Message(MavMessage::TIMESYNC(t)) => t.ts1,
+        other => panic!("not a TIMESYNC: {other:?}"),
+    };
+    assert_eq!(tag(&recv(&vehicle).await), 1);
+    let rest: Vec<i64> = std::iter::from_fn(|| vehicle.try_pending())
+        .map(|r| tag(&r))
+        .collect();
+    assert_eq!(rest, [2, 3, 4, 5]);
+    assert!(vehicle.try_pending().is_none());
+
+    gcs.send_to(&codec::encode(gcs_a(), 5, &ping(6)), to)
+        .await
+        .expect("send one frame");
+    assert_eq!(tag(&recv(&vehicle).await), 6);
+    assert!(
+        vehicle.try_pending().is_none(),
+        "only the short datagram's frame"
+    );
+    assert_eq!(vehicle.stats().bytes_skipped, 0);
+}
