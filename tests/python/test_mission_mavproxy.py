@@ -51,7 +51,10 @@ def heartbeat_where(m, predicate, timeout_s=10.0):
 def test_mavproxy_params_arm_modes_and_the_profile_flown_to_the_first_target(balloon_bin, spawn, free_udp_port, tmp_path, repo_root):
     gcs, sim = free_udp_port(), free_udp_port()
     ap = start_autopilot(spawn, balloon_bin, gcs, sim, tmp_path, "--mission-store", tmp_path / "mission.store")
-    sm = start_sim(spawn, balloon_bin, sim, tmp_path)
+    # At a bounded speed: the altitude check after MISSION_ITEM_REACHED needs the 600 s loiter
+    # at 20 km to outlast a few telemetry periods (wall clock, through MAVProxy); at "max"
+    # (~2 700x since issue 15's lockstep work) it is over in 0.2 s of wall time.
+    sm = start_sim(spawn, balloon_bin, sim, tmp_path, speed=500)
     # No ftp module: parameters are fetched at once instead of after FTP attempts.
     mp = MavProxy(spawn, gcs, tmp_path, "log,wp,param,arm,mode,cmdlong,misc,fence", load=("balloon_modes",))
     observer = connect(gcs, source_system=254)
