@@ -27,7 +27,7 @@
 //!
 //! One task owns the core; every ground link has a receive task that forwards messages into
 //! one channel, so the core is never shared. The simulator link is read in the loop itself
-//! (the lockstep hot path). Heartbeat and telemetry run on the wall clock (tokio timers)
+//! (the lockstep hot path), a set's frames (one datagram) in one pass of the loop. Heartbeat and telemetry run on the wall clock (tokio timers)
 //! whatever the simulation speed; the core's clock is the simulator's (`HIL_SENSOR.time_usec`),
 //! so a lockstep run is deterministic.
 //!
@@ -367,7 +367,16 @@ impl Vehicle {
                         None => std::future::pending().await,
                     }
                 } => match r {
-                    (link, Ok(received)) => self.handle(Incoming { link, received }).await,
+                    (link, Ok(received)) => {
+                        self.handle(Incoming { link, received }).await;
+                        // The rest of the set's datagram in the same pass (one select per
+                        // set, not per frame: the lockstep hot path).
+                        if let Some((_, l)) = &sim {
+                            while let Some(received) = l.try_pending() {
+                                self.handle(Incoming { link, received }).await;
+                            }
+                        }
+                    }
                     (link, Err(e)) => {
                         tracing::error!("link {link}: {e}");
                         tokio::time::sleep(RECV_ERROR_PAUSE).await;
