@@ -8,13 +8,11 @@
 //! at 8000 s) so that the 8 + 8 + 2 runs stay cheap.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn sitl() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"));
-    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    c
-}
+mod common;
+
+use common::{run_ok, sitl};
 
 const FLIGHT: [&str; 7] = [
     "mission/profile_event.waypoints",
@@ -27,16 +25,7 @@ const FLIGHT: [&str; 7] = [
 ];
 
 fn fly(extra: &[&str], out: &Path) -> Output {
-    let o = sitl()
-        .args(FLIGHT)
-        .arg("8")
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o
+    run_ok(&[&FLIGHT[..], &["8"], extra].concat(), out)
 }
 
 fn merge(dirs: &[&PathBuf], out: &Path) -> Output {

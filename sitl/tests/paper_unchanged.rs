@@ -6,7 +6,9 @@
 //! the merged build's, checked when the sky branch was merged); the first reference, 41dc254,
 //! predates that controller, which changed the series.
 
-use std::process::Command;
+mod common;
+
+use common::run_ok;
 
 const COLUMNS: [&str; 9] = [
     "altitude_m",
@@ -97,9 +99,8 @@ const BEFORE: [(usize, [&str; 9]); 5] = [
 #[test]
 fn paper_config_time_series_is_unchanged_by_the_sky() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"))
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .args([
+    run_ok(
+        &[
             "mission/profile_event.plan",
             "--in-process",
             "--config",
@@ -108,15 +109,8 @@ fn paper_config_time_series_is_unchanged_by_the_sky() {
             "--max-time",
             "40000",
             "--no-plots",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        dir.path(),
     );
     let text = std::fs::read_to_string(dir.path().join("timeseries.csv")).unwrap();
     let mut lines = text.lines();

@@ -1,38 +1,24 @@
 //! `balloon-sitl --in-process` as a user runs it: real files in, real files out.
 
-use std::process::Command;
+mod common;
 
-/// `balloon-sitl` started in the repository root, where a user runs it (the mission paths
-/// below are relative to it).
-fn sitl() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"));
-    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    c
-}
+use common::{run_ok, sitl, summary};
 
 #[test]
 fn event_profile_flies_to_completion_and_writes_reports() {
     let dir = tempfile::tempdir().unwrap();
-    let out = sitl()
-        // The paper's constant sun: the profile's figures below (the default sky's
-        // descent from 20 to 10 km waits for the night: docs/performance.md).
-        .args([
+    // The paper's constant sun: the profile's figures below (the default sky's
+    // descent from 20 to 10 km waits for the night: docs/performance.md).
+    run_ok(
+        &[
             "mission/profile_event.waypoints",
             "--in-process",
             "--config",
             "sim/configs/constant_sun.toml",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        dir.path(),
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    let summary = summary(dir.path());
     assert_eq!(summary["completed"], true);
     assert_eq!(summary["burst"], false);
     let max_dp = summary["max_dp_pa"].as_f64().unwrap();
@@ -137,22 +123,15 @@ fn bad_inputs_exit_2_with_a_message() {
 #[test]
 fn batch_mode_writes_one_row_per_run() {
     let dir = tempfile::tempdir().unwrap();
-    let out = sitl()
-        .args([
+    run_ok(
+        &[
             "mission/profile_timed.plan",
             "--in-process",
             "--batch",
             "2",
             "--no-plots",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        dir.path(),
     );
     let csv = std::fs::read_to_string(dir.path().join("batch.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().collect();
@@ -167,8 +146,8 @@ fn batch_mode_writes_one_row_per_run() {
 #[test]
 fn a_fault_on_the_command_line_is_staged_and_the_vehicle_reports_it() {
     let dir = tempfile::tempdir().unwrap();
-    let out = sitl()
-        .args([
+    run_ok(
+        &[
             "mission/profile_event.waypoints",
             "--in-process",
             "--config",
@@ -178,18 +157,10 @@ fn a_fault_on_the_command_line_is_staged_and_the_vehicle_reports_it() {
             "gnss-loss@3000..3600",
             "--fault",
             "blower-stuck@5000..5030:0.1",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        dir.path(),
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    let summary = summary(dir.path());
     assert_eq!(summary["completed"], true);
     let events: Vec<&str> = summary["events"]
         .as_array()
@@ -244,23 +215,15 @@ fn a_bad_fault_spec_exits_2_naming_the_allowed_kinds() {
 fn vary_flies_the_batch_row_of_its_seed() {
     let dir = tempfile::tempdir().unwrap();
     let (batch_dir, one_dir) = (dir.path().join("batch"), dir.path().join("one"));
-    let run = |args: &[&str], out: &std::path::Path| {
-        let o = sitl()
-            .args(["mission/profile_timed.plan", "--in-process", "--no-plots"])
-            .args(args)
-            .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    };
-    run(&["--batch", "1", "--seed", "7005"], &batch_dir);
-    run(&["--vary", "7005"], &one_dir);
+    let timed = ["mission/profile_timed.plan", "--in-process", "--no-plots"];
+    run_ok(
+        &[&timed[..], &["--batch", "1", "--seed", "7005"]].concat(),
+        &batch_dir,
+    );
+    run_ok(&[&timed[..], &["--vary", "7005"]].concat(), &one_dir);
     let csv = std::fs::read_to_string(batch_dir.join("batch.csv")).unwrap();
     let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(one_dir.join("summary.json")).unwrap())
-            .unwrap();
+    let summary = summary(&one_dir);
     let max_dp = summary["max_dp_pa"].as_f64().unwrap();
     assert_eq!(row[5], format!("{max_dp:.2}"), "{row:?}");
     assert!(one_dir.join("timeseries.csv").exists());

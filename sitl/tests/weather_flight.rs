@@ -5,13 +5,9 @@
 //! with the series.
 
 use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn sitl() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_balloon-sitl"));
-    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    c
-}
+use common::{sitl, summary};
 
 fn fly(weather: Option<&str>, dir: &Path) -> (serde_json::Value, String) {
     let mut c = sitl();
@@ -31,9 +27,7 @@ fn fly(weather: Option<&str>, dir: &Path) -> (serde_json::Value, String) {
     let out = c.output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{stderr}");
-    let summary =
-        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
-    (summary, stderr)
+    (summary(dir), stderr)
 }
 
 /// The last position of the series (north, east, m).
